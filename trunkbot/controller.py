@@ -2,7 +2,7 @@
 
 One cycle (every ``1 / rate_hz`` s on the bus's clock)::
 
-    sample the trajectory -> SafetyStage (speed, limits) -> ticks -> one Sync Write
+    sample the trajectory -> SafetyStage (limits, speed, acceleration) -> ticks -> Sync Write
     -> read present positions (Fast Sync Read) -> checks -> telemetry
 
 and every ``health_every`` cycles the health registers (hardware errors, temperature, voltage,
@@ -12,11 +12,13 @@ with the emulated chain at the end of the serial line.
 Safety, always on:
 - start: read the present pose and ease in from it to the trajectory's first pose at a gentle
   speed (never a jump);
-- every goal passes the `SafetyStage` (joint and servo limits, speed limit);
-- a stop request (Ctrl-C, SIGTERM) decelerates to rest within ``stop_decel_rad_s2`` and holds;
-- a communication loss longer than ``comm_timeout_s``, a hardware error, or a tracking error
-  above ``tracking_limit_rad`` for ``tracking_window_s`` stops the motion and says which servo
-  and why (``RunReport.stopped``).
+- every goal passes the `SafetyStage` (joint and servo limits, speed, acceleration);
+- a stop request (Ctrl-C, SIGTERM) brakes along the planned path to rest (`trunkbot.brake`:
+  jerk-limited, every joint stopping together, at most ``stop_decel_rad_s2``) and holds;
+- a communication loss longer than ``comm_timeout_s`` (a shorter one, a servo unplugged and
+  back included, is ridden out) or a hardware error brakes the same way and holds, saying
+  which servo and why (``RunReport.stopped``); a tracking error above ``tracking_limit_rad``
+  for ``tracking_window_s`` (a stall, a collision) holds at once where the chain is.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from typing import Protocol
 
 import numpy as np
 
+from trunkbot.brake import JointBrake, PathBrake, brake_for
 from trunkbot.errors import BusError, PortFailure
 from trunkbot.hardware.faults import ServoFault
 from trunkbot.hardware.joint_map import JointMap
@@ -62,7 +65,8 @@ class Bus(Protocol):
 class ControllerSettings:
     rate_hz: float = 100.0
     ease_in_speed_rad_s: float = math.radians(20.0)  # peak joint speed of the ease-in
-    stop_decel_rad_s2: float = math.radians(240.0)  # how hard a stop request brakes
+    stop_decel_rad_s2: float = math.radians(240.0)  # how hard a stop brakes, at most
+    stop_jerk_time_s: float = 0.05  # the brake's deceleration builds up over this time
     comm_timeout_s: float = 0.25  # no present positions for this long -> stop
     tracking_limit_rad: float = math.radians(20.0)  # |present - goal| that means a stall
     tracking_window_s: float = 0.3  # ... sustained this long (a lag spike is not a stall)
@@ -120,18 +124,19 @@ class _Tracking:
     since: np.ndarray | None = None
 
 
-def ease_in(present: np.ndarray, start: np.ndarray, speed_rad_s: float, rate_hz: float
-            ) -> Trajectory:
-    """From the pose the servos are in to the motion's first pose, no DOF faster than ``speed``.
+def ease_in(present: np.ndarray, start: np.ndarray, speed_rad_s: float, rate_hz: float,
+            accel_rad_s2: float = math.inf) -> Trajectory:
+    """From the pose the servos are in to the motion's first pose, no DOF faster than ``speed``
+    nor accelerating faster than ``accel``.
 
-    Minimum-jerk from rest to rest (peak speed 1.875 × the mean); a pose already within half a
-    tick needs no ease-in.
+    Minimum-jerk from rest to rest (peak speed 1.875 × the mean, peak acceleration 5.77 × the
+    distance / T²); a pose already within half a tick needs no ease-in.
     """
     delta = np.asarray(start, dtype=float) - np.asarray(present, dtype=float)
     biggest = float(np.abs(delta).max())
     if biggest < math.pi / 4096:
         return Trajectory.hold(start, 0.0, name="ease-in")
-    duration = max(1.875 * biggest / speed_rad_s, 0.1)
+    duration = max(1.875 * biggest / speed_rad_s, math.sqrt(5.78 * biggest / accel_rad_s2), 0.1)
     n = max(math.ceil(duration * rate_hz), 2)
     t = np.linspace(0.0, duration, n + 1)
     s = min_jerk(t / duration)[0]
@@ -160,6 +165,7 @@ class Controller:
     joint_map: JointMap
     clock: Clock
     max_speed_rad_s: np.ndarray  # (N, 2) the safety stage's speed limit
+    max_accel_rad_s2: np.ndarray | None = None  # (N, 2) its acceleration limit (None: none)
     settings: ControllerSettings = field(default_factory=ControllerSettings)
     stop: StopRequest = field(default_factory=StopRequest)
     on_cycle: Callable[[float, np.ndarray, str], None] | None = None  # (t, present, phase)
@@ -177,10 +183,12 @@ class Controller:
         """
         self.bus.read_health()  # every register once; the loop then reads one group a step
         present = self.read_pose()
+        accel = (math.inf if self.max_accel_rad_s2 is None else
+                 0.97 * float(np.min(self.max_accel_rad_s2)))
         lead_in = ease_in(present, trajectory.angles[0], self.settings.ease_in_speed_rad_s,
-                          self.settings.rate_hz)
+                          self.settings.rate_hz, accel)
         plan = lead_in.then(trajectory) if lead_in.duration_s > 0 else trajectory
-        safety = SafetyStage(self.joint_map, self.max_speed_rad_s)
+        safety = SafetyStage(self.joint_map, self.max_speed_rad_s, self.max_accel_rad_s2)
         safety.reset(present)
         report = self._loop(plan, safety)
         report.ease_in_s = lead_in.duration_s
@@ -200,49 +208,52 @@ class Controller:
         tracking = _Tracking()
         last_read_ok = self.clock.now()
         last_write = last_read_ok
-        lost: BusError | None = None  # the bus error since the last goal that got through
+        lost: BusError | None = None  # the bus error since the last reply that got through
+        bus_time = 0.0  # seconds spent in bus calls since the last goal that got through
         stopped: str | None = None
         interrupted = False
         t0 = self.clock.now()
         k = 0
         next_progress = s.progress_every_s
-        braking: np.ndarray | None = None  # velocity (N, 2) while decelerating to a stop
+        brake: PathBrake | JointBrake | None = None
+        brake_k = 0  # the cycle the brake began
         present = safety.previous
 
         while True:
             deadline = t0 + (k + 1) * dt
             t = k * dt
             cycle_start = self.clock.now()
-            if self.stop.is_set() and braking is None:
+            if self.stop.is_set() and brake is None:
                 interrupted = True
-                braking = (self._current_velocity(rec_goal, dt) if rec_goal else
-                           np.zeros_like(safety.previous))  # stopped before the first goal
-            if braking is not None:
-                braking, goal = self._brake(braking, safety.previous, dt)
+                brake, brake_k = self._brake(plan, t, safety, dt), k
+            if brake is not None:
+                goal, at_rest = brake.goal((k - brake_k + 1) * dt)
                 phase = "stopping"
             else:
                 if t > plan.end_s + 1e-9:
                     break
                 goal = plan.sample(min(t, plan.end_s))
+                at_rest = False
                 phase = plan.phase_at(t) or ""
             safe, ticks = safety.limit(goal, dt, t)
             gap = self.clock.now() - last_write
             stats.max_gap_ms = max(stats.max_gap_ms, gap * 1000.0)
             if 0 < s.watchdog_s < gap:
                 # The servos stopped themselves and refuse goals until the watchdog is reset.
-                cause = (f"communication failed ({lost})" if lost is not None else
-                         "the computer was too busy — close other programs or raise "
-                         "bus.watchdog_ms, then run again")
                 stopped = (f"no goal reached the servos for {gap:.2f} s, longer than their "
                            f"Bus Watchdog ({s.watchdog_s:.2f} s): every servo stopped where it "
-                           f"was; {cause}")
+                           f"was; {self._gap_cause(lost, bus_time, gap)}")
                 break
+            call_start = self.clock.now()
+            wrote = False
             try:
                 self.bus.write_goals(ticks)
-                last_write = self.clock.now()
-                lost = None
+                last_write, wrote = self.clock.now(), True
                 present = self.joint_map.to_angles(self.bus.read_present())
                 last_read_ok = self.clock.now()
+                if lost is not None:  # back after a loss: servos that were unplugged are limp
+                    lost = None
+                    self._recover(safety)
                 if k % s.health_every == 0:
                     readings = self.bus.read_health_step()  # ServoFault under "stop"
                     if readings and any(r.rebooted for r in readings):
@@ -250,27 +261,32 @@ class Controller:
                         # ramp from there, not jump back to where the motion had got to.
                         present = self.read_pose()
                         safety.resync(present, [r.id for r in readings if r.rebooted])
-            except ServoFault as exc:
-                stopped = str(exc)
-                self._hold(present)
-                break
             except PortFailure as exc:  # nothing can be sent any more: the watchdog holds
-                stopped = str(exc)
+                stopped = stopped or str(exc)
                 break
             except BusError as exc:
-                # The bus has retried already; a loss shorter than the timeout is ridden out.
-                lost = exc
-                if self.clock.now() - last_read_ok > s.comm_timeout_s:
-                    stopped = f"communication lost for more than {s.comm_timeout_s:.2f} s: {exc}"
-                    # hold at the last goal: the present pose read is stale by the timeout,
-                    # and the servos kept following the goals that still got through
-                    self._hold(safe)
+                silent = isinstance(exc, ServoFault) and not exc.hardware_error
+                if brake is None and isinstance(exc, ServoFault) and not silent:
+                    stopped = str(exc)  # a hardware error: brake the others to rest
+                    brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
+                elif brake is None:
+                    # The bus has retried already; a loss shorter than the timeout (a servo
+                    # unplugged and back, a burst of noise) is ridden out.
+                    lost = exc
+                    if self.clock.now() - last_read_ok > s.comm_timeout_s:
+                        stopped = (f"communication lost for more than {s.comm_timeout_s:.2f} "
+                                   f"s: {exc}")
+                        # the goals still get through (a Sync Write needs no reply): brake
+                        brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
+            finally:  # the time the bus took since the last goal got through
+                bus_time = (self.clock.now() - last_write if wrote else
+                            bus_time + self.clock.now() - call_start)
+            if brake is None:
+                why = self._tracking_fault(tracking, safe, present, t)
+                if why:
+                    stopped = why
+                    self._hold(present)
                     break
-            why = self._tracking_fault(tracking, safe, present, t)
-            if why:
-                stopped = why
-                self._hold(present)
-                break
             elapsed = self.clock.now() - cycle_start
             rec_t.append(t)
             rec_goal.append(safe)
@@ -282,7 +298,8 @@ class Controller:
             if self.on_progress is not None and t >= next_progress:
                 next_progress += s.progress_every_s
                 self.on_progress(phase, t, plan.end_s, (k + 1) / max(self.clock.now() - t0, 1e-9))
-            if braking is not None and not np.any(braking):
+            if at_rest and not np.any(safety.velocity):
+                self._hold(safety.previous)  # the last safe pose stays the goal
                 break
             k += 1
             wait = deadline - self.clock.now()
@@ -309,19 +326,36 @@ class Controller:
 
     # -- pieces ---------------------------------------------------------------------------
 
-    @staticmethod
-    def _current_velocity(goals: list[np.ndarray], dt: float) -> np.ndarray:
-        if len(goals) < 2:
-            return np.zeros_like(goals[-1]) if goals else np.zeros((0, 2))
-        return (goals[-1] - goals[-2]) / dt
+    def _brake(self, plan: Trajectory, t: float, safety: SafetyStage, dt: float
+               ) -> PathBrake | JointBrake:
+        """The brake from the last goal sent (at plan time ``t - dt``) to rest."""
+        limit = np.full_like(safety.previous, self.settings.stop_decel_rad_s2)
+        if self.max_accel_rad_s2 is not None:
+            limit = np.minimum(limit, self.max_accel_rad_s2)
+        return brake_for(plan, t - dt, safety.previous, safety.velocity, limit,
+                         self.settings.stop_jerk_time_s)
 
-    def _brake(self, velocity: np.ndarray, previous: np.ndarray, dt: float
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """One cycle of a constant-deceleration stop: slow every DOF toward rest."""
-        dv = self.settings.stop_decel_rad_s2 * dt
-        speed = np.abs(velocity)
-        slower = np.sign(velocity) * np.maximum(speed - dv, 0.0)
-        return slower, previous + slower * dt
+    def _recover(self, safety: SafetyStage) -> None:
+        """After a loss: servos that came back limp (unplugged, power-cycled) hold where they
+        are again, and the next goals ramp from there."""
+        resync = getattr(self.bus, "resync_limp", None)
+        if resync is None:
+            return
+        ids = resync()
+        if ids:
+            safety.resync(self.read_pose(), ids)
+
+    @staticmethod
+    def _gap_cause(lost: BusError | None, bus_time: float, gap: float) -> str:
+        """Why no goal got through for ``gap`` s: the bus (errors, slow replies) or the host."""
+        if lost is not None:
+            return f"communication failed ({lost})"
+        if bus_time >= 0.5 * gap:
+            return (f"the bus was slow: waiting for the servos' replies took {bus_time:.2f} "
+                    f"s (late replies or timeouts); check the cabling, the USB latency timer "
+                    f"and bus.return_delay_us")
+        return ("the computer was too busy — close other programs or raise bus.watchdog_ms, "
+                "then run again")
 
     def _hold(self, present: np.ndarray) -> None:
         """Make the present pose the goal, so that the chain stops where it is."""

@@ -28,8 +28,8 @@ from trunkbot.errors import BusError, UsageError
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
-from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Trajectory
+from trunkbot.safety import stage_limits
 from trunkbot.sim.chain import Chain, FaultPlan, parse_fault_spec
 from trunkbot.sim.clock import Clock, RealClock
 from trunkbot.sim.dry_run import dry_run_bus
@@ -128,7 +128,7 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         comm_timeout_s=cfg.bus.comm_timeout_ms / 1000.0,
         tracking_limit_rad=math.radians(cfg.motion_limits.tracking_error_deg),
         tracking_window_s=cfg.motion_limits.tracking_window_s)
-    speed = joint_limits(cfg).velocity
+    speed, accel = stage_limits(cfg)
     writer = None
     if record is not None:
         writer = MotionWriter(record, MotionMeta.for_trunk(cfg, source, rate_hz=cfg.bus.rate_hz))
@@ -138,7 +138,7 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             (writer if writer is not None else contextlib.nullcontext()):
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
-            max_speed_rad_s=np.asarray(speed), settings=settings, stop=stop,
+            max_speed_rad_s=speed, max_accel_rad_s2=accel, settings=settings, stop=stop,
             on_cycle=(lambda t, q, ph: writer.write(t, q, ph)) if writer is not None else None,
             on_progress=_progress if progress and trajectory.duration_s > 1.0 else None)
         over_budget = bus.budget().warning(settings.rate_hz)
@@ -162,6 +162,8 @@ def execution_summary(ex: Execution) -> dict[str, object]:
         "duration_s": round(float(r.telemetry.t_s[-1]) if r.telemetry.t_s.size else 0.0, 3),
         "limit_violations": r.safety.position_clamps,
         "speed_clamps": r.safety.speed_clamps,
+        "acceleration_clamps": r.safety.acceleration_clamps,
+        "first_dynamics_violation": r.safety.first_dynamics_violation,
         "first_violation": r.safety.first_violation,
         "loop": r.loop.as_dict(),
         "bus": {"retries": ex.bus_stats.get("retries", 0),

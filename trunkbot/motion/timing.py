@@ -92,14 +92,16 @@ def _no_load_speed_rps(model: str) -> float:
 
 def joint_limits(config: TrunkConfig) -> JointLimits:
     """Velocity/acceleration limits from ``motion_limits`` (defaults: the servo models:
-    half the no-load speed, reached from rest in 0.4 s)."""
+    half the no-load speed, reached from rest in 0.4 s). A configured speed is capped at
+    the servo model's no-load speed."""
     ml = config.motion_limits
     n = config.n_joints
     vel = np.empty((n, 2))
     for s in config.servos:
         col = 0 if s.role == "head" else 1
         if ml.velocity_dps is not None:
-            vel[s.joint, col] = np.radians(ml.velocity_dps)
+            # never above what the servo can do: a config asking more plans what cannot be
+            vel[s.joint, col] = min(np.radians(ml.velocity_dps), _no_load_speed_rps(s.model))
         else:
             vel[s.joint, col] = ml.velocity_fraction * _no_load_speed_rps(s.model)
     if ml.acceleration_dps2 is not None:
