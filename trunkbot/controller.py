@@ -27,6 +27,7 @@ import contextlib
 import math
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -150,8 +151,11 @@ class StopRequest:
     def __init__(self) -> None:
         self._event = threading.Event()
         self.reason = ""
+        self.set_at: float | None = None  # time.monotonic() of the first request
 
     def set(self, reason: str = "stop requested") -> None:
+        if self.set_at is None:
+            self.set_at = time.monotonic()
         self.reason = reason
         self._event.set()
 
@@ -381,11 +385,16 @@ class Controller:
                 f"a collision; check what the trunk touches, then run again")
 
 
+SAME_CTRL_C_S = 0.5  # a second SIGINT this soon after the first is the same Ctrl-C
+
+
 @contextlib.contextmanager
 def stop_on_signals(stop: StopRequest) -> Iterator[StopRequest]:
     """Ctrl-C and SIGTERM set ``stop`` instead of raising, so the loop can brake and hold.
 
-    A second Ctrl-C raises KeyboardInterrupt as usual (the servos' watchdog still stops them).
+    A second Ctrl-C raises KeyboardInterrupt as usual (the servos' watchdog still stops them),
+    except within ``SAME_CTRL_C_S`` of the first: one key press can arrive twice (GNU
+    ``timeout -s INT`` signals the child and its process group), and that is still one Ctrl-C.
     Only the main thread can install handlers; elsewhere this does nothing.
     """
     if threading.current_thread() is not threading.main_thread():
@@ -394,6 +403,9 @@ def stop_on_signals(stop: StopRequest) -> Iterator[StopRequest]:
 
     def handler(signum: int, _frame: object) -> None:
         if stop.is_set() and signum == signal.SIGINT:
+            first = stop.set_at if stop.set_at is not None else -math.inf
+            if time.monotonic() - first < SAME_CTRL_C_S:
+                return  # the same Ctrl-C, delivered twice
             raise KeyboardInterrupt
         stop.set("interrupted by Ctrl-C" if signum == signal.SIGINT else "terminated (SIGTERM)")
 

@@ -22,11 +22,13 @@ line and column: ``walk.csv: line 12, column 5 (j1_pitch_deg): 'abc' is not a nu
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
 import os
 import stat
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -107,6 +109,9 @@ class MotionMeta:
         return ["t_s", *angle_columns(self.joint_names)]
 
 
+FSYNC_EVERY_S = 0.5  # a power cut loses at most this much of a recording (and the disk cache)
+
+
 class MotionWriter:
     """Write a motion file sample by sample; use as a context manager::
 
@@ -114,14 +119,20 @@ class MotionWriter:
             w.write(t, angles)            # angles (N, 2) rad
             w.write(t2, angles2, phase="food->mouth")
 
-    Each row is flushed as it is written (``fsync=True`` also forces it to the disk).
+    Each row is flushed to the operating system as it is written (a killed process loses
+    nothing), and forced to the disk (fsync) at least every ``fsync_every_s`` seconds of wall
+    time and on close, so a sudden power cut loses at most that much of a recording, plus
+    whatever the disk itself had not stored yet. ``fsync=True`` forces every row.
     """
 
     def __init__(self, path: str | Path, meta: MotionMeta, *, fsync: bool = False,
-                 phase_column: bool = True) -> None:
+                 phase_column: bool = True, fsync_every_s: float = FSYNC_EVERY_S) -> None:
         self.path = Path(path)
         self.meta = meta
         self.fsync = fsync
+        self.fsync_every_s = fsync_every_s
+        self.fsyncs = 0  # how many times the file was forced to the disk
+        self._synced_at = -math.inf
         self.phase_column = phase_column
         self.rows = 0
         self._last_t: float | None = None
@@ -187,13 +198,26 @@ class MotionWriter:
     def _flush(self) -> None:
         assert self._fh is not None
         self._fh.flush()
-        if self.fsync:
+        now = time.monotonic()
+        if self.fsync or now - self._synced_at >= self.fsync_every_s:
+            self._sync(now)
+
+    def _sync(self, now: float) -> None:
+        assert self._fh is not None
+        # a file system without fsync (some FUSE mounts): flushed is all it gets
+        with contextlib.suppress(OSError):
             os.fsync(self._fh.fileno())
+        self._synced_at = now
+        self.fsyncs += 1
 
     def close(self) -> None:
         if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            try:
+                self._fh.flush()
+                self._sync(time.monotonic())
+            finally:
+                self._fh.close()
+                self._fh = None
 
 
 def write_motion(path: str | Path, meta: MotionMeta, traj: Trajectory) -> Path:

@@ -73,6 +73,7 @@ class ScheduledFault:
     ids: tuple[int, ...]
     done: bool = False
     spec: str = ""  # the --fault SPEC it came from, for messages
+    value: float = 0.0  # line faults (drop, corrupt, latency-ms, ...): their argument
 
 
 @dataclass
@@ -133,10 +134,11 @@ class FaultPlan:
 
 
 FAULT_SYNTAX = (
-    "drop:N | drop-rate:P | corrupt:N | corrupt-rate:P | latency-ms:MS | seed:N | "
-    "unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
+    "drop:N[@S] | drop-rate:P[@S] | corrupt:N[@S] | corrupt-rate:P[@S] | latency-ms:MS[@S] | "
+    "seed:N | unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
     "(IDS like 7 or 3,5 or 1-4; @S = seconds after start)"
 )
+LINE_FAULTS = ("drop", "drop-rate", "corrupt", "corrupt-rate", "latency-ms")
 
 
 def id_ranges(ids: Iterable[int]) -> str:
@@ -178,7 +180,20 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
     try:
         if not sep or not arg:
             raise ValueError(spec)
-        if kind == "drop":
+        if kind in LINE_FAULTS and "@" in arg:
+            # from S seconds after the start: parsed into a plan of its own, applied then
+            value_text, _, at = arg.partition("@")
+            try:
+                later = parse_fault_spec(f"{kind}:{value_text}")
+            except FaultSpecError as exc:  # name the SPEC as it was given
+                raise FaultSpecError(str(exc).replace(f"{kind}:{value_text}", spec.strip(), 1)
+                                     ) from None
+            value = {"drop": later.drop_next, "drop-rate": later.drop_rate,
+                     "corrupt": later.corrupt_next, "corrupt-rate": later.corrupt_rate,
+                     "latency-ms": later.latency_s}[kind]
+            plan.scheduled.append(ScheduledFault(_at_seconds(at, spec), kind, (),
+                                                 spec=spec.strip(), value=float(value)))
+        elif kind == "drop":
             plan.drop_next += _count(arg, spec)
         elif kind == "drop-rate":
             plan.drop_rate = _probability(arg, spec)
@@ -197,10 +212,7 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
             plan._rng = None
         elif kind in ("unplug", "replug", *HARDWARE_ERROR_NAMES):
             ids_text, _, at = arg.partition("@")
-            at_s = float(at) if at else 0.0
-            if not 0.0 <= at_s < math.inf:
-                raise FaultSpecError(f"--fault {spec}: @S is seconds after the start, 0 or "
-                                     f"more; use {FAULT_SYNTAX}")
+            at_s = _at_seconds(at, spec) if at else 0.0
             plan.scheduled.append(ScheduledFault(at_s, kind, _parse_ids(ids_text, spec),
                                                  spec=spec.strip()))
         else:
@@ -210,6 +222,14 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
     except ValueError:
         raise FaultSpecError(f"cannot read fault {spec!r}; use {FAULT_SYNTAX}") from None
     return plan
+
+
+def _at_seconds(text: str, spec: str) -> float:
+    at_s = float(text)
+    if not 0.0 <= at_s < math.inf:
+        raise FaultSpecError(f"--fault {spec}: @S is seconds after the start, 0 or more; use "
+                             f"{FAULT_SYNTAX}")
+    return at_s
 
 
 def _probability(text: str, spec: str) -> float:
@@ -360,6 +380,8 @@ class Chain:
             if event.done or event.at_s > now:
                 continue
             event.done = True
+            if event.kind in LINE_FAULTS:
+                self._start_line_fault(event)
             for i in event.ids:
                 try:
                     s = self.servo(i)
@@ -373,6 +395,19 @@ class Chain:
                         s.reboot()
                 else:
                     s.raise_hardware_error(HARDWARE_ERROR_NAMES[event.kind])
+
+    def _start_line_fault(self, event: ScheduledFault) -> None:
+        f = self.faults
+        if event.kind == "drop":
+            f.drop_next += int(event.value)
+        elif event.kind == "drop-rate":
+            f.drop_rate = event.value
+        elif event.kind == "corrupt":
+            f.corrupt_next += int(event.value)
+        elif event.kind == "corrupt-rate":
+            f.corrupt_rate = event.value
+        else:
+            f.latency_s = event.value
 
     # ------------------------------------------------------------------ the bus
     def receive(self, data: bytes, client_baud: int | None = None) -> list[Transmission]:
