@@ -177,22 +177,23 @@ def measure(responder: str, baud: int, wire_timing: bool, seconds: float) -> Run
             bus.configure()
             bus.torque_on_safely()
         sdk = [0.0]
-        write_sdk, read_sdk = bus._sdk_sync_write_goals, bus._sdk_group_read
+        write_sdk, read_sdk = bus.link.sync_write, bus.link.group_read
 
-        def timed_write() -> tuple[None, int, int]:
+        def timed_write(address: int, size: int, params: list[int]) -> tuple[None, int, int]:
             t = time.perf_counter()
-            out = write_sdk()
+            out = write_sdk(address, size, params)
             sdk[0] += time.perf_counter() - t
             return out
 
-        def timed_read(group: Any, fast: bool) -> tuple[None, int, int]:
+        def timed_read(group: Any, fast: bool, blank: dict[int, bytes]
+                       ) -> tuple[None, int, int]:
             t = time.perf_counter()
-            out = read_sdk(group, fast)
+            out = read_sdk(group, fast, blank)
             sdk[0] += time.perf_counter() - t
             return out
 
-        bus._sdk_sync_write_goals = timed_write  # type: ignore[method-assign]
-        bus._sdk_group_read = timed_read  # type: ignore[method-assign]
+        bus.link.sync_write = timed_write  # type: ignore[method-assign]
+        bus.link.group_read = timed_read  # type: ignore[method-assign]
         ticks = jm.to_ticks(np.zeros((jm.n_joints, 2)))
         for _ in range(20):  # warm up
             bus.write_goals(ticks)

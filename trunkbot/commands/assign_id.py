@@ -18,7 +18,7 @@ from trunkbot.config import SERVO_BAUDS, load_config
 from trunkbot.errors import BusError, UsageError
 from trunkbot.hardware.bus import DynamixelBus, ServoInfo
 from trunkbot.hardware.control_table import baud_to_value
-from trunkbot.sim.chain import id_ranges
+from trunkbot.hardware.ids import id_ranges
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

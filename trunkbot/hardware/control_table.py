@@ -441,6 +441,14 @@ def model_by_number(number: int) -> ModelSpec:
     raise KeyError(f"no known Dynamixel model has model number {number}")
 
 
+def model_name(number: int) -> str | None:
+    """The name of the model whose Model Number is ``number``; None for an unknown model."""
+    try:
+        return model_by_number(number).name
+    except KeyError:
+        return None
+
+
 def register(model_or_name: ModelSpec | str, name: str) -> Register:
     """``register("XL430-W250", "Goal Position")`` -> its Register (address 116, size 4)."""
     spec = model(model_or_name) if isinstance(model_or_name, str) else model_or_name

@@ -10,7 +10,7 @@ group reads and writes -- is the SDK's own code, unchanged.
   value 0, no reflection): the e-manual's CRC, with the SDK's signature and results.
 - ``addStuffing`` hands a packet to the SDK's own only when it holds ``FF FF FD`` (the SDK
   returns every other packet unchanged), so behaviour is the SDK's for every packet,
-  including its trap: txPacket drops the stuffed copy (see ``bus._check_unstuffed``).
+  including its trap: txPacket drops the stuffed copy (see ``transport.check_unstuffed``).
 """
 
 from __future__ import annotations

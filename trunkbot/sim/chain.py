@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from trunkbot.hardware.control_table import HardwareError, model
+from trunkbot.hardware.ids import id_ranges
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.protocol import (
     BROADCAST_ID,
@@ -137,17 +138,6 @@ FAULT_SYNTAX = (
     "unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
     "(IDS like 7 or 3,5 or 1-4; @S = seconds after start)"
 )
-
-
-def id_ranges(ids: Iterable[int]) -> str:
-    """[1, 2, 3, 7, 9, 10] -> "1-3, 7, 9-10"."""
-    runs: list[tuple[int, int]] = []
-    for i in sorted(set(ids)):
-        if runs and runs[-1][1] == i - 1:
-            runs[-1] = (runs[-1][0], i)
-        else:
-            runs.append((i, i))
-    return ", ".join(str(lo) if lo == hi else f"{lo}-{hi}" for lo, hi in runs)
 
 
 def _parse_ids(text: str, spec: str) -> tuple[int, ...]:
