@@ -42,7 +42,7 @@ def motion(trunk: trunkbot.Trunk, seconds: float) -> Trajectory:
 def one_run(trunk: trunkbot.Trunk, traj: Trajectory, baud: int, rate_hz: float) -> dict:
     cfg = trunk.config
     cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, baud=baud, rate_hz=rate_hz))
-    ex = run_trajectory(cfg, traj, Target(dry_run=True, realtime=True), progress=False)
+    ex = run_trajectory(cfg, traj, Target(dry_run=True, realtime=True))
     r = ex.report
     cycles = r.telemetry.cycle_ms
     return {

@@ -6,6 +6,7 @@ own memory, never from the bus under test.
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 import serial
 
+from trunkbot.commands._output import describe
 from trunkbot.config import TrunkConfig, load_config, parse_config
 from trunkbot.errors import BusError, ConfigError
 from trunkbot.hardware.bus import DynamixelBus, WaitingPortHandler
@@ -162,9 +164,10 @@ def test_nothing_answering_points_at_scan(rig_factory: RigFactory) -> None:
     chain = Chain.from_servo_map([(s.id, s.model) for s in cfg.servos], baud=57_600,
                                  clock=VirtualClock())
     rig = rig_factory(cfg, chain)
-    with pytest.raises(BusError, match=r"no servo answered on /dev/pts/\d+ at 1000000 baud.*"
-                                       r"scan --port .* --all-bauds"):
+    with pytest.raises(BusError, match=r"no servo answered on /dev/pts/\d+ at 1000000 baud"
+                       ) as info:
         rig.bus.verify_chain()
+    assert re.search(r"scan --port /dev/pts/\d+ --all-bauds", describe(info.value))
 
 
 def test_every_missing_or_wrong_servo_in_one_message(rig_factory: RigFactory) -> None:
@@ -310,9 +313,11 @@ def test_torque_on_is_all_or_nothing(rig: Rig) -> None:
     with pytest.raises(BusError, match=r"servo 4 \(joint 1 pitch\): torque on was refused; "
                                        r"torque is off again on "
                                        r"every servo \(servo 4 \(joint 1 pitch\): Overload "
-                                       r"Error latched; .*; then clear it with 'trunkbot check "
-                                       r"--port .* --reboot' or power-cycle it\)"):
+                                       r"Error latched; .*; then power-cycle it\)") as info:
         rig.bus.torque_on_safely()
+    # the command line names the command that clears it
+    assert describe(info.value).endswith(
+        f", or clear it with 'trunkbot check --port {rig.bus.port_name} --reboot'")
     assert not any(s.torque_on for s in rig.chain.servos)
     assert not rig.bus.torque_enabled
 
@@ -461,7 +466,8 @@ def test_each_hardware_error_stops_under_the_stop_policy(rig: Rig, bit: int, nam
     # the default Shutdown (63) of an XL430 is 52 = Overheating | Electrical Shock | Overload
     assert msg.startswith(f"servo 3 (joint 1 head): {name} latched, {torque}; ")
     assert "bus.on_hardware_error: reboot" in msg
-    assert f"'trunkbot check --port {rig.bus.port_name} --reboot'" in msg  # says how to clear
+    # the command line says how to clear it
+    assert f"'trunkbot check --port {rig.bus.port_name} --reboot'" in describe(info.value)
     assert info.value.servo_id == 3 and info.value.hardware_error == bit
     health = rig.bus.read_health(handle=False)
     assert health[2].errors == (name,) and all(r.ok for k, r in enumerate(health) if k != 2)

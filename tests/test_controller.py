@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 
 import trunkbot
+from trunkbot.commands._output import next_step
 from trunkbot.controller import Controller, ControllerSettings
+from trunkbot.dry_run import dry_run_bus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.sim.chain import parse_fault_spec
-from trunkbot.sim.dry_run import dry_run_bus
 
 TRUNK = trunkbot.load()
 CFG = TRUNK.config
@@ -159,8 +160,9 @@ def test_a_dry_run_fault_advises_the_command_for_the_real_trunk_not_its_pty():
     # the pseudo-terminal of a dry run is gone once it ends: naming it would be a dead end
     with dry_run_bus(CFG, faults=parse_fault_spec("unplug:7@0.5")) as dr:
         report = controller(dr).run(smooth_move(np.zeros((N, 2)), reached_pose(), 2.0))
-    assert "/dev/pts" not in report.stopped and dr.bus.port_name.startswith("/dev/")
-    assert "'trunkbot check --port DEV' on the real trunk" in report.stopped
+    said = report.stopped + next_step(report.fault.next_command, dry_run=True)
+    assert "/dev/pts" not in said and dr.bus.port_name.startswith("/dev/")
+    assert "'trunkbot check --port DEV' on the real trunk" in said
 
 
 def test_a_stalled_servo_stops_the_motion():

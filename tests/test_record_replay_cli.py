@@ -21,7 +21,7 @@ import trunkbot
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import read_motion
 from trunkbot.sim.clock import RealClock
-from trunkbot.sim.dry_run import emulated_chain
+from trunkbot.sim.emulated_trunk import emulated_chain
 from trunkbot.sim.ports import open_virtual_bus
 
 REPO = Path(__file__).resolve().parents[1]
@@ -212,9 +212,9 @@ def test_ctrl_c_in_a_realtime_replay_holds_and_exits_130(recording, tmp_path):
 
 def test_a_recording_beyond_the_limits_keeps_the_samples_and_says_where(tmp_path):
     from trunkbot.controller import StopRequest
+    from trunkbot.dry_run import dry_run_bus
     from trunkbot.motion.motion_file import MotionMeta, MotionWriter
     from trunkbot.recording import record_by_hand
-    from trunkbot.sim.dry_run import dry_run_bus
 
     path = tmp_path / "far.csv"
     with dry_run_bus(CFG) as dr:
@@ -235,9 +235,9 @@ def test_a_recording_that_falls_behind_keeps_the_real_sample_times(tmp_path):
     # 500 Hz asked, but a 40-servo read takes longer than 2 ms at 1 Mbps: the samples must
     # carry when they were read, or a replay would play the taught motion too fast
     from trunkbot.controller import StopRequest
+    from trunkbot.dry_run import dry_run_bus
     from trunkbot.motion.motion_file import MotionMeta, MotionWriter
     from trunkbot.recording import record_by_hand
-    from trunkbot.sim.dry_run import dry_run_bus
 
     path = tmp_path / "fast.csv"
     with dry_run_bus(CFG) as dr:  # virtual time: the wire time is the clock

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
+import logging
 import os
 import sys
-from typing import Any
 
 from trunkbot import __version__
-from trunkbot.errors import TrunkbotError
+from trunkbot.commands import _output
+from trunkbot.errors import ExitCode, TrunkbotError
 
 # name -> (module, one-line help). Add a subcommand by adding a row and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -37,19 +37,9 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         text = f"{message} (see '{self.prog} --help')"
-        if "--json" in (_argv if _argv is not None else sys.argv[1:]):
-            _failure_json(text, 2)
-        self.exit(2, f"{self.prog}: error: {text}\n")
-
-
-_emitted = False  # has this command printed its one JSON object yet?
-_argv: list[str] | None = None  # the arguments main() was given (None: sys.argv)
-
-
-def _failure_json(message: str, exit_code: int) -> None:
-    """With --json, a failure is still one JSON object on stdout (unless one was printed)."""
-    if not _emitted:
-        emit_json({"ok": False, "error": message, "exit_code": exit_code})
+        if _output.json_requested():
+            _output.failure_json(text, ExitCode.BAD_INPUT)
+        self.exit(ExitCode.BAD_INPUT, f"{self.prog}: error: {text}\n")
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -75,40 +65,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def emit_json(obj: Any) -> None:
-    """Print one JSON object on stdout (the only thing on stdout with --json)."""
-    global _emitted
-    _emitted = True
-    json.dump(obj, sys.stdout, allow_nan=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()
-
-
 def main(argv: list[str] | None = None) -> int:
-    global _emitted, _argv
-    _emitted, _argv = False, argv
+    raw = sys.argv[1:] if argv is None else argv
+    _output.start("--json" in raw)
     parser = build_parser()
     args = parser.parse_args(argv)
+    handler = _output.configure_logging(args.debug)
     try:
         return int(args._module.run(args))
     except TrunkbotError as exc:
         if args.debug:
             raise
+        message = _output.describe(exc, dry_run=bool(getattr(args, "dry_run", False)))
         if args.json:
-            _failure_json(str(exc), exc.exit_code)
-        print(f"trunkbot {args.command}: error: {exc}", file=sys.stderr)
+            _output.failure_json(message, exc.exit_code)
+        print(f"trunkbot {args.command}: error: {message}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:
         # stdout went away (`trunkbot reach … | head`): not an error worth a traceback.
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
-        return 141
+        return ExitCode.BROKEN_PIPE
     except KeyboardInterrupt:
         if args.debug:
             raise
         if args.json:
-            _failure_json("interrupted", 130)
+            _output.failure_json("interrupted", ExitCode.INTERRUPTED)
         print(f"trunkbot {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
+    finally:
+        logging.getLogger("trunkbot").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -111,6 +111,7 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+    fault: BusError | None = None  # the bus error that stopped it (its ``next_command``)
 
 
 @dataclass
@@ -202,6 +203,7 @@ class Controller:
         last_write = last_read_ok
         lost: BusError | None = None  # the bus error since the last goal that got through
         stopped: str | None = None
+        fault: BusError | None = None
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -251,17 +253,18 @@ class Controller:
                         present = self.read_pose()
                         safety.resync(present, [r.id for r in readings if r.rebooted])
             except ServoFault as exc:
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 self._hold(present)
                 break
             except PortFailure as exc:  # nothing can be sent any more: the watchdog holds
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 break
             except BusError as exc:
                 # The bus has retried already; a loss shorter than the timeout is ridden out.
                 lost = exc
                 if self.clock.now() - last_read_ok > s.comm_timeout_s:
                     stopped = f"communication lost for more than {s.comm_timeout_s:.2f} s: {exc}"
+                    fault = exc
                     # hold at the last goal: the present pose read is stale by the timeout,
                     # and the servos kept following the goals that still got through
                     self._hold(safe)
@@ -305,7 +308,7 @@ class Controller:
         if interrupted and stopped is None:
             stopped = self.stop.reason or "stop requested"
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts)
+                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault)
 
     # -- pieces ---------------------------------------------------------------------------
 

@@ -1,48 +1,78 @@
-"""The errors trunkbot raises for things a user can fix.
+"""The errors trunkbot raises for things a user can fix, and the exit codes they map to.
 
 Every message is one line that names the file/key/servo/port at fault and says what to try next.
 The command line prints it on stderr without a traceback (unless --debug) and exits with
-``exit_code``.
+``exit_code``. When a ``trunkbot`` command would help (``check`` on the port, ``scan``), the
+error names it in ``next_command`` and the command line spells it out: the library does not
+know how the user runs it.
 """
 
 from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+class ExitCode(enum.IntEnum):
+    """Every exit status of the ``trunkbot`` command (README: "Exit codes")."""
+
+    OK = 0
+    NOT_READY = 1  # check/scan/calibrate: it ran, and found something to fix
+    BAD_INPUT = 2  # a config, scene, motion file or flag is wrong
+    CANNOT_PLAN = 3  # no motion within the limits (out of reach, IK failed, no path)
+    BUS = 4  # the port or a servo misbehaves
+    STOPPED = 5  # a fault stopped a running motion (holding)
+    NOT_EATEN = 6  # feed: the motion ran, but the food was not grasped or not eaten
+    INTERRUPTED = 130  # Ctrl-C / SIGTERM: decelerated, holding
+    BROKEN_PIPE = 141  # stdout went away (``trunkbot reach ... | head``)
+
+
+@dataclass(frozen=True)
+class NextCommand:
+    """A ``trunkbot`` command that looks into a bus problem: ``check`` (``flags`` e.g.
+    ``--reboot``) or ``scan``, on ``port``. ``lead`` joins it to the message ("then run")."""
+
+    command: str
+    port: str
+    flags: str = ""
+    lead: str = "then run"
 
 
 class TrunkbotError(Exception):
     """Base class: a problem the user can act on. ``exit_code`` is what the CLI returns."""
 
-    exit_code: int = 2
+    exit_code: int = ExitCode.BAD_INPUT
 
 
 class ConfigError(TrunkbotError):
     """A configuration, scene, keyframe or motion file is unreadable or invalid."""
 
-    exit_code = 2
+    exit_code = ExitCode.BAD_INPUT
 
 
 class UsageError(TrunkbotError):
     """Bad command-line input (a NaN, a missing number, contradictory flags)."""
 
-    exit_code = 2
+    exit_code = ExitCode.BAD_INPUT
 
 
 class PlanError(TrunkbotError):
     """A motion cannot be planned (food out of reach, IK failed, a limit would be crossed)."""
 
-    exit_code = 3
+    exit_code = ExitCode.CANNOT_PLAN
 
 
 class BusError(TrunkbotError):
-    """The serial port or a servo on it misbehaves (missing port, no answer, hardware error)."""
+    """The serial port or a servo on it misbehaves (missing port, no answer, hardware error).
 
-    exit_code = 4
+    ``next_command``: the command that looks into it, for the command line to name."""
+
+    exit_code = ExitCode.BUS
+
+    def __init__(self, message: str, *, next_command: NextCommand | None = None) -> None:
+        super().__init__(message)
+        self.next_command = next_command
 
 
 class PortFailure(BusError):
     """The serial port itself failed (adapter unplugged, cable cut): nothing more can be sent."""
-
-
-class MotionStopped(TrunkbotError):
-    """A running motion was stopped for safety; the message says which servo and why."""
-
-    exit_code = 5

@@ -1,16 +1,17 @@
 """Run a trajectory on servos — the physical chain on a port, or the emulated one in a dry run.
 
 This is the glue the `feed` and `replay` commands share: open the bus (configure, torque on
-safely), run the `Controller` with Ctrl-C handling, optionally record what the servos did, and
-report in one dictionary what the command line prints with ``--json``.
+safely), run the `Controller` with Ctrl-C handling and optionally record what the servos did.
+Warnings (the bus over budget, Fast Sync Read given up, a servo rebooted) go to the
+``trunkbot.execute`` logger and into ``Execution.warnings``; progress goes to ``on_progress``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
-import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +25,8 @@ from trunkbot.controller import (
     StopRequest,
     stop_on_signals,
 )
-from trunkbot.errors import BusError, UsageError
+from trunkbot.dry_run import dry_run_bus
+from trunkbot.errors import BusError, NextCommand, UsageError
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
@@ -32,11 +34,11 @@ from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Trajectory
 from trunkbot.sim.chain import Chain, FaultPlan, parse_fault_spec
 from trunkbot.sim.clock import Clock, RealClock
-from trunkbot.sim.dry_run import dry_run_bus
 
-EXIT_STOPPED = 5  # a fault stopped the motion
-EXIT_NOT_EATEN = 6  # feed: the motion ran, but the food was not grasped or not eaten
-EXIT_INTERRUPTED = 130  # Ctrl-C / SIGTERM: decelerated, holding
+log = logging.getLogger(__name__)
+
+# on_progress(phase, t, total, rate): the motion's phase, seconds done of total, loop rate (Hz)
+Progress = Callable[[str, float, float, float], None]
 
 
 @dataclass(frozen=True)
@@ -100,8 +102,8 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
         report = bus.verify_chain()
         if not report.ok:
             raise BusError(f"{bus.port_name}: the chain does not match {cfg.source}: "
-                           f"{'; '.join(report.problems[:3])} — run 'trunkbot check --port "
-                           f"{bus.port_name}'")
+                           f"{'; '.join(report.problems[:3])}",
+                           next_command=NextCommand("check", bus.port_name, lead="see it with"))
         bus.configure()
         bus.torque_on_safely()
         yield bus, RealClock(), None
@@ -109,14 +111,9 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
         bus.close()
 
 
-def _progress(phase: str, t: float, total: float, rate: float) -> None:
-    print(f"  {phase or 'moving':<16} {t:6.1f} / {total:.1f} s   {rate:6.1f} Hz",
-          file=sys.stderr, flush=True)
-
-
 def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    record: str | Path | None = None, source: str = "feed",
-                   progress: bool = True, stop: StopRequest | None = None,
+                   on_progress: Progress | None = None, stop: StopRequest | None = None,
                    dry_run_start: np.ndarray | None = None) -> Execution:
     """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked."""
     stop = stop if stop is not None else StopRequest()
@@ -140,40 +137,13 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
             max_speed_rad_s=np.asarray(speed), settings=settings, stop=stop,
             on_cycle=(lambda t, q, ph: writer.write(t, q, ph)) if writer is not None else None,
-            on_progress=_progress if progress and trajectory.duration_s > 1.0 else None)
+            on_progress=on_progress if trajectory.duration_s > 1.0 else None)
         over_budget = bus.budget().warning(settings.rate_hz)
         if over_budget:
-            print(f"trunkbot: warning: {over_budget}", file=sys.stderr)
+            log.warning("%s", over_budget)
         report = controller.run(trajectory)
         for warning in bus.warnings:  # Fast Sync Read given up, servos rebooted, ...
-            print(f"trunkbot: warning: {warning}", file=sys.stderr)
+            log.warning("%s", warning)
         warnings = list(bus.warnings) + ([over_budget] if over_budget else [])
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
                          warnings=warnings)
-
-
-def execution_summary(ex: Execution) -> dict[str, object]:
-    r = ex.report
-    return {
-        "completed": r.completed,
-        "stopped": r.stopped,
-        "interrupted": r.interrupted,
-        "ease_in_s": round(r.ease_in_s, 3),
-        "duration_s": round(float(r.telemetry.t_s[-1]) if r.telemetry.t_s.size else 0.0, 3),
-        "limit_violations": r.safety.position_clamps,
-        "speed_clamps": r.safety.speed_clamps,
-        "first_violation": r.safety.first_violation,
-        "loop": r.loop.as_dict(),
-        "bus": {"retries": ex.bus_stats.get("retries", 0),
-                "timeouts": ex.bus_stats.get("timeouts", 0),
-                "crc_errors": ex.bus_stats.get("crc_errors", 0),
-                "reboots": ex.bus_stats.get("reboots", 0),
-                "bytes_per_cycle": ex.bus_stats.get("bytes_per_cycle", 0)},
-        "warnings": ex.warnings,
-    }
-
-
-def exit_code(ex: Execution) -> int:
-    if ex.report.interrupted:
-        return EXIT_INTERRUPTED
-    return 0 if ex.report.completed else EXIT_STOPPED

@@ -1,11 +1,14 @@
-"""Command-line pieces shared by the commands that move servos (feed, replay)."""
+"""Command-line pieces shared by the commands that move servos (feed, replay): the target
+flags, the output checks, progress lines, the run's summary and its exit code."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from trunkbot.errors import UsageError
-from trunkbot.execute import Target
+from trunkbot.commands._output import next_step
+from trunkbot.errors import ExitCode, UsageError
+from trunkbot.execute import Execution, Progress, Target
 from trunkbot.files import check_output
 
 
@@ -54,3 +57,51 @@ def target_from(args: argparse.Namespace) -> Target:
         raise UsageError("--realtime is for --dry-run (hardware always runs in real time)")
     return Target(dry_run=bool(args.dry_run), port=args.port, realtime=bool(args.realtime),
                   faults=tuple(args.fault))
+
+
+def progress_printer(args: argparse.Namespace) -> Progress | None:
+    """Progress lines on stderr, unless --no-progress."""
+    if args.no_progress:
+        return None
+
+    def show(phase: str, t: float, total: float, rate: float) -> None:
+        print(f"  {phase or 'moving':<16} {t:6.1f} / {total:.1f} s   {rate:6.1f} Hz",
+              file=sys.stderr, flush=True)
+
+    return show
+
+
+def stopped_text(ex: Execution, dry_run: bool) -> str | None:
+    """Why the motion stopped, with the command that looks into it (None: it did not)."""
+    r = ex.report
+    if r.stopped is None:
+        return None
+    return r.stopped + next_step(getattr(r.fault, "next_command", None), dry_run)
+
+
+def execution_summary(ex: Execution, dry_run: bool = False) -> dict[str, object]:
+    """What ``--json`` prints about a run."""
+    r = ex.report
+    return {
+        "completed": r.completed,
+        "stopped": stopped_text(ex, dry_run),
+        "interrupted": r.interrupted,
+        "ease_in_s": round(r.ease_in_s, 3),
+        "duration_s": round(float(r.telemetry.t_s[-1]) if r.telemetry.t_s.size else 0.0, 3),
+        "limit_violations": r.safety.position_clamps,
+        "speed_clamps": r.safety.speed_clamps,
+        "first_violation": r.safety.first_violation,
+        "loop": r.loop.as_dict(),
+        "bus": {"retries": ex.bus_stats.get("retries", 0),
+                "timeouts": ex.bus_stats.get("timeouts", 0),
+                "crc_errors": ex.bus_stats.get("crc_errors", 0),
+                "reboots": ex.bus_stats.get("reboots", 0),
+                "bytes_per_cycle": ex.bus_stats.get("bytes_per_cycle", 0)},
+        "warnings": ex.warnings,
+    }
+
+
+def exit_code(ex: Execution) -> int:
+    if ex.report.interrupted:
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if ex.report.completed else ExitCode.STOPPED

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.commands.scan import SCAN_ORDER
 from trunkbot.config import SERVO_BAUDS, load_config
 from trunkbot.errors import BusError, UsageError

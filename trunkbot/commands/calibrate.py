@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import TrunkConfig, default_config_path, load_config
 from trunkbot.errors import UsageError
 from trunkbot.files import check_output

@@ -14,7 +14,7 @@ import contextlib
 import sys
 from typing import Any
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import load_config
 from trunkbot.errors import BusError
 from trunkbot.hardware.bus import EEPROM_SETTINGS, ChainReport, DynamixelBus

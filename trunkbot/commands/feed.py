@@ -15,22 +15,21 @@ import sys
 
 from trunkbot.behaviors.feeding import holding_frame
 from trunkbot.behaviors.grasp import contact_points
-from trunkbot.cli import emit_json
 from trunkbot.commands._motion_args import (
     add_target_arguments,
     check_motion_outputs,
-    print_outputs,
-    target_from,
-)
-from trunkbot.commands.plan import add_plan_arguments, make_plan
-from trunkbot.config import load_config
-from trunkbot.execute import (
-    EXIT_NOT_EATEN,
     execution_summary,
     exit_code,
-    fault_plan,
-    run_trajectory,
+    print_outputs,
+    progress_printer,
+    stopped_text,
+    target_from,
 )
+from trunkbot.commands._output import emit_json
+from trunkbot.commands.plan import add_plan_arguments, make_plan
+from trunkbot.config import load_config
+from trunkbot.errors import ExitCode
+from trunkbot.execute import fault_plan, run_trajectory
 from trunkbot.sim.world import SceneSpec, simulate
 
 
@@ -53,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
               "above); a dry run only warns", file=sys.stderr)
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
-                        source=f"feed {plan.food.kind}", progress=not args.no_progress,
+                        source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
                         dry_run_start=plan.trajectory.angles[0])
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
                       food_length_m=plan.food.length_m,
@@ -68,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         render_execution(trunk.config, played, args.render, scene=scene, world=world,
                          title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
                                f"({target.describe()})")
-    executed = {**execution_summary(ex), **world.as_dict()}
+    executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     if args.json:
         out = plan.to_json()
@@ -76,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
                     "record": args.record, "ok": ok})
         emit_json(out)
     else:
-        state = "completed" if ex.report.completed else f"STOPPED: {ex.report.stopped}"
+        state = ("completed" if ex.report.completed
+                 else f"STOPPED: {stopped_text(ex, target.dry_run)}")
         print(f"feed {plan.food.kind} ({plan.grasp} from the {plan.side}, {target.describe()}): "
               f"{state}")
         print(f"  grasped: {world.grasped}   reached the mouth: {world.reached_mouth}   "
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  warning: {problem}")
         print_outputs(args)
     if not ex.report.completed:
-        print(f"trunkbot feed: stopped: {ex.report.stopped}", file=sys.stderr)
+        print(f"trunkbot feed: stopped: {stopped_text(ex, target.dry_run)}", file=sys.stderr)
         return exit_code(ex)
     if not ok:
         missed = "grasped the food" if not world.grasped else "brought it to the mouth"
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
               f"food {_mm(world.tip_to_food_min_m)}, food to mouth "
               f"{_mm(world.food_to_mouth_min_m)}); try another position or --mouth ik",
               file=sys.stderr)
-        return EXIT_NOT_EATEN
+        return ExitCode.NOT_EATEN
     return 0
 
 

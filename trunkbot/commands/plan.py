@@ -23,8 +23,8 @@ from trunkbot.behaviors.feeding import (
     plan_feed,
 )
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
-from trunkbot.cli import emit_json
 from trunkbot.commands._args import parse_metres
+from trunkbot.commands._output import emit_json
 from trunkbot.files import check_output
 from trunkbot.motion import quat, timing
 from trunkbot.motion.motion_file import MotionMeta, write_motion

@@ -8,13 +8,11 @@ import sys
 import numpy as np
 
 from trunkbot import ik
-from trunkbot.cli import emit_json
 from trunkbot.commands._args import parse_metres
-from trunkbot.errors import UsageError
+from trunkbot.commands._output import emit_json
+from trunkbot.errors import ExitCode, UsageError
 from trunkbot.files import check_output
 from trunkbot.trunk import load
-
-EXIT_NOT_CONVERGED = 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,5 +67,5 @@ def run(args: argparse.Namespace) -> int:
             print(f"picture: {args.render}")
     if not res.converged:
         print(f"trunkbot reach: target not reached: {res.reason}", file=sys.stderr)
-        return EXIT_NOT_CONVERGED
+        return ExitCode.CANNOT_PLAN
     return 0

@@ -6,18 +6,16 @@ import argparse
 import math
 import sys
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import load_config
 from trunkbot.controller import StopRequest, stop_on_signals
-from trunkbot.errors import UsageError
+from trunkbot.errors import ExitCode, UsageError
 from trunkbot.files import check_output
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
 from trunkbot.recording import record_by_hand
 from trunkbot.sim.clock import RealClock
-
-EXIT_INTERRUPTED = 130
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,5 +77,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.file}: {rec.samples} samples, {rec.duration_s:.2f} s"
               + (f" ({rec.stopped})" if rec.stopped else ""))
     if stop.is_set():
-        return EXIT_INTERRUPTED
-    return 0 if rec.stopped is None else 4
+        return ExitCode.INTERRUPTED
+    return ExitCode.OK if rec.stopped is None else ExitCode.BUS

@@ -8,16 +8,20 @@ import sys
 
 import numpy as np
 
-from trunkbot.cli import emit_json
 from trunkbot.commands._motion_args import (
     add_target_arguments,
     check_motion_outputs,
+    execution_summary,
+    exit_code,
     print_outputs,
+    progress_printer,
+    stopped_text,
     target_from,
 )
+from trunkbot.commands._output import emit_json
 from trunkbot.config import TrunkConfig, load_config
 from trunkbot.errors import ConfigError, UsageError
-from trunkbot.execute import execution_summary, exit_code, fault_plan, run_trajectory
+from trunkbot.execute import fault_plan, run_trajectory
 from trunkbot.motion.motion_file import MotionMeta, angle_columns, read_motion
 from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Phase, Trajectory
@@ -147,13 +151,13 @@ def run(args: argparse.Namespace) -> int:
     check_speed(traj, cfg, speed, args.file)
 
     ex = run_trajectory(cfg, traj, target, record=args.record, source=f"replay {args.file}",
-                        progress=not args.no_progress)
+                        on_progress=progress_printer(args))
     if args.render:
         from trunkbot.sim.render import render_execution
 
         render_execution(cfg, ex.executed(), args.render, scene=None,
                          title=f"replay {args.file} ({target.describe()})")
-    executed = execution_summary(ex)
+    executed = execution_summary(ex, target.dry_run)
     played = ex.executed()
     executed.update(tip_and_mouth(cfg, played))
     if played.times.size:
@@ -165,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(out)
     else:
-        state = "completed" if ex.report.completed else f"STOPPED: {ex.report.stopped}"
+        state = ("completed" if ex.report.completed
+                 else f"STOPPED: {stopped_text(ex, target.dry_run)}")
         print(f"replay {args.file}: {state}; {traj.times.size} samples, "
               f"{traj.duration_s:.2f} s at speed {speed:g}; loop "
               f"{ex.report.loop.rate_hz:.1f} Hz, {ex.report.loop.missed} missed; "
@@ -173,5 +178,5 @@ def run(args: argparse.Namespace) -> int:
               f"servo reboots")
         print_outputs(args)
     if not ex.report.completed:
-        print(f"trunkbot replay: {ex.report.stopped}", file=sys.stderr)
+        print(f"trunkbot replay: {stopped_text(ex, target.dry_run)}", file=sys.stderr)
     return exit_code(ex)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import SERVO_BAUDS, load_config
 from trunkbot.errors import BusError, UsageError
 from trunkbot.hardware.adapters import serial_ports

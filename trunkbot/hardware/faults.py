@@ -12,7 +12,7 @@ Two different things can go wrong on a Dynamixel (e-manual, Protocol 2.0 and X-s
 
 from __future__ import annotations
 
-from trunkbot.errors import BusError
+from trunkbot.errors import BusError, NextCommand
 from trunkbot.hardware.control_table import HardwareError
 
 ALERT_BIT = 0x80
@@ -79,9 +79,9 @@ class ServoFault(BusError):
     0 when the servo does not answer) say which servo and why.
     """
 
-    def __init__(self, message: str, servo_id: int, label: str, hardware_error: int = 0
-                 ) -> None:
-        super().__init__(message)
+    def __init__(self, message: str, servo_id: int, label: str, hardware_error: int = 0, *,
+                 next_command: NextCommand | None = None) -> None:
+        super().__init__(message, next_command=next_command)
         self.servo_id = servo_id
         self.label = label
         self.hardware_error = hardware_error

@@ -120,10 +120,9 @@ class HealthBus(SetupBus):
             others = f" (also: {', '.join(self.label(f.id) for f in faulted[1:])})" \
                 if len(faulted) > 1 else ""
             raise ServoFault(self._fault_message(
-                r, f"then power-cycle it or clear it with {self.run_hint('check', ' --reboot')} "
-                   f"(or set bus.on_hardware_error: reboot)"
-                   f"{others}"),
-                r.id, self.label(r.id), r.hardware_error)
+                r, f"then power-cycle it (or set bus.on_hardware_error: reboot){others}"),
+                r.id, self.label(r.id), r.hardware_error,
+                next_command=self.next_command(flags="--reboot", lead="or clear it with"))
         out = {r.id: r for r in readings}
         for r in faulted:
             count = self._reboot_count.get(r.id, 0)

@@ -17,7 +17,7 @@ import numpy as np
 from dynamixel_sdk import COMM_RX_TIMEOUT
 
 from trunkbot.config import ServoSpec
-from trunkbot.errors import BusError
+from trunkbot.errors import BusError, NextCommand
 from trunkbot.hardware import control_table as ct
 from trunkbot.hardware.budget import BusBudget, cycle_budget
 from trunkbot.hardware.faults import ALERT_BIT, ServoFault, status_error
@@ -77,9 +77,6 @@ class ServoBus:
         self._reboot_count: dict[int, int] = {}  # health: reboots per id since open
         self._health_step = 0  # health: which register group read_health_step reads next
         self._health_cache: dict[str, np.ndarray] | None = None
-        # A dry run's chain is emulated and its pseudo-terminal is gone once the run ends:
-        # advice then names the command to run on the real trunk, not the pty.
-        self.emulated = False
 
         try:
             self._specs = {s.id: ct.model(s.model) for s in self.servos}
@@ -214,13 +211,10 @@ class ServoBus:
 
     # ------------------------------------------------------------------ single registers
 
-    def run_hint(self, command: str, flags: str = "") -> str:
-        """``'trunkbot check --port /dev/ttyUSB0 --reboot'``: the command that looks at this
-        chain, as advice in an error message ("check" or "scan")."""
-        if self.emulated:
-            return (f"'trunkbot {command} --port DEV{flags}' on the real trunk (this dry run's "
-                    f"servos are emulated)")
-        return f"'trunkbot {command} --port {self.port_name}{flags}'"
+    def next_command(self, command: str = "check", flags: str = "", lead: str = "then run"
+                     ) -> NextCommand:
+        """The command that looks into a problem on this port, for an error to carry."""
+        return NextCommand(command, self.port_name, flags, lead)
 
     def _check_status(self, sid: int, error: int, what: str) -> None:
         if error & ALERT_BIT:
@@ -236,8 +230,7 @@ class ServoBus:
             result, "only corrupt replies")
         return ServoFault(
             f"{self.label(sid)}: {kind} to {what} after {self.retries + 1} tries; check its "
-            f"cable and power, then run {self.run_hint('check')}", sid,
-            self.label(sid))
+            f"cable and power", sid, self.label(sid), next_command=self.next_command())
 
     def read_register(self, sid: int, name: str, tries: int | None = None) -> int:
         """One register of one servo by its e-manual name (e.g. "Firmware Version")."""
@@ -371,5 +364,5 @@ class ServoBus:
             sid = silent[0]
             raise ServoFault(
                 f"{self.label(sid)}: does not answer ({what} failed {self.retries + 1} times)"
-                f"{more}; check its cable and power, then run {self.run_hint('check')}", sid,
-                self.label(sid))
+                f"{more}; check its cable and power", sid, self.label(sid),
+                next_command=self.next_command())

@@ -35,11 +35,12 @@ class SetupBus(CommissioningBus):
         if not report.found:
             raise BusError(
                 f"no servo answered on {self.port_name} at {self.baud} baud; check power and "
-                f"wiring, or find the servos with {self.run_hint('scan', ' --all-bauds')}")
+                f"wiring", next_command=self.next_command("scan", "--all-bauds",
+                                                          "or find the servos with"))
         if not report.ok:
             raise BusError(f"{self.port_name}: the chain differs from the config: "
-                           f"{'; '.join(report.problems)}; fix the wiring or ids "
-                           f"({self.run_hint('check')} shows all)")
+                           f"{'; '.join(report.problems)}; fix the wiring or ids",
+                           next_command=self.next_command(lead="and see all with"))
         self.fast_sync_read = report.fast_sync_read
         if not report.fast_sync_read:
             old = sorted(f"{self.label(i)} v{s.firmware}" for i, s in report.found.items()
@@ -79,9 +80,10 @@ class SetupBus(CommissioningBus):
         self._torque_enabled = False
 
     def _latched_error(self, sid: int) -> str:
-        """"servo 9 (joint 4 head): Overload Error latched; <advice>; clear it with ...": what
-        a person needs when a latched error refuses torque."""
-        clear = f"then clear it with {self.run_hint('check', ' --reboot')} or power-cycle it"
+        """"servo 9 (joint 4 head): Overload Error latched; <advice>; then power-cycle it":
+        what a person needs when a latched error refuses torque (the error carries how to
+        clear it with ``check --reboot``)."""
+        clear = "then power-cycle it"
         try:
             bits = self.read_register(sid, "Hardware Error Status", tries=1)
         except BusError:
@@ -168,8 +170,8 @@ class SetupBus(CommissioningBus):
         if not np.array_equal(goals, present):
             k = int(np.flatnonzero(goals != present)[0])
             raise BusError(f"{self.label(self._id_list[k])}: Goal Position reads {goals[k]} "
-                           f"after writing {present[k]}; torque stays off (check the chain "
-                           f"with {self.run_hint('check')})")
+                           f"after writing {present[k]}; torque stays off",
+                           next_command=self.next_command(lead="check the chain with"))
         # Every servo at once, in one Sync Write: the trunk is never held in part, and every
         # Bus Watchdog starts together (one write per servo took 40 replies' time, long
         # enough at a 16 ms latency timer for the first servos' watchdogs to expire).
@@ -187,7 +189,9 @@ class SetupBus(CommissioningBus):
             more = f" (also: {', '.join(self.label(i) for i in refused[1:4])})" \
                 if len(refused) > 1 else ""
             raise BusError(f"{self.label(refused[0])}: torque on was refused; torque is off "
-                           f"again on every servo ({self._latched_error(refused[0])}){more}")
+                           f"again on every servo ({self._latched_error(refused[0])}){more}",
+                           next_command=self.next_command(flags="--reboot",
+                                                          lead="or clear it with"))
         self._torque_enabled = True
         return present
 

@@ -1,7 +1,8 @@
 """A dry run's hardware: the configured chain, emulated behind a pseudo-terminal, and the real bus.
 
 `dry_run_bus(cfg)` builds exactly the servos the trunk's config names, serves them on a pty and
-opens a `DynamixelBus` on that pty — the same code path as hardware, from the SDK down.
+opens a `DynamixelBus` on that pty — the same code path as hardware, from the SDK down. It sits
+above both: the simulator never imports the real bus.
 
 - Virtual time (default): the emulator runs in this process and shares the controller's
   `VirtualClock`; a 10 s motion takes well under 10 s (the clock jumps over the controller's
@@ -15,7 +16,6 @@ opens a `DynamixelBus` on that pty — the same code path as hardware, from the 
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.config import TrunkConfig
-from trunkbot.errors import BusError
 from trunkbot.hardware.bus import DynamixelBus, WaitingPortHandler
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.sim.chain import Chain, FaultPlan
 from trunkbot.sim.clock import Clock, RealClock, VirtualClock
+from trunkbot.sim.emulated_trunk import chain_process, emulated_chain
 from trunkbot.sim.ports import VirtualBus, open_virtual_bus
 
 # The SDK polls the port in a tight loop; with the emulator on a thread of the same process
@@ -44,47 +44,6 @@ class DryRun:
     joint_map: JointMap
 
 
-def emulated_chain(cfg: TrunkConfig, clock: Clock, *, faults: FaultPlan | None = None,
-                   start_angles: np.ndarray | None = None) -> Chain:
-    """The configured servos at the pose ``start_angles`` (N, 2) rad (default: ticks 2048)."""
-    positions = None
-    if start_angles is not None:
-        ticks = JointMap.from_config(cfg).to_ticks(start_angles)
-        positions = {s.id: int(t) for s, t in zip(cfg.servos, ticks, strict=True)}
-    return Chain.from_servo_map([(s.id, s.model) for s in cfg.servos], baud=cfg.bus.baud,
-                                clock=clock, faults=faults, positions=positions)
-
-
-def _serve_in_child(cfg: TrunkConfig, faults: FaultPlan | None,
-                    start_angles: np.ndarray | None, conn, stop) -> None:
-    """Child process: serve the chain with wire timing until told to stop."""
-    chain = emulated_chain(cfg, RealClock(), faults=faults, start_angles=start_angles)
-    with open_virtual_bus(chain, wire_timing=True) as vbus:
-        conn.send(vbus.port)
-        stop.wait()
-
-
-@contextlib.contextmanager
-def _chain_process(cfg: TrunkConfig, faults: FaultPlan | None,
-                   start_angles: np.ndarray | None) -> Iterator[str]:
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    parent, child = ctx.Pipe()
-    stop = ctx.Event()
-    proc = ctx.Process(target=_serve_in_child, args=(cfg, faults, start_angles, child, stop),
-                       daemon=True, name="trunkbot-emulated-chain")
-    proc.start()
-    try:
-        if not parent.poll(20.0):
-            raise BusError("the emulated chain did not start (no pseudo-terminal after 20 s)")
-        yield parent.recv()
-    finally:
-        stop.set()
-        proc.join(timeout=5.0)
-        if proc.is_alive():
-            proc.terminate()
-
-
 # In virtual time the emulator shares this process's CPU; on a loaded machine its thread can
 # wait longer than the SDK's 34 ms packet timeout, and a spurious timeout leaves a late reply
 # on the line. A pseudo-terminal has no latency timer to honour, so give the SDK more room.
@@ -94,7 +53,6 @@ VIRTUAL_TIME_LATENCY_MS = 50.0
 def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None) -> DynamixelBus:
     handler = WaitingPortHandler(port, latency_timer_ms=latency_timer_ms)
     bus = DynamixelBus.from_config(cfg, port=handler)
-    bus.emulated = True
     bus.open()
     try:
         bus.verify_chain()
@@ -114,7 +72,7 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
         faults.check_ids(s.id for s in cfg.servos)
     jm = JointMap.from_config(cfg)
     if realtime:
-        with _chain_process(cfg, faults, start_angles) as port:
+        with chain_process(cfg, faults, start_angles) as port:
             bus = _ready(cfg, port)
             try:
                 yield DryRun(bus=bus, chain=None, clock=RealClock(), virtual_bus=None,
