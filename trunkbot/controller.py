@@ -116,6 +116,7 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+    fault: BusError | None = None  # the bus error that stopped it (its ``next_command``)
 
 
 @dataclass
@@ -215,6 +216,7 @@ class Controller:
         lost: BusError | None = None  # the bus error since the last reply that got through
         bus_time = 0.0  # seconds spent in bus calls since the last goal that got through
         stopped: str | None = None
+        fault: BusError | None = None
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -266,12 +268,12 @@ class Controller:
                         present = self.read_pose()
                         safety.resync(present, [r.id for r in readings if r.rebooted])
             except PortFailure as exc:  # nothing can be sent any more: the watchdog holds
-                stopped = stopped or str(exc)
+                stopped, fault = stopped or str(exc), fault or exc
                 break
             except BusError as exc:
                 silent = isinstance(exc, ServoFault) and not exc.hardware_error
                 if brake is None and isinstance(exc, ServoFault) and not silent:
-                    stopped = str(exc)  # a hardware error: brake the others to rest
+                    stopped, fault = str(exc), exc  # a hardware error: brake the others
                     brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
                 elif brake is None:
                     # The bus has retried already; a loss shorter than the timeout (a servo
@@ -280,6 +282,7 @@ class Controller:
                     if self.clock.now() - last_read_ok > s.comm_timeout_s:
                         stopped = (f"communication lost for more than {s.comm_timeout_s:.2f} "
                                    f"s: {exc}")
+                        fault = exc
                         # the goals still get through (a Sync Write needs no reply): brake
                         brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
             finally:  # the time the bus took since the last goal got through
@@ -326,7 +329,7 @@ class Controller:
         if interrupted and stopped is None:
             stopped = self.stop.reason or "stop requested"
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts)
+                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault)
 
     # -- pieces ---------------------------------------------------------------------------
 
