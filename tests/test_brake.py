@@ -20,7 +20,7 @@ from trunkbot.brake import JointBrake, PathBrake, brake_for
 from trunkbot.controller import Controller, ControllerSettings
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.safety import SafetyStage, stage_limits
-from trunkbot.sim.dry_run import dry_run_bus
+from trunkbot.dry_run import dry_run_bus
 from trunkbot.sim.world import SceneSpec, simulate
 
 TRUNK = trunkbot.load()

@@ -49,6 +49,7 @@ class Target:
     port: str | None = None
     realtime: bool = False
     faults: tuple[str, ...] = ()  # emulator fault specs (dry runs only)
+    release_torque: bool = False  # bring-up may let a holding chain go (EEPROM to rewrite)
 
     def describe(self) -> str:
         if self.dry_run:
@@ -104,7 +105,7 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
             raise BusError(f"{bus.port_name}: the chain does not match {cfg.source}: "
                            f"{'; '.join(report.problems[:3])}",
                            next_command=NextCommand("check", bus.port_name, lead="see it with"))
-        bus.configure()
+        bus.configure(release_torque=target.release_torque)
         bus.torque_on_safely()
         yield bus, RealClock(), None
     finally:

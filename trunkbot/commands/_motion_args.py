@@ -22,6 +22,9 @@ def add_target_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fault", metavar="SPEC", action="append", default=[],
                    help="dry run only: inject an emulator fault, e.g. drop:3, unplug:7@2.0, "
                         "overload:12@1.5 (see 'trunkbot virtual-bus --help')")
+    p.add_argument("--release-torque", action="store_true",
+                   help="let bring-up switch torque off on a chain that holds a pose, where "
+                        "its EEPROM settings must be rewritten (support the trunk first)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
@@ -56,7 +59,7 @@ def target_from(args: argparse.Namespace) -> Target:
     if args.realtime and not args.dry_run:
         raise UsageError("--realtime is for --dry-run (hardware always runs in real time)")
     return Target(dry_run=bool(args.dry_run), port=args.port, realtime=bool(args.realtime),
-                  faults=tuple(args.fault))
+                  faults=tuple(args.fault), release_torque=bool(args.release_torque))
 
 
 def progress_printer(args: argparse.Namespace) -> Progress | None:

@@ -3,7 +3,7 @@
 ``SetupBus`` adds to ``CommissioningBus`` the bring-up every motion command runs::
 
     bus.verify_chain()        # every configured id answers with its model; Fast Sync Read?
-    bus.configure()           # torque off, then return delay, mode, limits, profile, watchdog
+    bus.configure()           # return delay, mode, limits (torque off only if needed), profile
     present = bus.torque_on_safely()   # goal := present, then torque on: nothing jumps
 """
 
@@ -111,14 +111,31 @@ class SetupBus(CommissioningBus):
                              f"servo's offset and direction in the config)")
         return notes
 
-    def configure(self) -> int:
-        """Torque off, then write what the config says; returns how many EEPROM writes it did.
+    def configure(self, release_torque: bool = False) -> int:
+        """Write what the config says; returns how many EEPROM writes it did.
 
         EEPROM (only where the value differs): Return Delay Time, Drive Mode and Homing
         Offset (0), Operating Mode (position control), Min/Max Position Limit.
         RAM: Profile Acceleration/Velocity, Bus Watchdog.
+
+        The EEPROM is locked while torque is on, but a chain whose servos hold torque is
+        holding a pose (a trunk left holding by the last run): it is never let go unless
+        ``release_torque``. Where every EEPROM value already matches, nothing needs torque
+        off and the chain keeps holding; where one differs, BusError names it and torque
+        stays on.
         """
-        self.torque_off()  # the EEPROM is locked while torque is on
+        holding = [sid for sid, on in zip(self._id_list, self._torque_states(), strict=True)
+                   if on]
+        pending = self._eeprom_differences() if holding else []
+        if holding and pending and not release_torque:
+            sid, name, have, want = pending[0]
+            more = f" (and {len(pending) - 1} more)" if len(pending) > 1 else ""
+            raise BusError(f"{self.label(sid)}: holds the trunk (torque on) and its {name} is "
+                           f"{have}, the config says {want}{more}: writing it needs torque "
+                           f"off, which would drop the trunk; support the trunk, then run "
+                           f"again with --release-torque")
+        if pending or not holding:
+            self.torque_off()  # no-one holds, or we were asked to let go
         eeprom_writes = 0
         for k, sid in enumerate(self._id_list):
             values = self.configured_values(k)
@@ -128,6 +145,21 @@ class SetupBus(CommissioningBus):
                                                        values["Max Position Limit"])
             self._configure_ram(sid, values)
         return eeprom_writes
+
+    def _torque_states(self) -> list[int]:
+        """Torque Enable of every servo (servo order), one group read."""
+        return [int(v) for v in self._read_group(self._g_torque, "Torque Enable")]
+
+    def _eeprom_differences(self) -> list[tuple[int, str, int, int]]:
+        """(id, register, value, configured) for every EEPROM setting that differs."""
+        out = []
+        for k, sid in enumerate(self._id_list):
+            values = self.configured_values(k)
+            for name in EEPROM_SETTINGS:
+                have = self.read_register(sid, name)
+                if have != values[name]:
+                    out.append((sid, name, have, values[name]))
+        return out
 
     def _set_position_limits(self, sid: int, lo: int, hi: int) -> int:
         cur_lo = self.read_register(sid, "Min Position Limit")

@@ -54,6 +54,7 @@ from trunkbot.hardware.port import (
     open_failure,
     sdk_latency_timer_ms,
 )
+from trunkbot.hardware.port_lock import PortLock, make_exclusive
 from trunkbot.hardware.readings import BusStats
 from trunkbot.hardware.sdk_types import SdkGroupRead, SdkPacketHandler, SdkPort
 
@@ -129,21 +130,35 @@ class Transport:
         # The latest a late reply has been seen to arrive after its request (ms): the line
         # is only trusted again once LATE_REPLY_MARGIN times that has passed since a request.
         self.late_reply_ms = 0.0
+        # a port given by path is locked while open (an SDK port object: its maker's job)
+        self._by_path = isinstance(port, str)
+        self._lock: PortLock | None = None
 
     # ------------------------------------------------------------------ the port
 
     def open(self, baud: int) -> None:
-        """Open the port at ``baud``; read the USB latency timer (Linux)."""
+        """Take the port's lock (`port_lock`: a second process is refused at once, naming
+        the holder), open the port exclusively at ``baud``; read the USB latency timer."""
+        if self._by_path and self._lock is None:
+            lock = PortLock(self.port_name)
+            lock.acquire()
+            self._lock = lock
         if self.port is None:
             self.port = WaitingPortHandler(self.port_name)
         try:
-            opened = self.port.setBaudRate(baud)
-        except (serial.SerialException, OSError) as exc:
-            raise BusError(open_failure(self.port_name, exc)) from None
-        if not opened:
-            raise BusError(f"{self.port_name}: dynamixel-sdk cannot set {baud} baud on "
-                           f"this port; choose another bus.baud (1000000, 2000000, 3000000, "
-                           f"4000000)")
+            try:
+                opened = self.port.setBaudRate(baud)
+            except (serial.SerialException, OSError) as exc:
+                raise BusError(open_failure(self.port_name, exc)) from None
+            if not opened:
+                raise BusError(f"{self.port_name}: dynamixel-sdk cannot set {baud} baud on "
+                               f"this port; choose another bus.baud (1000000, 2000000, "
+                               f"3000000, 4000000)")
+        except BaseException:
+            self._release_lock()
+            raise
+        if self._lock is not None:
+            make_exclusive(self.port)
         self.is_open = True
         self.latency_ms = read_latency_timer_ms(self.port_name)
         if self.latency_ms is not None and isinstance(self.port, WaitingPortHandler):
@@ -165,6 +180,12 @@ class Transport:
                 self.port.closePort()
             self.port.is_using = False
         self.is_open = False
+        self._release_lock()
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     def sync_read_group(self, address: int, size: int, ids: Sequence[int]) -> Group:
         group = GroupSyncRead(self.port, self.ph, address, size)
