@@ -18,9 +18,9 @@ from trunkbot.behaviors.feeding import FeedOptions, plan_feed
 from trunkbot.behaviors.foods import load_scene
 from trunkbot.brake import JointBrake, PathBrake, brake_for
 from trunkbot.controller import Controller, ControllerSettings
+from trunkbot.dry_run import dry_run_bus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.safety import SafetyStage, stage_limits
-from trunkbot.dry_run import dry_run_bus
 from trunkbot.sim.world import SceneSpec, simulate
 
 TRUNK = trunkbot.load()

@@ -53,13 +53,13 @@ class Clock(Protocol):
 class Bus(Protocol):
     """What the loop needs from `trunkbot.hardware.bus.DynamixelBus`."""
 
-    def read_present(self) -> np.ndarray: ...
+    def read_present(self, diagnose: bool = True) -> np.ndarray: ...
 
     def write_goals(self, ticks: np.ndarray) -> None: ...
 
     def read_health(self) -> list: ...
 
-    def read_health_step(self) -> list | None: ...
+    def read_health_step(self, handle: bool = True, diagnose: bool = True) -> list | None: ...
 
 
 @dataclass(frozen=True)
@@ -217,6 +217,7 @@ class Controller:
         bus_time = 0.0  # seconds spent in bus calls since the last goal that got through
         stopped: str | None = None
         fault: BusError | None = None
+        silence = False  # stopped by a loss: say why once the brake is done
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -255,13 +256,15 @@ class Controller:
             try:
                 self.bus.write_goals(ticks)
                 last_write, wrote = self.clock.now(), True
-                present = self.joint_map.to_angles(self.bus.read_present())
+                if silence:  # braking blind after a loss: every goal, no waiting for replies
+                    raise BusError("braking without replies")
+                present = self.joint_map.to_angles(self.bus.read_present(diagnose=False))
                 last_read_ok = self.clock.now()
                 if lost is not None:  # back after a loss: servos that were unplugged are limp
                     lost = None
                     self._recover(safety)
                 if k % s.health_every == 0:
-                    readings = self.bus.read_health_step()  # ServoFault under "stop"
+                    readings = self.bus.read_health_step(diagnose=False)  # ServoFault: stop
                     if readings and any(r.rebooted for r in readings):
                         # A rebooted servo holds where it sagged to: the next goals must
                         # ramp from there, not jump back to where the motion had got to.
@@ -282,7 +285,7 @@ class Controller:
                     if self.clock.now() - last_read_ok > s.comm_timeout_s:
                         stopped = (f"communication lost for more than {s.comm_timeout_s:.2f} "
                                    f"s: {exc}")
-                        fault = exc
+                        fault, silence = exc, True
                         # the goals still get through (a Sync Write needs no reply): brake
                         brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
             finally:  # the time the bus took since the last goal got through
@@ -315,6 +318,11 @@ class Controller:
             else:
                 stats.missed += 1
 
+        if silence and hasattr(self.bus, "diagnose_silence"):
+            with contextlib.suppress(BusError):  # which servo, or the whole line
+                fault = self.bus.diagnose_silence()
+                stopped = (f"communication lost for more than {s.comm_timeout_s:.2f} s: "
+                           f"{fault}")
         total = max(self.clock.now() - t0, 1e-9)
         cycles = np.array(rec_cycle) if rec_cycle else np.zeros(1)
         stats.cycles = len(rec_t)

@@ -29,7 +29,7 @@ REBOOT_WAIT_S = 2.0  # how long a rebooted servo may take to answer again
 class HealthBus(SetupBus):
     """A ``SetupBus`` that reads its servos' health and applies the hardware-error policy."""
 
-    def read_health(self, handle: bool = True) -> list[HealthReading]:
+    def read_health(self, handle: bool = True, diagnose: bool = True) -> list[HealthReading]:
         """Hardware Error Status, temperature, input voltage and current/load of every servo.
 
         With ``handle`` the hardware-error policy runs: ``stop`` raises ServoFault naming the
@@ -38,9 +38,10 @@ class HealthBus(SetupBus):
         reading has ``rebooted=True``: its present position may have moved while it was
         limp, so the caller should take the next goals from there.
         """
-        errors = self._read_group(self._g_error, "Hardware Error Status")
-        load = self._read_group(self._g_load, "Present Current/Load")
-        volt_temp = self._read_group(self._g_volt_temp, "Present Input Voltage/Temperature")
+        errors = self._read_group(self._g_error, "Hardware Error Status", diagnose)
+        load = self._read_group(self._g_load, "Present Current/Load", diagnose)
+        volt_temp = self._read_group(self._g_volt_temp, "Present Input Voltage/Temperature",
+                                     diagnose)
         self._health_cache = {"load": load, "volt_temp": volt_temp}
         readings = self._health_readings(errors, load, volt_temp)
         if handle:
@@ -50,7 +51,8 @@ class HealthBus(SetupBus):
     # Hardware Error Status every other step; current/load and voltage/temperature in turn.
     _HEALTH_STEPS = ("error", "load", "error", "volt_temp")
 
-    def read_health_step(self, handle: bool = True) -> list[HealthReading] | None:
+    def read_health_step(self, handle: bool = True, diagnose: bool = True
+                         ) -> list[HealthReading] | None:
         """One slice of `read_health` for the control loop: one group read per call.
 
         A whole `read_health` of 40 servos costs about as much wire time as a control cycle
@@ -63,16 +65,16 @@ class HealthBus(SetupBus):
         self._health_step += 1
         cache = self._health_cache
         if cache is None:
-            self.read_health(handle)  # the first call fills every register once
+            self.read_health(handle, diagnose)  # the first call fills every register once
             return None
         if step == "load":
-            cache["load"] = self._read_group(self._g_load, "Present Current/Load")
+            cache["load"] = self._read_group(self._g_load, "Present Current/Load", diagnose)
             return None
         if step == "volt_temp":
             cache["volt_temp"] = self._read_group(self._g_volt_temp,
-                                                  "Present Input Voltage/Temperature")
+                                                  "Present Input Voltage/Temperature", diagnose)
             return None
-        errors = self._read_group(self._g_error, "Hardware Error Status")
+        errors = self._read_group(self._g_error, "Hardware Error Status", diagnose)
         readings = self._health_readings(errors, cache["load"], cache["volt_temp"])
         if handle:
             readings = self._apply_fault_policy(readings)
@@ -138,6 +140,29 @@ class HealthBus(SetupBus):
                 f"reboot); {hardware_error_advice(r.hardware_error)}")
             out[r.id] = HealthReading(**{**r.__dict__, "rebooted": True})
         return [out[r.id] for r in readings]
+
+    def resync_limp(self) -> list[int]:
+        """After a loss, servos that came back without torque (unplugged and replugged: a
+        power cycle) are configured again and hold where they are (goal := present, then
+        torque on). Returns their ids; [] when the chain is not meant to hold torque."""
+        if not self._torque_enabled:
+            return []
+        states = self._read_group(self._g_torque, "Torque Enable", diagnose=False)
+        limp = [sid for sid, on in zip(self._id_list, states, strict=True) if on != 1]
+        for sid in limp:
+            k = self._id_list.index(sid)
+            self._configure_ram(sid, self.configured_values(k))
+            present = self.read_register(sid, "Present Position")
+            lo, hi = (int(v) for v in self.limits_ticks[k])
+            if not lo <= present <= hi:  # holding there is impossible, going back a jump
+                raise ServoFault(f"{self.label(sid)}: came back at {present}, outside its "
+                                 f"limits {lo}..{hi}; its torque stays off", sid,
+                                 self.label(sid))
+            self.write_register(sid, "Goal Position", present)
+            self.write_register(sid, "Torque Enable", 1)
+            self.warnings.append(f"{self.label(sid)}: came back without torque (unplugged?); "
+                                 f"it holds again where it was")
+        return limp
 
     def reboot(self, sid: int) -> None:
         """Reboot one servo (clears its hardware error) and resync it with the chain:

@@ -311,13 +311,19 @@ class ServoBus:
         except NoReply:
             raise BusError(f"{self.port_name}: Sync Write of {name} failed") from None
 
-    def read_present(self) -> np.ndarray:
-        """Present Position of every servo, ``(2N,)`` int64 ticks in servo order."""
-        ticks = self._read_group(self._g_present, "Present Position")
+    def read_present(self, diagnose: bool = True) -> np.ndarray:
+        """Present Position of every servo, ``(2N,)`` int64 ticks in servo order.
+
+        ``diagnose=False`` (the control loop): a read that fails every try raises a plain
+        BusError at once, without pinging every servo to find the silent one (which costs
+        a reply timeout per silent servo while no goal goes out); the loop rides out a short
+        loss and calls `diagnose_silence` only when it gives up.
+        """
+        ticks = self._read_group(self._g_present, "Present Position", diagnose)
         self.stats.cycles += 1
         return ticks
 
-    def _read_group(self, group: Group, what: str) -> np.ndarray:
+    def _read_group(self, group: Group, what: str, diagnose: bool = True) -> np.ndarray:
         """One (Fast) Sync Read of ``group``; values as signed little-endian integers."""
         fast = self.fast_sync_read
         kind = "Fast Sync Read" if fast else "Sync Read"
@@ -325,8 +331,11 @@ class ServoBus:
             self.link.transact(f"{kind} of {what}",
                                lambda: self.link.group_read(group, fast, self._blank),
                                patient=False)
-        except NoReply as exc:
-            self._diagnose_group_failure(f"{kind} of {what}", exc.result)
+        except NoReply:
+            if not diagnose:
+                raise BusError(f"{self.port_name}: no complete reply to the {kind} of {what} "
+                               f"({self.retries + 1} tries)") from None
+            self._diagnose_group_failure(f"{kind} of {what}")
             if not fast:
                 raise BusError(f"{self.port_name}: {kind} of {what} keeps failing although "
                                f"every servo answers a ping; check for a noisy bus or lower "
@@ -353,7 +362,40 @@ class ServoBus:
             return np.frombuffer(raw, dtype=dtype).astype(np.int64)
         return np.frombuffer(raw, dtype=np.uint8).reshape(len(self._id_list), size)
 
-    def _diagnose_group_failure(self, what: str, result: int) -> None:
+    def diagnose_silence(self) -> BusError:
+        """Why the servos stopped answering, after the control loop gave up on them.
+
+        Every servo is pinged (every try), and the silent ones once more: the same servos
+        silent twice -> ServoFault naming them (a cable, a servo); servos that miss a ping
+        and then answer, or every servo answering late, -> the line is failing, not a
+        servo; every servo silent -> the power or the adapter's cable.
+        """
+        stale = self.stats.stale_replies
+        first = [sid for sid in self._id_list if self.ping(sid) is None]
+        again = [sid for sid in first if self.ping(sid) is None]
+        late = self.stats.stale_replies > stale
+        if first and len(again) == len(self._id_list):
+            return BusError(f"{self.port_name}: no servo answers any more; check the power "
+                            f"supply and the cable from the adapter to the first servo",
+                            next_command=self.next_command())
+        if again and again == first and not late:
+            more = ""
+            if len(again) > 1:
+                more = f" (also silent: {', '.join(self.label(i) for i in again[1:5])})"
+            sid = again[0]
+            return ServoFault(f"{self.label(sid)}: does not answer{more}; check its cable and "
+                              f"power", sid, self.label(sid), next_command=self.next_command())
+        if late:
+            return BusError(f"{self.port_name}: the servos answer, but too late (replies "
+                            f"arrive after the packet timeout): check the USB latency timer "
+                            f"and bus.return_delay_us", next_command=self.next_command())
+        where = (f" ({', '.join(self.label(i) for i in first[:4])} missed a ping, then "
+                 f"answered)" if first else "")
+        return BusError(f"{self.port_name}: replies are lost all along the line{where}: the "
+                        f"line is failing, not one servo; check the cable, its connectors and "
+                        f"the termination, or lower bus.baud", next_command=self.next_command())
+
+    def _diagnose_group_failure(self, what: str) -> None:
         """After a group read failed every try: name the servos that do not answer a ping."""
         # every try of a ping: one lost reply on a noisy line must not single out a servo
         silent = [sid for sid in self._id_list if self.ping(sid) is None]
