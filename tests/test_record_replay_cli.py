@@ -49,41 +49,76 @@ def hand_pose(s: float) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """A 2 s recording made by moving the emulated servos by hand, ended with Ctrl-C."""
+    """A 2 s recording made by moving the emulated servos by hand, in virtual time: the hand
+    moves on the chain's clock, so the recording is the same on any machine, loaded or not
+    (the command line's own `record` is tested below, without timing assumptions)."""
+    from trunkbot.controller import StopRequest
+    from trunkbot.dry_run import dry_run_bus
+    from trunkbot.motion.motion_file import MotionMeta, MotionWriter
+    from trunkbot.recording import record_by_hand
+
     path = tmp_path_factory.mktemp("rec") / "taught.csv"
+    jm = JointMap.from_config(CFG)
+    with dry_run_bus(CFG) as dr:
+        t0 = dr.clock.now()
+
+        def hand(_k: int, _stamp: float) -> None:  # the hand curls the trunk in 1.5 s
+            s = min((dr.clock.now() - t0) / 1.5, 1.0)
+            for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(s)), strict=True):
+                dr.chain.push_to(int(sid), float(ticks))
+
+        with MotionWriter(path, MotionMeta.for_trunk(CFG, "record", rate_hz=50)) as writer:
+            rec = record_by_hand(dr.bus, jm, dr.clock, writer, rate_hz=50, duration_s=2.0,
+                                 stop=StopRequest(), on_sample=hand)
+    assert rec.stopped is None and rec.samples >= 90
+    return path
+
+
+def test_record_on_a_port_takes_the_hand_motion_until_ctrl_c(tmp_path):
+    """`trunkbot record` on the emulator's pty, as on an adapter: no assumption about how
+    fast this machine is (each step waits for the file to show it, with a wide deadline)."""
+    path = tmp_path / "taught.csv"
     chain = emulated_chain(CFG, RealClock())
     # a Homing Offset left by Dynamixel Wizard must not shift what is recorded (record sets
     # it to 0, as every motion does, so the file is in the config's frame)
     assert chain.servo(1).write(20, (300).to_bytes(4, "little")) == 0  # reads 2348 now
     jm = JointMap.from_config(CFG)
+
+    def rows() -> list[str]:
+        text = path.read_text() if path.exists() else ""
+        return [r for r in text.splitlines()[3:] if r and r[0].isdigit()]
+
+    def wait_for(what: str, done) -> None:
+        deadline = time.monotonic() + 120
+        while not done():
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, f"the recorder never {what}"
+            time.sleep(0.05)
+
     with open_virtual_bus(chain) as vbus:
         proc = start_cli("record", str(path), "--port", vbus.port, "--rate", "50")
-        # wait until the recorder has turned torque off and started writing
-        deadline = time.monotonic() + 20
-        while not (path.exists() and path.read_text().count("\n") > 4):
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < deadline, "the recorder did not start"
-            time.sleep(0.02)
-        t0 = time.monotonic()
-        while (s := (time.monotonic() - t0) / 1.5) < 1.0:
-            for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(s)), strict=True):
-                chain.push_to(int(sid), float(ticks))
-            time.sleep(0.01)
+        wait_for("started writing", lambda: len(rows()) >= 3)
         for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(1.0)), strict=True):
             chain.push_to(int(sid), float(ticks))
-        time.sleep(0.5)
+        tip = f"{math.degrees(hand_pose(1.0)[-1, 0]):.1f}"
+        angle_index = 1 + 2 * (N - 1)  # the column of the tip joint's head angle
+        wait_for("saw the hand", lambda: any(
+            f"{float(r.split(',')[angle_index]):.1f}" == tip for r in rows()[-3:]))
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
-    return path
+    meta, traj = read_motion(path)
+    assert meta.joints == N and not meta.truncated
+    assert np.degrees(np.abs(traj.angles[0])).max() < 0.2  # started straight (offset gone)
+    assert np.degrees(np.abs(traj.angles[-1] - hand_pose(1.0))).max() < 0.2
 
 
 def test_recording_keeps_every_sample_of_the_hand_motion(recording):
     meta, traj = read_motion(recording)
     assert meta.joints == N and meta.fingerprint == CFG.fingerprint()
     assert not meta.truncated
-    assert traj.times.size >= 50  # about 2 s at 50 Hz
+    assert traj.times.size >= 90  # 2 s at 50 Hz
     # ends where the hand left it, within a tick
     assert np.degrees(np.abs(traj.angles[-1] - hand_pose(1.0))).max() < 0.2
     head_tip = traj.angles[:, -1, 0]
@@ -250,3 +285,69 @@ def test_a_recording_that_falls_behind_keeps_the_real_sample_times(tmp_path):
     _, traj = read_motion(path)
     assert traj.times[-1] - traj.times[0] == pytest.approx(rec.duration_s, abs=1e-3)
     assert rec.duration_s >= 0.9 * 0.2 and traj.times[-1] <= elapsed
+
+
+def test_a_file_that_accelerates_too_hard_is_slowed_down_and_says_where(tmp_path):
+    # j0 head flips ±0.6° every 10 ms (about 24,000°/s² against the 345°/s² allowed)
+    from trunkbot.motion.motion_file import MotionMeta, MotionWriter
+
+    path = tmp_path / "flip.csv"
+    with MotionWriter(path, MotionMeta.for_trunk(CFG, "test", rate_hz=100)) as w:
+        for k in range(101):
+            q = np.zeros((N, 2))
+            q[0, 0] = math.radians(10.0 + (0.6 if k % 2 else -0.6) * (20 <= k <= 80))
+            w.write(k * 0.01, q)
+    res = trunkbot_cli("replay", str(path), "--dry-run", "--json")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["speed"] < 0.2  # slowed until the flips fit the acceleration limit
+    warning = next(line for line in res.stderr.splitlines() if "warning" in line)
+    assert "joint 0 head" in warning and "from t=0.19 s" in warning and "345°/s²" in warning
+    assert f"--speed {out['speed']:g}" in warning
+    assert out["executed"]["completed"]
+
+
+def test_a_bus_lost_mid_recording_keeps_every_sample_so_far(tmp_path):
+    from trunkbot.controller import StopRequest
+    from trunkbot.dry_run import dry_run_bus
+    from trunkbot.motion.motion_file import MotionMeta, MotionWriter
+    from trunkbot.recording import record_by_hand
+
+    path = tmp_path / "lost.csv"
+    with dry_run_bus(CFG) as dr:
+
+        def pull_the_adapter(k: int, _stamp: float) -> None:
+            if k == 12:
+                dr.virtual_bus.close()  # the pty's other end is gone, like a pulled adapter
+
+        with MotionWriter(path, MotionMeta.for_trunk(CFG, "record", rate_hz=50)) as writer:
+            rec = record_by_hand(dr.bus, dr.joint_map, dr.clock, writer, rate_hz=50,
+                                 duration_s=5.0, stop=StopRequest(), on_sample=pull_the_adapter)
+        synced = writer.fsyncs
+    assert rec.samples == 12
+    assert "serial port failed" in rec.stopped and "the 12 samples so far are kept" in rec.stopped
+    meta, traj = read_motion(path)
+    assert traj.times.size == 12 and not meta.truncated
+    assert synced >= 2  # forced to the disk when opened, and when closed
+
+
+def test_a_recording_is_forced_to_the_disk_every_half_second(tmp_path, monkeypatch):
+    import os
+
+    from trunkbot.motion import motion_file
+    from trunkbot.motion.motion_file import MotionMeta, MotionWriter
+
+    synced: list[float] = []
+    now = [100.0]
+    monkeypatch.setattr(motion_file.os, "fsync", lambda fd: synced.append(now[0]))
+    monkeypatch.setattr(motion_file.time, "monotonic", lambda: now[0])
+    path = tmp_path / "power.csv"
+    with MotionWriter(path, MotionMeta.for_trunk(CFG, "record", rate_hz=50)) as w:
+        for k in range(200):  # 4 s of samples at 50 Hz of wall time
+            now[0] += 0.02
+            w.write(k * 0.02, np.zeros((N, 2)))
+            # whatever is written is in the OS's hands at once (a killed process loses none)
+            assert os.path.getsize(path) == len(path.read_bytes())
+    gaps = np.diff(synced)
+    assert len(synced) >= 4 / 0.5 and gaps.max() <= 0.5 + 0.02 + 1e-9
+    assert synced[-1] == now[0]  # and on close

@@ -109,6 +109,59 @@ def check_speed(traj: Trajectory, cfg: TrunkConfig, speed: float, path: str) -> 
                          f"or re-record that part of the file")
 
 
+def acceleration_excess(traj: Trajectory, cfg: TrunkConfig) -> tuple[float, int, int, int]:
+    """(how many times the acceleration limit the file asks at worst; the first sample, joint
+    and axis beyond the limit).
+
+    Second differences of the samples at their own spacing; a file's angles are rounded to
+    the servos' ticks, which alone makes up to 2 ticks / dt² of apparent acceleration, so
+    that much is allowed on top of the limit (the safety stage smooths it out).
+    """
+    t, q = traj.times, traj.angles
+    if t.size < 3:
+        return 0.0, 0, 0, 0
+    dt = np.diff(t)
+    v = np.diff(q, axis=0) / dt[:, None, None]
+    a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None, None]
+    rounding = 2 * (2 * math.pi / 4096) / (dt[1:] * dt[:-1])  # (T-2,) rad/s²
+    limit = joint_limits(cfg).acceleration
+    excess = (np.abs(a) - rounding[:, None, None]) / limit[None]
+    worst = float(excess.max())
+    over = excess.reshape(excess.shape[0], -1).max(axis=1) > 1.0 + 1e-6
+    k = int(np.argmax(over)) if over.any() else int(np.argmax(excess.max(axis=(1, 2))))
+    j, axis = (int(x) for x in np.unravel_index(int(np.argmax(excess[k])), excess[k].shape))
+    return worst, k + 1, j, axis
+
+
+def fit_acceleration(traj: Trajectory, cfg: TrunkConfig, speed: float, path: str
+                     ) -> tuple[Trajectory, float]:
+    """The file slowed down until no joint accelerates beyond its limit (with a warning
+    naming the joint and the time), or refused when even the slowest --speed is too fast.
+    Returns the trajectory to play and its speed factor."""
+    ratio, k, j, axis = acceleration_excess(traj, cfg)
+    if ratio <= 1.0 + 1e-6:
+        return traj, speed
+    slower = math.floor(speed / math.sqrt(ratio) * 100) / 100  # acceleration goes as speed²
+    limit = math.degrees(float(joint_limits(cfg).acceleration[j, axis]))
+    where = (f"{path}: joint {j} {('head', 'pitch')[axis]} changes speed too abruptly from "
+             f"t={float(traj.times[k]) * speed:.2f} s of the file (up to {ratio * limit:.0f}"
+             f"°/s², above its limit {limit:.0f}°/s²)")
+    too_abrupt = UsageError(f"{where} (even --speed {MIN_SPEED_FACTOR:g} is too abrupt); "
+                            f"smooth or re-record that part of the file; nothing was moved")
+    if slower < MIN_SPEED_FACTOR:
+        raise too_abrupt
+    played = scaled(traj, slower / speed)
+    # the rounding allowance shrinks as the samples spread out: check, and slow more if needed
+    while acceleration_excess(played, cfg)[0] > 1.0 + 1e-6:
+        slower = round(slower - 0.01, 2)
+        if slower < MIN_SPEED_FACTOR:
+            raise too_abrupt
+        played = scaled(traj, slower / speed)
+    print(f"trunkbot replay: warning: {where}; playing it at --speed {slower:g} instead of "
+          f"{speed:g}", file=sys.stderr)
+    return played, slower
+
+
 def tip_and_mouth(cfg: TrunkConfig, played: Trajectory) -> dict[str, object]:
     """``executed``'s world fields, as feed reports them; a replay has no food, so those that
     need one are None, and the mouth is reached when the tip comes within the world's mouth
@@ -149,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
     check_limits(traj, meta, cfg, args.file)
     traj = scaled(traj, speed)
     check_speed(traj, cfg, speed, args.file)
+    traj, speed = fit_acceleration(traj, cfg, speed, args.file)
 
     ex = run_trajectory(cfg, traj, target, record=args.record, source=f"replay {args.file}",
                         on_progress=progress_printer(args))
