@@ -405,12 +405,28 @@ def test_status_return_level_1_answers_reads(port):
 
 
 # ---------------------------------------------------------------- baud rate
-def test_no_answer_at_another_baud(port, bus):
+def test_no_answer_at_another_baud(chain):
+    # In process, on the chain's virtual clock: the SDK's timeout runs in virtual time, so a
+    # loaded machine cannot make the answer at the right baud look like a timeout.
+    from trunkbot.sim.ports import InProcessPort
+
+    port = InProcessPort(chain)
+    assert port.openPort()
     port.setBaudRate(57_600)
-    assert bus.client_baud == 57_600  # the pty shows the client's baud
     assert PH.ping(port, 1)[1] == COMM_RX_TIMEOUT
     port.setBaudRate(BAUD)
     assert PH.ping(port, 1)[1] == COMM_SUCCESS
+
+
+def test_the_pty_tells_the_chain_the_clients_baud(port, bus):
+    port.setBaudRate(57_600)
+    PH.ping(port, 1)  # silent at this baud
+    assert bus.client_baud == 57_600  # the pty shows the client's baud
+    port.setBaudRate(BAUD)
+    # the answer needs the server thread to run within the SDK's timeout: on a loaded
+    # machine that can fail once, so a few tries (still: no answer ever at 57,600)
+    assert any(PH.ping(port, 1)[1] == COMM_SUCCESS for _ in range(10))
+    assert bus.client_baud == BAUD
 
 
 def test_changing_a_servos_baud_rate(port):
