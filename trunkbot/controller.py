@@ -218,6 +218,7 @@ class Controller:
         stopped: str | None = None
         fault: BusError | None = None
         silence = False  # stopped by a loss: say why once the brake is done
+        seen_retries = self._retries()
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -260,8 +261,11 @@ class Controller:
                     raise BusError("braking without replies")
                 present = self.joint_map.to_angles(self.bus.read_present(diagnose=False))
                 last_read_ok = self.clock.now()
-                if lost is not None:  # back after a loss: servos that were unplugged are limp
-                    lost = None
+                retries = self._retries()
+                if lost is not None or retries > seen_retries:
+                    # back after a loss, or a reply that needed another try: a servo that was
+                    # unplugged meanwhile (a power cycle) came back limp
+                    lost, seen_retries = None, retries
                     self._recover(safety)
                 if k % s.health_every == 0:
                     readings = self.bus.read_health_step(diagnose=False)  # ServoFault: stop
@@ -349,6 +353,9 @@ class Controller:
             limit = np.minimum(limit, self.max_accel_rad_s2)
         return brake_for(plan, t - dt, safety.previous, safety.velocity, limit,
                          self.settings.stop_jerk_time_s)
+
+    def _retries(self) -> int:
+        return int(getattr(getattr(self.bus, "stats", None), "retries", 0))
 
     def _recover(self, safety: SafetyStage) -> None:
         """After a loss: servos that came back limp (unplugged, power-cycled) hold where they
