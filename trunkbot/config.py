@@ -24,6 +24,8 @@ import numpy as np
 
 from trunkbot.errors import ConfigError
 from trunkbot.files import load_yaml
+from trunkbot.hardware.control_table import MODELS
+from trunkbot.hardware.ticks import ticks_to_angle
 
 ROLES = ("head", "pitch")
 
@@ -41,8 +43,9 @@ def default_config_path() -> Path:
 class ServoSpec:
     """One servo of the chain: which joint and axis it drives, and how its ticks map to angles.
 
-    ``angle_rad = direction * (ticks - 2048 - offset_ticks) * 2π / 4096``; the servo itself must
-    stay within ``[min_ticks, max_ticks]`` (its own ticks, checked after the mapping).
+    Ticks map to angles by ``trunkbot.hardware.ticks`` (direction, offset from the centre
+    tick); the servo itself must stay within ``[min_ticks, max_ticks]`` (its own ticks,
+    checked after the mapping).
     """
 
     joint: int
@@ -313,8 +316,8 @@ def _limits(c: _Checker, joints: dict[str, Any], n: int) -> np.ndarray:
 
 
 def servo_angle(servo: ServoSpec, ticks: float) -> float:
-    """The joint angle (rad) at which ``servo`` reads ``ticks`` (ServoSpec's mapping)."""
-    return servo.direction * (ticks - 2048 - servo.offset_ticks) * 2.0 * math.pi / 4096
+    """The joint angle (rad) at which ``servo`` reads ``ticks``."""
+    return ticks_to_angle(servo.direction, servo.offset_ticks, ticks)
 
 
 def tighter_with_servo_ranges(limits: np.ndarray, servos: tuple[ServoSpec, ...],
@@ -339,12 +342,8 @@ def tighter_with_servo_ranges(limits: np.ndarray, servos: tuple[ServoSpec, ...],
     return out
 
 
-def _known_models() -> set[str] | None:
-    """Model names the hardware layer knows, or None while it has no control table yet."""
-    try:
-        from trunkbot.hardware.control_table import MODELS
-    except ImportError:
-        return None
+def _known_models() -> set[str]:
+    """Model names the control table knows."""
     return set(MODELS)
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.config import TrunkConfig
+from trunkbot.hardware import control_table
 from trunkbot.model import TrunkModel
 
 G = np.array([0.0, 0.0, -9.81])  # m/s²
@@ -36,23 +37,10 @@ SERVO_MASS_KG = {
 }
 DEFAULT_SERVO_MASS_KG = 0.082  # unknown model: assume an X430-sized servo
 
-# Stall torque (N·m) used only when the hardware control table does not know the model.
-FALLBACK_STALL_NM = {
-    "XL430-W250": 1.4,
-    "XM430-W350": 4.1,
-    "XM430-W210": 3.0,
-    "XL330-M288": 0.52,
-    "XC330-M288": 0.93,
-}
-
 
 def stall_torque_nm(model: str) -> float:
-    try:
-        from trunkbot.hardware.control_table import model as spec
-
-        return float(spec(model).stall_torque_nm)
-    except (ImportError, KeyError):
-        return FALLBACK_STALL_NM.get(model, 1.4)
+    """The model's stall torque (N·m), from the control table (the config knows the model)."""
+    return float(control_table.model(model).stall_torque_nm)
 
 
 def segment_masses(config: TrunkConfig) -> np.ndarray:

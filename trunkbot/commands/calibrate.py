@@ -27,7 +27,7 @@ from trunkbot.errors import UsageError
 from trunkbot.files import check_output
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.calibration import ServoCalibration, write_calibration
-from trunkbot.hardware.joint_map import CENTER_TICKS
+from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN
 
 SAMPLE_PERIOD_S = 0.01
 QUARTER_TURN = 1024
@@ -126,8 +126,8 @@ def run(args: argparse.Namespace) -> int:
     entries = []
     notes = []
     for k, s in enumerate(cfg.servos):
-        offset = int(straight[k]) - CENTER_TICKS
-        degrees = abs(offset) * 360.0 / 4096
+        offset = int(straight[k]) - CENTER_TICK
+        degrees = abs(offset) * 360.0 / TICKS_PER_TURN
         if abs(offset) > QUARTER_TURN:
             notes.append(f"servo {s.id} (joint {s.joint} {s.role}) is {offset} ticks from "
                          f"center when straight: is its horn mounted a quarter turn off?")

@@ -20,12 +20,29 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import yaml
 
-from trunkbot.config import ServoSpec
 from trunkbot.errors import ConfigError
+
+
+class _Servo(Protocol):
+    """What a calibration is applied to: ``trunkbot.config.ServoSpec`` (a frozen dataclass;
+    named by its fields here, so that the config, which applies calibrations, is not
+    imported back)."""
+
+    @property
+    def id(self) -> int: ...
+
+    @property
+    def joint(self) -> int: ...
+
+    @property
+    def role(self) -> str: ...
+
+
+S = TypeVar("S", bound=_Servo)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,8 +113,7 @@ def read_calibration(path: Path) -> list[ServoCalibration]:
     return out
 
 
-def apply_calibration(path: Path, servos: Sequence[ServoSpec], config_source: str
-                      ) -> tuple[ServoSpec, ...]:
+def apply_calibration(path: Path, servos: Sequence[S], config_source: str) -> tuple[S, ...]:
     """``servos`` with the file's offsets and ranges; every id must be one of the config's."""
     entries = read_calibration(path)
     by_id = {s.id: s for s in servos}
@@ -115,7 +131,7 @@ def apply_calibration(path: Path, servos: Sequence[ServoSpec], config_source: st
         changes: dict[str, int] = {"offset_ticks": e.offset_ticks}
         if e.min_ticks is not None and e.max_ticks is not None:
             changes.update(min_ticks=e.min_ticks, max_ticks=e.max_ticks)
-        updated[e.id] = dataclasses.replace(spec, **changes)
+        updated[e.id] = dataclasses.replace(spec, **changes)  # type: ignore[type-var]
     return tuple(updated[s.id] for s in servos)
 
 

@@ -1,10 +1,7 @@
 """Joint angles (radians) <-> servo ticks, for the whole chain at once.
 
 Every servo of the chain has a direction (±1), an offset and its own tick limits; every joint
-axis has angle limits. For one servo::
-
-    angle_rad = direction * (ticks - 2048 - offset_ticks) * 2π / 4096
-    ticks     = 2048 + offset_ticks + direction * angle_rad * 4096 / 2π
+axis has angle limits. One servo's mapping is ``trunkbot.hardware.ticks``.
 
 Both limits hold: the joint's angle limits are turned into ticks (rounded inward, so a clipped
 command never lies outside the joint limit) and intersected with the servo's
@@ -17,18 +14,13 @@ Shapes: angles are ``(N, 2)`` (``[:, 0]`` head, ``[:, 1]`` pitch, radians); tick
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from trunkbot.config import TrunkConfig
 from trunkbot.errors import ConfigError
-
-TICKS_PER_TURN = 4096
-CENTER_TICKS = 2048
-RAD_PER_TICK = 2.0 * math.pi / TICKS_PER_TURN
-TICKS_PER_RAD = TICKS_PER_TURN / (2.0 * math.pi)
+from trunkbot.hardware.ticks import angle_to_ticks, ticks_to_angle
 
 # Float slack when comparing a command with a limit: IK output clipped exactly onto a limit
 # must not count as a violation because of rounding in the tick conversion.
@@ -63,7 +55,7 @@ class JointMap:
 
         # Joint limits (N, 2, 2) -> one (min, max) angle pair per servo, in servo order.
         joint_lim = np.asarray(cfg.limits_rad, dtype=float).reshape(-1, 2)
-        a = CENTER_TICKS + offsets[:, None] + directions[:, None] * joint_lim * TICKS_PER_RAD
+        a = angle_to_ticks(directions[:, None], offsets[:, None], joint_lim)
         joint_lo, joint_hi = a.min(axis=1), a.max(axis=1)  # direction -1 swaps the ends
 
         lo = np.maximum(joint_lo, servo_lo)
@@ -110,7 +102,7 @@ class JointMap:
         if not np.all(np.isfinite(flat)):
             bad = int(np.flatnonzero(~np.isfinite(flat))[0])
             raise ValueError(f"angle for {self.labels[bad]} is not finite: {flat[bad]}")
-        return CENTER_TICKS + self.offsets_ticks + self.directions * flat * TICKS_PER_RAD
+        return angle_to_ticks(self.directions, self.offsets_ticks, flat)
 
     def to_ticks_checked(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ticks ``(2N,)`` int64 clipped to the limits, and ``clamped`` ``(N, 2)`` bool.
@@ -135,7 +127,7 @@ class JointMap:
         shape = (-1,) + (1,) * (t.ndim - 1)
         d = self.directions.reshape(shape)
         off = self.offsets_ticks.reshape(shape)
-        return d * (t - CENTER_TICKS - off) * RAD_PER_TICK
+        return ticks_to_angle(d, off, t)
 
     def to_angles(self, ticks: np.ndarray) -> np.ndarray:
         """Angles ``(N, 2)`` rad for ticks ``(2N,)`` (e.g. present positions)."""

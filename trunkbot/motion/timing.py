@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.config import TrunkConfig
+from trunkbot.hardware import control_table
 from trunkbot.motion.trajectory import Phase, Trajectory
 
 # A geometric path: s values (K,) in [0, 1] -> angles (K, N, 2) rad.
@@ -80,14 +81,8 @@ class JointLimits:
 
 
 def _no_load_speed_rps(model: str) -> float:
-    """The servo model's no-load speed in rad/s (hardware control table; fallback below)."""
-    try:
-        from trunkbot.hardware.control_table import model as spec
-
-        rpm = spec(model).no_load_speed_rpm
-    except (ImportError, KeyError):
-        rpm = 46.0  # the slowest X430 in the table (XM430-W350 at 12 V)
-    return rpm * 2 * np.pi / 60
+    """The servo model's no-load speed in rad/s (from the control table)."""
+    return control_table.model(model).no_load_speed_rpm * 2 * np.pi / 60
 
 
 def joint_limits(config: TrunkConfig) -> JointLimits:

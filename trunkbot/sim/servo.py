@@ -5,7 +5,7 @@ What the e-manual says and this model does (where it is not obvious):
 - Writes are checked, all-or-nothing, in this order: address inside the table and on
   defined registers (else Access Error 0x07), whole registers only (a 2-byte write to a
   4-byte item is a Data Length Error 0x05), read-only items (Access Error), EEPROM items
-  (address < 64) while Torque Enable is 1 (Access Error: the "EEPROM lock"), a goal while the
+  (the EEPROM area) while Torque Enable is 1 (Access Error: the "EEPROM lock"), a goal while the
   Bus Watchdog has expired (Data Range Error, the e-manual's "Range Error"), the fixed range
   of the item (Data Range Error 0x04) and, for goals, the limits in other registers such as
   Min/Max Position Limit or Velocity Limit (Data Limit Error 0x06).
@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from trunkbot.hardware.control_table import (
     ACCELERATION_UNIT_RPM2,
@@ -77,6 +78,31 @@ OVERLOAD_AFTER_S = 1.0
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
 
 
+@dataclass(frozen=True)
+class _Addresses:
+    """The 1-byte registers the firmware logic reads on every packet, by address (looked up
+    once per model in the control table, the addresses' one source)."""
+
+    id: int
+    baud_rate: int
+    return_delay: int
+    drive_mode: int
+    operating_mode: int
+    torque_enable: int
+    status_return_level: int
+    hardware_error: int
+
+    @classmethod
+    def of(cls, spec: ModelSpec) -> _Addresses:
+        names = {"id": "ID", "baud_rate": "Baud Rate", "return_delay": "Return Delay Time",
+                 "drive_mode": "Drive Mode", "operating_mode": "Operating Mode",
+                 "torque_enable": "Torque Enable", "status_return_level": "Status Return Level",
+                 "hardware_error": "Hardware Error Status"}
+        regs = {field: spec.register(name) for field, name in names.items()}
+        assert all(r.size == 1 for r in regs.values())  # read as one byte below
+        return cls(**{field: r.address for field, r in regs.items()})
+
+
 class EmulatedServo:
     """A servo of model ``spec``; time comes from ``clock`` (virtual or real)."""
 
@@ -87,6 +113,7 @@ class EmulatedServo:
         self.clock: Clock = clock if clock is not None else VirtualClock()
         self.firmware = spec.firmware_default if firmware is None else firmware
         self.memory = bytearray(spec.table_size)
+        self._at = _Addresses.of(spec)
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -142,27 +169,27 @@ class EmulatedServo:
 
     @property
     def id(self) -> int:
-        return self.memory[7]
+        return self.memory[self._at.id]
 
     @property
     def baud(self) -> int:
-        return value_to_baud(self.memory[8])
+        return value_to_baud(self.memory[self._at.baud_rate])
 
     @property
     def return_delay_s(self) -> float:
-        return self.memory[9] * RETURN_DELAY_UNIT_S
+        return self.memory[self._at.return_delay] * RETURN_DELAY_UNIT_S
 
     @property
     def status_return_level(self) -> int:
-        return self.memory[68]
+        return self.memory[self._at.status_return_level]
 
     @property
     def torque_on(self) -> bool:
-        return self.memory[64] == 1
+        return self.memory[self._at.torque_enable] == 1
 
     @property
     def hardware_error_status(self) -> int:
-        return self.memory[70]
+        return self.memory[self._at.hardware_error]
 
     @property
     def position(self) -> float:
@@ -178,16 +205,17 @@ class EmulatedServo:
 
     # ------------------------------------------------------------------ defaults
     def _factory_reset_eeprom(self, keep_id: bool, keep_baud: bool) -> None:
-        kept = {7: self.memory[7], 8: self.memory[8]}
+        kept = {self._at.id: self.memory[self._at.id],
+                self._at.baud_rate: self.memory[self._at.baud_rate]}
         for reg in self.spec.registers:
             if reg.area == "EEPROM" and reg.default is not None:
                 self.memory[reg.address: reg.end] = reg.encode(reg.default)
         self.set("Model Number", self.spec.model_number)
         self.set("Firmware Version", self.firmware)
         if keep_id:
-            self.memory[7] = kept[7]
+            self.memory[self._at.id] = kept[self._at.id]
         if keep_baud:
-            self.memory[8] = kept[8]
+            self.memory[self._at.baud_rate] = kept[self._at.baud_rate]
 
     def _reset_ram(self) -> None:
         """Power-on state of the RAM area (also what REBOOT leaves)."""
@@ -254,7 +282,7 @@ class EmulatedServo:
         if error:
             return error
         before_torque = self.torque_on
-        before_mode = self.memory[11]
+        before_mode = self.memory[self._at.operating_mode]
         before_offset = self._raw("Homing Offset")
         self.memory[address: address + len(data)] = data
         if self._indirect:
@@ -356,7 +384,7 @@ class EmulatedServo:
             return ErrorCode.DATA_RANGE
         if reg.name == "Torque Enable" and value == 1 and self.hardware_error_status:
             return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
-        mode = new.get("Operating Mode", self.memory[11])
+        mode = new.get("Operating Mode", self.memory[self._at.operating_mode])
         if reg.name == "Goal Position":
             if not -EXTENDED_POSITION_RANGE <= value <= EXTENDED_POSITION_RANGE:
                 return ErrorCode.DATA_RANGE
@@ -400,13 +428,13 @@ class EmulatedServo:
             self._last_instruction_t = self.clock.now()
         elif not self.torque_on and before_torque:
             self._torque_off()
-        if self.memory[11] != before_mode:
+        if self.memory[self._at.operating_mode] != before_mode:
             self.set("Goal Position", round(self._pos))
             self._planned_goal = None
         self._refresh_present()
 
     def _torque_off(self) -> None:
-        self.memory[64] = 0
+        self.memory[self._at.torque_enable] = 0
         self._vel = 0.0
         self._acc = 0.0
         self._planned_goal = None
@@ -433,7 +461,7 @@ class EmulatedServo:
         if self.torque_on and abs(self.external_torque_nm) > self.spec.stall_torque_nm:
             self._overloaded_s += dt
             if self._overloaded_s >= OVERLOAD_AFTER_S:
-                self.memory[70] |= HardwareError.OVERLOAD
+                self.memory[self._at.hardware_error] |= HardwareError.OVERLOAD
                 if self._raw("Shutdown") & HardwareError.OVERLOAD:
                     self._torque_off()
         else:
@@ -460,7 +488,7 @@ class EmulatedServo:
         vel_limit = self._raw("Velocity Limit") * PULSES_PER_S_PER_VELOCITY_UNIT
         profile_v = self._raw("Profile Velocity")
         profile_a = self._raw("Profile Acceleration")
-        if self.memory[10] & 0x04:  # time-based profile
+        if self.memory[self._at.drive_mode] & 0x04:  # time-based profile
             if target != self._planned_goal or self._time_based is None:
                 self._time_based = self._plan_time_based(target, profile_v, profile_a,
                                                          vel_limit)
@@ -486,7 +514,7 @@ class EmulatedServo:
     def _integrate(self, dt: float) -> None:
         if dt <= 0:
             return
-        mode = self.memory[11]
+        mode = self.memory[self._at.operating_mode]
         if not self.torque_on:
             self._vel = 0.0
             self._acc = 0.0
@@ -590,7 +618,7 @@ class EmulatedServo:
     def _moving(self) -> bool:
         if not self.torque_on:
             return False
-        if self.memory[11] in _POSITION_MODES:
+        if self.memory[self._at.operating_mode] in _POSITION_MODES:
             return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
         return abs(self._vel) > 1e-6
 
@@ -608,7 +636,8 @@ class EmulatedServo:
         threshold = self._raw("Moving Threshold")
         self.set("Moving", 1 if moving or abs(vel_units) > threshold else 0)
         status = 0
-        settled = self.torque_on and not moving and self.memory[11] in _POSITION_MODES
+        settled = (self.torque_on and not moving
+                   and self.memory[self._at.operating_mode] in _POSITION_MODES)
         if settled and abs(self._raw("Goal Position") - self._pos) <= _IN_POSITION_WINDOW:
             status |= 0x01
         if moving:
