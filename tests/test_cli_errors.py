@@ -50,7 +50,7 @@ def test_a_pipe_as_config_is_refused_not_waited_on(tmp_path):
 
 
 def test_a_key_given_twice_in_a_config_is_refused(tmp_path):
-    text = (REPO / "config" / "trunk.yaml").read_text()
+    text = (REPO / "trunkbot" / "data" / "trunk.yaml").read_text()
     twice = tmp_path / "twice.yaml"
     twice.write_text(text.replace("name: thesis-trunk", "name: thesis-trunk\nname: other", 1))
     res = cli("reach", "0.3", "0", "-0.5", "--config", str(twice))

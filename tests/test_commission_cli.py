@@ -20,8 +20,9 @@ from trunkbot.cli import main
 from trunkbot.config import load_config
 from trunkbot.hardware.control_table import baud_to_value
 from trunkbot.hardware.joint_map import JointMap
-from trunkbot.sim.chain import Chain, parse_fault_spec
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import VirtualClock
+from trunkbot.sim.faults import parse_fault_spec
 from trunkbot.sim.ports import open_virtual_bus
 
 pytestmark = pytest.mark.usefixtures("patient_sdk", "quick_thread_switches")

@@ -37,14 +37,28 @@ def test_default_trunk_is_the_thesis_trunk():
 
 
 def test_shipped_configs_load():
-    for path in sorted((REPO / "config").glob("*.yaml")):
+    for path in sorted((REPO / "trunkbot" / "data").glob("*.yaml")):
         text = yaml.safe_load(path.read_text())
         if isinstance(text, dict) and "geometry" in text:
             assert load_config(path).n_joints >= 1
 
 
+def test_built_in_configs_are_reachable_by_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # from any directory, as after a pip install
+    by_name = load_config("prototype8")
+    assert by_name.n_joints == 8 and by_name.source == "prototype8.yaml (built-in)"
+    assert by_name.fingerprint() == load_config(REPO / "trunkbot" / "data" / "prototype8.yaml"
+                                                ).fingerprint()
+    # a file of that name in the working directory is the user's, and wins
+    (tmp_path / "prototype8").write_text((REPO / "trunkbot" / "data" / "trunk.yaml").read_text())
+    assert load_config("prototype8").n_joints == 20
+    with pytest.raises(ConfigError, match=r"nosuch: no such file .*built-in configs: .*"
+                                          r"prototype8"):
+        load_config("nosuch")
+
+
 def test_explicit_segments_any_joint_count():
-    cfg = load_config(REPO / "config" / "prototype8.yaml")
+    cfg = load_config(REPO / "trunkbot" / "data" / "prototype8.yaml")
     assert cfg.n_joints == 8
     assert cfg.lengths_m[0] == pytest.approx(0.090)
     assert cfg.radii_m[-1] == pytest.approx(0.020)
@@ -52,7 +66,7 @@ def test_explicit_segments_any_joint_count():
 
 
 def _base() -> dict:
-    return yaml.safe_load((REPO / "config" / "trunk.yaml").read_text())
+    return yaml.safe_load((REPO / "trunkbot" / "data" / "trunk.yaml").read_text())
 
 
 def _error(raw: dict) -> str:

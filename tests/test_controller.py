@@ -18,7 +18,7 @@ from trunkbot.dry_run import dry_run_bus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Phase, Trajectory
-from trunkbot.sim.chain import parse_fault_spec
+from trunkbot.sim.faults import parse_fault_spec
 
 TRUNK = trunkbot.load()
 CFG = TRUNK.config

@@ -15,8 +15,9 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from trunkbot.sim.chain import Chain, FaultPlan, FaultSpecError, parse_fault_spec
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import RealClock, VirtualClock
+from trunkbot.sim.faults import FaultPlan, FaultSpecError, parse_fault_spec
 from trunkbot.sim.ports import InProcessPort, open_virtual_bus
 
 PH = PacketHandler(2.0)

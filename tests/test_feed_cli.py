@@ -100,7 +100,7 @@ def test_food_out_of_reach_is_refused_before_anything_moves():
 
 def test_a_servo_rebooted_by_the_reboot_policy_is_reported(tmp_path):
     # bus.on_hardware_error: reboot recovers the run, but an overheated servo must be heard of
-    text = (REPO / "config" / "trunk.yaml").read_text()
+    text = (REPO / "trunkbot" / "data" / "trunk.yaml").read_text()
     assert "\nbus:\n" in text
     cfg = tmp_path / "reboot.yaml"
     cfg.write_text(text.replace("\nbus:\n", "\nbus:\n  on_hardware_error: reboot\n", 1))
@@ -117,7 +117,7 @@ def test_the_stall_threshold_comes_from_the_config(tmp_path):
     # motion_limits.tracking_error_deg: a user with a springy trunk may need more, a careful
     # one less; here so little that the normal lag of the servos counts as a stall
     cfg = tmp_path / "strict.yaml"
-    cfg.write_text((REPO / "config" / "trunk.yaml").read_text()
+    cfg.write_text((REPO / "trunkbot" / "data" / "trunk.yaml").read_text()
                    + "\nmotion_limits: {tracking_error_deg: 0.01, tracking_window_s: 0.05}\n")
     res = feed("nut", "--scene", "table", "--config", str(cfg))
     assert res.returncode == 5, res.stderr

@@ -183,7 +183,7 @@ def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(cap
                                                                             tmp_path):
     # servo 1 (joint 0 head) turns only ±13°: the planner must respect that, not leave it
     # to the bus to clip the goals silently
-    text = (Path("config") / "trunk.yaml").read_text()
+    text = (Path(__file__).resolve().parents[1] / "trunkbot" / "data" / "trunk.yaml").read_text()
     old = "  - {joint:  0, role: head,  id:  1, model: XM430-W350}"
     assert old in text
     tight = tmp_path / "tight.yaml"

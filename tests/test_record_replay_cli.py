@@ -126,7 +126,7 @@ def test_a_file_for_another_trunk_is_refused(recording, tmp_path):
     assert "Traceback" not in res.stderr
 
     res = trunkbot_cli("replay", str(recording), "--dry-run", "--config",
-                       str(REPO / "config" / "prototype8.yaml"))
+                       str(REPO / "trunkbot" / "data" / "prototype8.yaml"))
     assert res.returncode == 2
     assert f"{N} joints" in res.stderr and "has 8" in res.stderr
 

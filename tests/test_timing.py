@@ -26,7 +26,7 @@ def test_start_and_end_speeds():
     for name in ("min-jerk", "trapezoid"):
         _, ds, _ = timing.profile(name)(np.array([0.0, 1.0]))
         assert ds.tolist() == [0.0, 0.0]  # at rest at both scene changes
-    _, ds, dds = timing.ease_in(np.array([0.0, 1.0]))
+    _, ds, dds = timing.thesis_scaling(np.array([0.0, 1.0]))
     assert ds.tolist() == [0.0, 2.0]  # the thesis: from rest, fastest at the end
     # peak values known in closed form: min-jerk 15/8 and 10/sqrt(3); trapezoid 4/3, 16/3
     tau = np.linspace(0, 1, 100001)

@@ -44,8 +44,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--config", metavar="PATH", default=None,
-        help="trunk configuration YAML (default: the thesis trunk shipped with trunkbot)",
+        "--config", metavar="PATH|NAME", default=None,
+        help="trunk configuration: a YAML file, or a built-in one by name (trunk, prototype8; "
+             "default: trunk, the thesis trunk)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")

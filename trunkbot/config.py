@@ -16,14 +16,13 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from trunkbot.errors import ConfigError
-from trunkbot.files import load_yaml
+from trunkbot.files import builtin, builtin_names, data_path, load_yaml
 from trunkbot.hardware.control_table import MODELS
 from trunkbot.hardware.ticks import ticks_to_angle
 
@@ -36,7 +35,7 @@ SDK_BAUDS = SERVO_BAUDS[:-1]  # dynamixel-sdk's PortHandler has no 4.5 Mbps sett
 
 def default_config_path() -> Path:
     """The thesis trunk shipped inside the package (works from any directory)."""
-    return Path(str(resources.files("trunkbot") / "data" / "trunk.yaml"))
+    return data_path("trunk.yaml")
 
 
 @dataclass(frozen=True)
@@ -537,12 +536,17 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
 
 
 def load_config(path: str | Path | None = None) -> TrunkConfig:
-    """Read and validate a trunk YAML; ``None`` is the thesis trunk shipped with trunkbot."""
+    """Read and validate a trunk YAML; ``None`` is the thesis trunk shipped with trunkbot, and a
+    bare name (``prototype8``) that is not a file here is a built-in config."""
     if path is not None and not str(path):
         raise ConfigError("--config was given an empty path; give a trunk YAML file")
     p = default_config_path() if path is None else Path(path)
     source = str(path) if path is not None else "trunk.yaml (built-in)"
-    if path is not None and not p.exists() and str(path):
-        raise ConfigError(f"{source}: no such file (check the path given to --config)")
+    if path is not None and not p.exists():
+        shipped = builtin("", path)
+        if shipped is None:
+            raise ConfigError(f"{source}: no such file (check the path given to --config; "
+                              f"built-in configs: {', '.join(builtin_names())})")
+        p, source = shipped, f"{shipped.name} (built-in)"
     raw = load_yaml(p, "trunk configuration (YAML)", source)
     return parse_config(raw, source, base_dir=p.parent)

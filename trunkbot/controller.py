@@ -34,13 +34,15 @@ import numpy as np
 from trunkbot.errors import BusError, PortFailure
 from trunkbot.hardware.faults import ServoFault
 from trunkbot.hardware.joint_map import JointMap
-from trunkbot.motion.motion_file import phases_from_names
+from trunkbot.hardware.ticks import RAD_PER_TICK
 from trunkbot.motion.timing import min_jerk
-from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.motion.trajectory import Phase, Trajectory, phases_from_names
 from trunkbot.safety import SafetyCounts, SafetyStage
 
 
-class Clock(Protocol):
+class LoopClock(Protocol):
+    """What the loop needs of a clock (seconds): `sim.clock.RealClock` or `VirtualClock`."""
+
     def now(self) -> float: ...
 
     def sleep(self, seconds: float) -> None: ...
@@ -130,7 +132,7 @@ def ease_in(present: np.ndarray, start: np.ndarray, speed_rad_s: float, rate_hz:
     """
     delta = np.asarray(start, dtype=float) - np.asarray(present, dtype=float)
     biggest = float(np.abs(delta).max())
-    if biggest < math.pi / 4096:
+    if biggest < RAD_PER_TICK / 2:
         return Trajectory.hold(start, 0.0, name="ease-in")
     duration = max(1.875 * biggest / speed_rad_s, 0.1)
     n = max(math.ceil(duration * rate_hz), 2)
@@ -159,7 +161,7 @@ class StopRequest:
 class Controller:
     bus: Bus
     joint_map: JointMap
-    clock: Clock
+    clock: LoopClock
     max_speed_rad_s: np.ndarray  # (N, 2) the safety stage's speed limit
     settings: ControllerSettings = field(default_factory=ControllerSettings)
     stop: StopRequest = field(default_factory=StopRequest)

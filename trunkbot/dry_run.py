@@ -25,9 +25,10 @@ import numpy as np
 from trunkbot.config import TrunkConfig
 from trunkbot.hardware.bus import DynamixelBus, WaitingPortHandler
 from trunkbot.hardware.joint_map import JointMap
-from trunkbot.sim.chain import Chain, FaultPlan
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import Clock, RealClock, VirtualClock
 from trunkbot.sim.emulated_trunk import chain_process, emulated_chain
+from trunkbot.sim.faults import FaultPlan
 from trunkbot.sim.ports import VirtualBus, open_virtual_bus
 
 # The SDK polls the port in a tight loop; with the emulator on a thread of the same process

@@ -32,8 +32,9 @@ from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
 from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Trajectory
-from trunkbot.sim.chain import Chain, FaultPlan, parse_fault_spec
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import Clock, RealClock
+from trunkbot.sim.faults import FaultPlan, parse_fault_spec
 
 log = logging.getLogger(__name__)
 

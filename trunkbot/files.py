@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import stat
 from collections.abc import Iterable
+from importlib import resources
 from pathlib import Path
 
 import yaml
@@ -17,6 +18,25 @@ import yaml
 from trunkbot.errors import ConfigError
 
 MAX_TEXT_BYTES = 64 * 1024 * 1024  # no trunkbot file is this big; /dev/zero would be endless
+
+
+def data_path(*parts: str) -> Path:
+    """A file shipped inside the package (``trunkbot/data``): built-in configs, foods, scenes."""
+    return Path(str(resources.files("trunkbot").joinpath("data", *parts)))
+
+
+def builtin_names(folder: str = "") -> list[str]:
+    """The built-in YAML files of ``trunkbot/data/<folder>``, by name (``prototype8``)."""
+    return sorted(p.stem for p in data_path(folder).glob("*.yaml"))
+
+
+def builtin(folder: str, name: str | Path) -> Path | None:
+    """The built-in ``<folder>/<name>.yaml`` a bare ``name`` stands for, if there is one."""
+    text = str(name)
+    if not text or "/" in text or "\\" in text or Path(text).suffix:
+        return None
+    path = data_path(folder, f"{text}.yaml")
+    return path if path.is_file() else None
 
 
 def read_text(path: str | Path, what: str = "file") -> str:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from trunkbot.controller import Clock, StopRequest
+from trunkbot.controller import LoopClock, StopRequest
 from trunkbot.errors import BusError
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
@@ -29,7 +29,7 @@ class RecordingReport:
     beyond_limits: list[str] = field(default_factory=list)
 
 
-def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: Clock, writer: MotionWriter,
+def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, writer: MotionWriter,
                    *, rate_hz: float, duration_s: float | None, stop: StopRequest,
                    on_sample: Callable[[int, float], None] | None = None,
                    limits_rad: np.ndarray | None = None) -> RecordingReport:

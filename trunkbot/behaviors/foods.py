@@ -1,8 +1,8 @@
 """Foods and scenes: what there is to eat, where it lies, and what it lies on.
 
-- ``trunkbot/data/foods.yaml`` (``config/foods.yaml``): food kinds with their radius, mass,
+- ``trunkbot/data/foods.yaml``: food kinds with their radius, mass,
   grasp (pinch | wrap) and keyframe sequence, and the grasp distances shared by all foods.
-- ``trunkbot/data/scenes/*.yaml`` (``sim/scenes/``): a table (its top and near edge) or a
+- ``trunkbot/data/scenes/*.yaml``: a table (its top and near edge) or a
   floor, the food items (kind, centre position), optionally the mouth.
 
 A table is a slab in front of the elephant: it fills ``x >= edge_x_m`` below ``top_z_m`` (a floor
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -21,16 +20,13 @@ import numpy as np
 
 from trunkbot import files
 from trunkbot.errors import ConfigError, UsageError
+from trunkbot.files import data_path
 
 GRASPS = ("pinch", "wrap")
 # With --at: the table's near edge this far in front of the food (offered at the edge).
 TABLE_EDGE_MARGIN_M = 0.03
 # A scene's food rests on its table: its lowest point within this of the top.
 REST_TOL_M = 0.005
-
-
-def data_path(*parts: str) -> Path:
-    return Path(str(resources.files("trunkbot").joinpath("data", *parts)))
 
 
 @dataclass(frozen=True)
@@ -76,7 +72,7 @@ def _keys(source: str, raw: Any, path: str, allowed: set[str], required: set[str
         keys = ", ".join(sorted(allowed))
         if not path:
             raise ConfigError(f"{source}: not a trunkbot scene or food file: expected a YAML "
-                              f"mapping with the keys {keys} (see sim/scenes/table.yaml)")
+                              f"mapping with the keys {keys} (see the built-in scene 'table')")
         raise ConfigError(f"{source}: {path}: expected a mapping with the keys {keys}")
     unknown = sorted(set(raw) - allowed)
     if unknown:

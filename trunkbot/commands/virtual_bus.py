@@ -17,8 +17,9 @@ from types import FrameType
 
 from trunkbot.errors import BusError, ConfigError, UsageError
 from trunkbot.hardware.control_table import MODELS, baud_to_value
-from trunkbot.sim.chain import FAULT_SYNTAX, Chain, FaultPlan, FaultSpecError, parse_fault_spec
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import RealClock
+from trunkbot.sim.faults import FAULT_SYNTAX, FaultPlan, FaultSpecError, parse_fault_spec
 from trunkbot.sim.ports import VirtualBus
 
 DEFAULT_MODEL = "XM430-W350"

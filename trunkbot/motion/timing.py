@@ -37,7 +37,7 @@ MIN_SCENE_S = 0.2  # never shorter than this, even for a tiny move
 LIMIT_MARGIN = 0.97  # plan to 97 % of each limit: room for the servo's own tracking error
 
 
-def ease_in(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def thesis_scaling(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The thesis: accelerating from rest, s = τ²."""
     return tau**2, 2 * tau, np.full_like(tau, 2.0)
 
@@ -63,7 +63,7 @@ def trapezoid(tau: np.ndarray, ramp: float = TRAPEZOID_RAMP
     return s, ds, dds
 
 
-_PROFILES = {"min-jerk": min_jerk, "trapezoid": trapezoid, "thesis": ease_in}
+_PROFILES = {"min-jerk": min_jerk, "trapezoid": trapezoid, "thesis": thesis_scaling}
 
 
 def profile(name: str) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:

@@ -187,3 +187,23 @@ class Trajectory:
         keep = (self.times >= start_s - 1e-12) & (self.times <= end_s + 1e-12)
         phases = tuple(p for p in self.phases if p.end_s >= start_s and p.start_s <= end_s)
         return Trajectory(self.times[keep], self.angles[keep], phases)
+
+
+def phases_from_names(times: np.ndarray, names: list[str]) -> tuple[Phase, ...]:
+    """Contiguous runs of the same non-empty phase name -> Phases.
+
+    A phase ends where the next begins (its last sample is the next phase's first time), so the
+    phases written by `MotionWriter.write_trajectory` come back with the same boundaries.
+    """
+    phases: list[Phase] = []
+    k = 0
+    while k < len(names):
+        j = k
+        while j + 1 < len(names) and names[j + 1] == names[k]:
+            j += 1
+        if names[k]:
+            start = float(times[k])
+            end = float(times[j + 1]) if j + 1 < len(names) else float(times[j])
+            phases.append(Phase(names[k], start, end))
+        k = j + 1
+    return tuple(phases)

@@ -17,8 +17,9 @@ import numpy as np
 from trunkbot.config import TrunkConfig
 from trunkbot.errors import BusError
 from trunkbot.hardware.joint_map import JointMap
-from trunkbot.sim.chain import Chain, FaultPlan
+from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import Clock, RealClock
+from trunkbot.sim.faults import FaultPlan
 from trunkbot.sim.ports import open_virtual_bus
 
 

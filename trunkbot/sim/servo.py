@@ -60,6 +60,7 @@ from trunkbot.hardware.control_table import (
     value_to_baud,
 )
 from trunkbot.sim.clock import Clock, VirtualClock
+from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.protocol import ErrorCode
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
@@ -490,26 +491,13 @@ class EmulatedServo:
         profile_a = self._raw("Profile Acceleration")
         if self.memory[self._at.drive_mode] & 0x04:  # time-based profile
             if target != self._planned_goal or self._time_based is None:
-                self._time_based = self._plan_time_based(target, profile_v, profile_a,
-                                                         vel_limit)
+                self._time_based = time_based_limits(abs(target - self._pos), profile_v,
+                                                     profile_a, vel_limit)
             return self._time_based
         vmax = vel_limit if profile_v == 0 else min(
             profile_v * PULSES_PER_S_PER_VELOCITY_UNIT, vel_limit)
         accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
         return vmax, accel
-
-    def _plan_time_based(self, target: int, total_ms: int, accel_ms: int,
-                         vel_limit: float) -> tuple[float, float]:
-        distance = abs(target - self._pos)
-        if total_ms == 0:
-            return vel_limit, math.inf
-        t_total = total_ms / 1000.0
-        t_acc = min(accel_ms, total_ms // 2) / 1000.0
-        if distance == 0:
-            return vel_limit, math.inf
-        v = distance / (t_total - t_acc)
-        a = math.inf if t_acc == 0 else v / t_acc
-        return min(v, vel_limit), a
 
     def _integrate(self, dt: float) -> None:
         if dt <= 0:
@@ -525,12 +513,14 @@ class EmulatedServo:
             if target != self._planned_goal:
                 self._profile_type = self._classify_profile(target, vmax, accel)
                 self._planned_goal = target
-            self._advance_to_position(float(target), vmax, accel, dt)
+            self._pos, self._vel, self._acc = advance_to_position(
+                self._pos, self._vel, float(target), vmax, accel, dt)
         elif mode == OperatingMode.VELOCITY:
             goal_v = self._raw("Goal Velocity") * PULSES_PER_S_PER_VELOCITY_UNIT
             profile_a = self._raw("Profile Acceleration")
             accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
-            self._advance_velocity(goal_v, accel, dt)
+            self._pos, self._vel, self._acc = advance_velocity(
+                self._pos, self._vel, goal_v, accel, dt)
         else:  # current / PWM control are not modelled: the horn holds still
             self._vel = 0.0
             self._acc = 0.0
@@ -542,78 +532,6 @@ class EmulatedServo:
         distance = abs(target - self._pos)
         reaches_vmax = vmax * vmax / accel <= distance
         return 0b11 if reaches_vmax else 0b10  # trapezoid / triangle
-
-    def _advance_velocity(self, goal_v: float, accel: float, dt: float) -> None:
-        dv = goal_v - self._vel
-        if math.isinf(accel) or abs(dv) <= accel * dt:
-            t_ramp = 0.0 if math.isinf(accel) else abs(dv) / accel
-            a = 0.0 if t_ramp == 0 else math.copysign(accel, dv)
-            self._pos += self._vel * t_ramp + 0.5 * a * t_ramp * t_ramp
-            self._vel = goal_v
-            self._pos += goal_v * (dt - t_ramp)
-            self._acc = a if t_ramp >= dt else 0.0
-        else:
-            a = math.copysign(accel, dv)
-            self._pos += self._vel * dt + 0.5 * a * dt * dt
-            self._vel += a * dt
-            self._acc = a
-
-    def _advance_to_position(self, target: float, vmax: float, accel: float, dt: float) -> None:
-        """Time-optimal motion to ``target`` under ``vmax``/``accel``, closed form per phase."""
-        p, v, t = self._pos, self._vel, dt
-        last_a = 0.0
-        for _ in range(32):
-            if t <= 0:
-                break
-            d = target - p
-            if abs(d) < 1e-9 and abs(v) < 1e-9:
-                p, v, last_a = target, 0.0, 0.0  # at rest on the goal
-                break
-            s = math.copysign(1.0, d) if d != 0 else -math.copysign(1.0, v)
-            x, u = abs(d), v * s  # distance left, velocity toward the target
-            if math.isinf(accel):
-                if vmax <= 0:
-                    v = 0.0
-                    break
-                t_go = x / vmax
-                if t_go <= t:
-                    p, v = target, 0.0
-                    t -= t_go
-                    break
-                p += s * vmax * t
-                v = s * vmax
-                break
-            if u < 0:  # moving away: brake, then come back
-                phase, a = -u / accel, s * accel
-            elif u > vmax * (1 + 1e-9):  # faster than allowed (profile lowered): brake to it
-                phase, a = (u - vmax) / accel, -s * accel
-            elif u * u / (2 * accel) >= x * (1 - 1e-9):  # braking point reached
-                if x <= 1e-9:
-                    p, v = target, 0.0
-                    continue
-                need = u * u / (2 * x)  # the deceleration that stops exactly on the goal
-                phase = 2 * x / u
-                if phase <= t:
-                    p, v = target, 0.0
-                    last_a = -s * need
-                    t -= phase
-                    continue
-                a = -s * need
-                phase = t
-            elif u < vmax * (1 - 1e-9):  # accelerate, up to vmax or to the triangle's peak
-                peak = math.sqrt(accel * x + u * u / 2)
-                phase, a = (min(peak, vmax) - u) / accel, s * accel
-            else:  # cruise at vmax until the braking point
-                phase, a = (x - u * u / (2 * accel)) / vmax, 0.0
-            step = min(t, max(phase, 0.0))
-            p += v * step + 0.5 * a * step * step
-            v += a * step
-            last_a = a
-            t -= step
-            if step == 0.0 and phase <= 0:
-                # numerical corner: snap the velocity onto the phase boundary and go on
-                v = s * min(max(u, 0.0), vmax)
-        self._pos, self._vel, self._acc = p, v, last_a
 
     def _moving(self) -> bool:
         if not self.torque_on:
