@@ -1,4 +1,4 @@
-"""The ``trunkbot`` command line: shared flags, error handling and the table of subcommands.
+"""The `trunkbot` command line: shared flags, error handling and the table of subcommands.
 
 Each subcommand lives in ``trunkbot/commands/<name>.py`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. This module only dispatches and turns
@@ -16,6 +16,10 @@ import sys
 from trunkbot import __version__
 from trunkbot.commands import _output
 from trunkbot.errors import ExitCode, TrunkbotError
+
+DESCRIPTION = ("Control a robotic elephant trunk built from Dynamixel servos: plan a feed, "
+               "dry-run it on an emulated servo chain, run it on the real trunk, record and "
+               "replay motions.")
 
 # name -> (module, one-line help). Add a subcommand by adding a row and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -53,7 +57,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="trunkbot", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="trunkbot", description=DESCRIPTION,
+                     epilog="'trunkbot COMMAND --help' describes each command. Exit codes: 0 "
+                            "done, 1 something to fix (check, scan, calibrate), 2 bad input, "
+                            "3 cannot be planned, 4 bus error, 5 stopped by a fault (holding), "
+                            "6 fed nothing, 130 interrupted (holding).")
     parser.add_argument("--version", action="version", version=f"trunkbot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True

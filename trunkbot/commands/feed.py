@@ -34,7 +34,7 @@ from trunkbot.sim.world import SceneSpec, simulate
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_plan_arguments(p)
+    add_plan_arguments(p, moves=True)
     add_target_arguments(p)
     p.add_argument("--render", metavar="FILE.gif|.png",
                    help="animate (GIF) or show key frames (PNG) of what the servos did")

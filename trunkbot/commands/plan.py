@@ -37,8 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--render", metavar="FILE.png", help="draw the key poses")
 
 
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    """What to eat, where, and how: shared by `plan` and `feed`."""
+def add_plan_arguments(p: argparse.ArgumentParser, moves: bool = False) -> None:
+    """What to eat, where, and how: shared by `plan` and `feed` (``moves``: it has --dry-run)."""
     p.add_argument("food", metavar="FOOD", help="what to eat: a kind from foods.yaml "
                                                 "(nut, banana, carrot, apple, cabbage)")
     where = p.add_mutually_exclusive_group(required=True)
@@ -52,12 +52,13 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scaling", choices=timing.SCALINGS, default=timing.DEFAULT_SCALING,
                    help=f"time scaling of each scene (default {timing.DEFAULT_SCALING})")
     p.add_argument("--blend", choices=tuple(quat.BLENDS), default="nlerp",
-                   help="quaternion blend between key poses (default nlerp, docs/THESIS.md (3.9))")
+                   help="quaternion blend between key poses (default nlerp)")
     p.add_argument("--method", choices=ik.METHODS, default=ik.DEFAULT_METHOD,
                    help=f"IK solver (default {ik.DEFAULT_METHOD})")
     p.add_argument("--load-check", choices=LOAD_CHECKS, default=None,
                    help="servo load above mass.max_load_fraction: refuse, warn or off "
-                        "(default: refuse; warn in a --dry-run)")
+                        + ("(default: refuse; a --dry-run only warns)" if moves else
+                           "(default: refuse)"))
 
 
 def default_load_check(args: argparse.Namespace) -> str:
