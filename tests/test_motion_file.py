@@ -175,7 +175,7 @@ def test_a_missing_fingerprint_is_read_but_flagged(tmp_path):
     head = ["# trunkbot motion v1", '# {"joints": 2, "fingerprint": "1a2b"}', GOOD_HEAD[2]]
     meta, _ = read_motion(write_lines(tmp_path, head + GOOD_ROWS, "ok.csv"))
     assert not meta.fingerprint_missing and meta.fingerprint == "1a2b"
-    assert "fingerprint_missing" not in meta.to_json()
+    assert "fingerprint_missing" not in meta.json_line()
 
 
 @pytest.mark.parametrize("text", [

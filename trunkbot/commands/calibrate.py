@@ -23,7 +23,7 @@ import numpy as np
 
 from trunkbot.commands._output import emit_json
 from trunkbot.config import TrunkConfig, default_config_path, load_config
-from trunkbot.errors import UsageError
+from trunkbot.errors import ExitCode, UsageError
 from trunkbot.files import check_output
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.calibration import ServoCalibration, write_calibration
@@ -185,5 +185,5 @@ def run(args: argparse.Namespace) -> int:
                   f"--config mytrunk.yaml to every command", file=sys.stderr)
     if not write:
         print("trunkbot calibrate: nothing written", file=sys.stderr)
-        return 1
+        return ExitCode.NOT_READY
     return 0

@@ -16,7 +16,7 @@ from typing import Any
 
 from trunkbot.commands._output import emit_json
 from trunkbot.config import load_config
-from trunkbot.errors import BusError
+from trunkbot.errors import BusError, ExitCode
 from trunkbot.hardware.bus import EEPROM_SETTINGS, ChainReport, DynamixelBus
 from trunkbot.hardware.faults import decode_hardware_error, hardware_error_advice
 from trunkbot.hardware.latency import RECOMMENDED_MS, latency_fix
@@ -257,4 +257,4 @@ def run(args: argparse.Namespace) -> int:
     hint = f", or {' and '.join(hints)}" if hints else ""
     print(f"trunkbot check: {args.port}: not ready ({_count(_grouped_problems(result))}); fix "
           f"what is listed{hint}", file=sys.stderr)
-    return 1
+    return ExitCode.NOT_READY

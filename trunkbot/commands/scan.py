@@ -12,7 +12,7 @@ import sys
 
 from trunkbot.commands._output import emit_json
 from trunkbot.config import SERVO_BAUDS, load_config
-from trunkbot.errors import BusError, UsageError
+from trunkbot.errors import BusError, ExitCode, UsageError
 from trunkbot.hardware.adapters import serial_ports
 from trunkbot.hardware.bus import DynamixelBus, ServoInfo
 
@@ -80,7 +80,7 @@ def _list_ports(args: argparse.Namespace) -> int:
     if not adapters:
         print("trunkbot scan: error: no serial port looks like a Dynamixel adapter (U2D2, "
               "USB2Dynamixel, OpenRB); plug it in, or give --port DEV", file=sys.stderr)
-        return 1
+        return ExitCode.NOT_READY
     if not args.json:
         print(f"next: trunkbot scan --port {adapters[0].device} --all-bauds", file=sys.stderr)
     return 0

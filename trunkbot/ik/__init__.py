@@ -101,7 +101,7 @@ def solve_with_retry(model: TrunkModel, goals: Sequence[Goal], start: np.ndarray
                   points=run.points)
 
 
-Solver = Callable[[TrunkModel, Sequence[Goal], np.ndarray, float, int], IKResult]
+SolveFn = Callable[[TrunkModel, Sequence[Goal], np.ndarray, float, int], IKResult]
 
 # method name -> "module:function"; imported on first use so a solver's cost is paid once.
 _SOLVER_PATHS: dict[str, str] = {
@@ -113,7 +113,7 @@ METHODS: tuple[str, ...] = tuple(_SOLVER_PATHS)
 DEFAULT_METHOD = "dls"
 
 
-def solver(method: str) -> Solver:
+def solver(method: str) -> SolveFn:
     if method not in _SOLVER_PATHS:
         raise ValueError(f"unknown IK method '{method}' (choose from {', '.join(METHODS)})")
     module_name, func = _SOLVER_PATHS[method].split(":")

@@ -93,7 +93,8 @@ class MotionMeta:
         return cls(joints=config.n_joints, rate_hz=rate_hz, source=source,
                    fingerprint=config.fingerprint(), extra={**known, **extra})
 
-    def to_json(self) -> str:
+    def json_line(self) -> str:
+        """The file's second line: this header as one JSON object (a string)."""
         d = asdict(self)
         d.pop("truncated")
         d.pop("fingerprint_missing")
@@ -152,7 +153,7 @@ class MotionWriter:
             raise ConfigError(f"{self.path}: cannot write the motion file ({e.strerror})"
                               ) from None
         header = self.meta.columns + ([PHASE_COLUMN] if self.phase_column else [])
-        self._fh.write(f"{MAGIC}\n# {self.meta.to_json()}\n{','.join(header)}\n")
+        self._fh.write(f"{MAGIC}\n# {self.meta.json_line()}\n{','.join(header)}\n")
         self._flush()
 
     def write(self, t: float, angles: np.ndarray, phase: str | None = None) -> None:
