@@ -113,12 +113,13 @@ class Transport:
     """
 
     def __init__(self, port: str | SdkPort, stats: BusStats, retries: int = 2) -> None:
+        self._port: SdkPort | None
         if isinstance(port, str):
             self.port_name = port
-            self.port: Any = None  # SdkPort once open() made it
+            self._port = None  # open() makes it
         else:
             self.port_name = str(port.getPortName())
-            self.port = port
+            self._port = port
         self.stats = stats
         self.retries = int(retries)
         self.ph: SdkPacketHandler = PacketHandler()  # the SDK's, with a C CRC
@@ -132,10 +133,17 @@ class Transport:
 
     # ------------------------------------------------------------------ the port
 
+    @property
+    def port(self) -> SdkPort:
+        """The SDK's port handler (made by ``open()`` for a device path)."""
+        if self._port is None:
+            raise BusError(f"{self.port_name}: the bus is not open (call open() first)")
+        return self._port
+
     def open(self, baud: int) -> None:
         """Open the port at ``baud``; read the USB latency timer (Linux)."""
-        if self.port is None:
-            self.port = WaitingPortHandler(self.port_name)
+        if self._port is None:
+            self._port = WaitingPortHandler(self.port_name)
         try:
             opened = self.port.setBaudRate(baud)
         except (serial.SerialException, OSError) as exc:
