@@ -26,12 +26,13 @@ from trunkbot.controller import (
 )
 from trunkbot.errors import BusError
 from trunkbot.hardware.bus import DynamixelBus
-from trunkbot.hardware.joint_map import RAD_PER_TICK, JointMap
+from trunkbot.hardware.joint_map import JointMap
+from trunkbot.hardware.ticks import RAD_PER_TICK
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import SafetyStage, no_load_speed_rad_s, stage_limits
-from trunkbot.sim.chain import parse_fault_spec
 from trunkbot.sim.clock import VirtualClock
 from trunkbot.sim.emulated_trunk import emulated_chain
+from trunkbot.sim.faults import parse_fault_spec
 from trunkbot.sim.ports import InProcessPort
 
 CFG = trunkbot.load("trunkbot/data/prototype8.yaml").config

@@ -18,7 +18,7 @@ from trunkbot.behaviors.feeding import FeedOptions, plan_feed
 from trunkbot.behaviors.foods import load_scene
 from trunkbot.controller import Controller, ControllerSettings
 from trunkbot.dry_run import dry_run_bus
-from trunkbot.hardware.joint_map import TICKS_PER_RAD
+from trunkbot.hardware.ticks import TICKS_PER_RAD
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import stage_limits
 

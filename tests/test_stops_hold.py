@@ -16,7 +16,7 @@ from trunkbot.dry_run import dry_run_bus
 from trunkbot.errors import BusError
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import stage_limits
-from trunkbot.sim.chain import parse_fault_spec
+from trunkbot.sim.faults import parse_fault_spec
 
 CFG = trunkbot.load("trunkbot/data/prototype8.yaml").config
 N = CFG.n_joints
