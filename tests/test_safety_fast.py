@@ -486,3 +486,34 @@ def test_write_goals_sends_every_goal_clipped_to_the_limits():
             bus.write_goals(ticks[:-1])
         present = bus.read_present()
         assert present.shape == (2 * N,) and present.dtype == np.int64
+
+
+def test_the_path_brake_takes_the_time_its_deceleration_and_jerk_allow():
+    plan = cruise()
+    decel = np.full((N, 2), 2.0)
+    speed = 0.4 / 4.0  # the fastest joint of the cruise, rad/s
+    for jerk_time in (0.01, 0.02, 0.04):
+        b = PathBrake(plan, 1.0, decel, jerk_time_s=jerk_time)
+        # ṡ from 1 to 0 at 1/r (r = speed / decel = 0.05 s), ramped over jerk_time: r + jerk_time
+        assert b.duration_s == pytest.approx(speed / 2.0 + jerk_time, rel=1e-3)
+        end = b.path_time(b.duration_s)
+        assert end == pytest.approx(b.path_time(b.duration_s + 5.0))
+        assert b.path_time(b.duration_s - DT) < end  # still moving one cycle before the end
+        assert not b.goal(b.duration_s - 1e-9)[1] and b.goal(b.duration_s)[1]
+
+
+def test_the_joint_brake_ends_at_rest_in_the_time_its_deceleration_and_jerk_allow():
+    v = np.zeros((N, 2))
+    v[0, 0], v[3, 1] = 1.2, -0.3
+    for jerk_time in (0.02, 0.1):
+        b = JointBrake(np.zeros((N, 2)), v, np.full((N, 2), 2.0), jerk_time_s=jerk_time)
+        assert b.duration_s == pytest.approx(1.2 / 2.0 + jerk_time, rel=1e-3)
+        before, _ = b.goal(b.duration_s - 1e-3)
+        at, rest = b.goal(b.duration_s)
+        assert rest and np.abs(at - before).max() / 1e-3 < 1e-3  # at rest, not still moving
+        assert np.array_equal(at, b.goal(b.duration_s + 2.0)[0])
+        # braking the right way: forward for the forward-moving DOF, backward for the other
+        assert at[0, 0] == pytest.approx(1.2 * (1.2 / 2.0 + jerk_time) / 2, rel=1e-2)
+        assert at[3, 1] < 0
+        start, going = b.goal(0.0)
+        assert not going and np.abs(start).max() == 0.0
