@@ -80,14 +80,27 @@ def torque_offs(chain) -> list[int]:
 # -- one process per port ------------------------------------------------------------------
 
 
+def patient_config(tmp_path: Path) -> Path:
+    """prototype8 without a Bus Watchdog and with a long comm timeout: the first process runs
+    in real time against an emulator thread of this (busy) test process, and must not stop
+    by itself while the second one tries the port."""
+    text = PROTO.read_text().replace("watchdog_ms: 200", "watchdog_ms: 0")
+    assert "watchdog_ms: 0" in text
+    text = text.replace("bus:\n", "bus:\n  comm_timeout_ms: 5000\n", 1)
+    path = tmp_path / "patient.yaml"
+    path.write_text(text)
+    return path
+
+
 def test_a_second_process_on_the_port_is_refused_at_once_naming_the_first(tmp_path):
     motion = motion_file(tmp_path / "m.csv", duration=4.0)
     chain = emulated_chain(CFG, RealClock())
     env = {**os.environ, "TRUNKBOT_LOCK_DIR": str(tmp_path)}
+    config = str(patient_config(tmp_path))
     with open_virtual_bus(chain) as vbus:
         rec = tmp_path / "first.csv"
         # slow (40 s): however long the second takes to start, the first is still moving
-        first = cli("replay", str(motion), "--config", str(PROTO), "--port", vbus.port,
+        first = cli("replay", str(motion), "--config", config, "--port", vbus.port,
                     "--speed", "0.1", "--json", "--no-progress", "--record", str(rec), env=env)
         wait_until(first, lambda: rows(rec) > 20, "started moving")
         offs = torque_offs(chain)
