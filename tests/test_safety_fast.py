@@ -517,3 +517,55 @@ def test_the_joint_brake_ends_at_rest_in_the_time_its_deceleration_and_jerk_allo
         assert at[3, 1] < 0
         start, going = b.goal(0.0)
         assert not going and np.abs(start).max() == 0.0
+
+
+def test_the_no_load_cap_is_per_servo_head_and_pitch_alike():
+    import dataclasses
+
+    servos = [dataclasses.replace(s, model="XL430-W250" if s.role == "head" else "XM430-W350")
+              for s in CFG.servos]
+    cfg = dataclasses.replace(CFG, servos=tuple(servos), motion_limits=dataclasses.replace(
+        CFG.motion_limits, velocity_dps=100000.0))
+    speed, _ = stage_limits(cfg)
+    assert np.allclose(speed[:, 0], no_load_speed_rad_s("XL430-W250"))
+    assert np.allclose(speed[:, 1], no_load_speed_rad_s("XM430-W350"))
+    assert speed.dtype == float
+
+
+def test_a_start_beyond_the_limits_is_taken_from_the_limit():
+    s = SafetyStage(JM, VMAX, AMAX)
+    beyond = np.zeros((N, 2))
+    beyond[0, 0], beyond[1, 1] = 9.0, -9.0
+    s.reset(beyond)
+    assert s.previous[0, 0] == LIM[0, 0, 1] and s.previous[1, 1] == LIM[1, 1, 0]
+    assert not s.velocity.any()
+
+
+def test_the_named_violation_is_the_worst_against_its_own_limit():
+    vmax = VMAX.copy()
+    vmax[2, 0] = 0.5  # a slow servo
+    s = SafetyStage(JM, vmax, None)
+    s.reset(np.zeros((N, 2)))
+    goal = np.zeros((N, 2))
+    goal[0, 0], goal[2, 0] = 0.05, 0.02  # 5 and 2 rad/s: 2.5x and 4x their limits
+    s.limit(goal, DT, 0.0)
+    assert s.counts.first_dynamics_violation.startswith("joint 2 head")
+
+
+def test_write_goals_clips_below_and_counts_every_clip_and_names_a_port_failure():
+    from trunkbot.errors import PortFailure
+
+    with emulated() as (bus, chain, _):
+        ticks = JM.to_ticks(np.zeros((N, 2)))
+        ticks[2] = -500  # below any limit
+        bus.write_goals(ticks)
+        bus.write_goals(ticks)
+        assert chain.received_goals[int(JM.ids[2])][-1][1] == JM.limits_ticks[2, 0]
+        assert bus.stats.clipped_goals == 2
+
+        def unplugged(_packet):
+            raise OSError(5, "Input/output error")
+
+        bus.link.port.writePort = unplugged
+        with pytest.raises(PortFailure, match="during a Sync Write of Goal Position"):
+            bus.write_goals(ticks)
