@@ -221,6 +221,7 @@ class Controller:
         fault: BusError | None = None
         silence = False  # stopped by a loss: say why once the brake is done
         seen_retries = self._retries()
+        limp_check = False  # a retried read: look for servos that came back limp
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -264,11 +265,15 @@ class Controller:
                 present = self.joint_map.to_angles(self.bus.read_present(diagnose=False))
                 last_read_ok = self.clock.now()
                 retries = self._retries()
-                if lost is not None or retries > seen_retries:
-                    # back after a loss, or a reply that needed another try: a servo that was
-                    # unplugged meanwhile (a power cycle) came back limp
-                    lost, seen_retries = None, retries
+                if lost is not None or (limp_check and k % s.health_every):
+                    # back after a loss, or after a reply that needed another try (checked a
+                    # cycle later, not in a health cycle: the extra read fits the deadline):
+                    # a servo that was unplugged meanwhile (a power cycle) came back limp
+                    lost, limp_check = None, False
                     self._recover(safety)
+                elif retries > seen_retries:
+                    limp_check = True
+                seen_retries = retries
                 if k % s.health_every == 0:
                     readings = self.bus.read_health_step(diagnose=False)  # ServoFault: stop
                     if readings and any(r.rebooted for r in readings):
