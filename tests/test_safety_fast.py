@@ -306,7 +306,9 @@ def goals_of(chain) -> np.ndarray:
 
 
 def held(chain) -> tuple[np.ndarray, np.ndarray, bool]:
-    chain.clock.advance(0.5)
+    """Goal, present, torque 0.1 s after the run: within the Bus Watchdog (200 ms), which
+    would otherwise make every goal the present position by itself."""
+    chain.clock.advance(0.1)
     chain.update()
     servos = [chain.servo(int(i)) for i in JM.ids]
     return (np.array([s.get("Goal Position") for s in servos]),
