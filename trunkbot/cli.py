@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "scan": ("trunkbot.commands.scan", "list Dynamixel adapters, or every servo on a port"),
     "assign-id": ("trunkbot.commands.assign_id", "give the one connected servo its id and baud"),
     "calibrate": ("trunkbot.commands.calibrate", "record servo offsets with the trunk straight"),
+    "export": ("trunkbot.commands.export", "write the trunk (and a scene) as MJCF or URDF"),
     "check": ("trunkbot.commands.check", "the configured chain against what answers on a port"),
 }
 

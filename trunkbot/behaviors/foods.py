@@ -163,6 +163,7 @@ class Table:
 class Item:
     kind: str
     position_m: np.ndarray  # (3,) the food's centre
+    mass_kg: float | None = None  # this item's mass where it differs from its kind's
 
 
 @dataclass(frozen=True)
@@ -202,8 +203,11 @@ def parse_scene(raw: Any, source: str) -> Scene:
         raise ConfigError(f"{source}: items: expected a non-empty list of {{kind, position_m}}")
     for k, it in enumerate(top["items"]):
         p = f"items[{k}]"
-        it = _keys(source, it, p, {"kind", "position_m"}, {"kind", "position_m"})
-        items.append(Item(str(it["kind"]), _vec3(source, it["position_m"], f"{p}.position_m")))
+        it = _keys(source, it, p, {"kind", "position_m", "mass_kg"}, {"kind", "position_m"})
+        mass = None if it.get("mass_kg") is None else _num(source, it["mass_kg"],
+                                                             f"{p}.mass_kg", positive=True)
+        items.append(Item(str(it["kind"]), _vec3(source, it["position_m"], f"{p}.position_m"),
+                          mass))
     return Scene(str(top.get("name", Path(source).stem)), source, table, tuple(items), mouth)
 
 

@@ -1,0 +1,105 @@
+"""MJCF for MuJoCo: the trunk (and a scene) as `trunkbot.export.bodies` describes it.
+
+Style after MuJoCo Menagerie's ``dynamixel_2r``: a default class for the servo joints
+(armature, frictionloss), collision geoms in group 3. Each servo has a ``motor`` actuator of the
+same name as its joint (torque, limited to the stall torque at the rated voltage): the
+emulator's physics drives them with the firmware model (`trunkbot.sim.physics`); another
+program can drive them too. The trunk's spheres do not collide with each other (neighbours
+overlap by design; the physics report checks segment-to-segment contacts itself), only with
+the table and the foods.
+"""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from trunkbot.export.bodies import (
+    FOOD_FRICTION,
+    TABLE_FRICTION,
+    TRUNK_FRICTION,
+    SceneBodies,
+    TrunkBodies,
+    table_box,
+)
+
+TIMESTEP_S = 0.002
+
+
+def _v(values) -> str:
+    return " ".join(f"{float(x):.9g}" for x in np.ravel(values))
+
+
+def to_mjcf(trunk: TrunkBodies, scene: SceneBodies | None = None,
+            timestep_s: float = TIMESTEP_S) -> str:
+    out: list[str] = []
+    w = out.append
+    w(f"<mujoco model={quoteattr(trunk.name)}>")
+    w('  <compiler angle="radian" autolimits="true"/>')
+    # implicitfast: the back-EMF braking (joint damping) is stiff for the light tip segments
+    w(f'  <option timestep="{timestep_s:g}" integrator="implicitfast" gravity="0 0 -9.81"/>')
+    w("  <default>")
+    w('    <default class="trunk">')
+    w('      <joint type="hinge" limited="true"/>')
+    w(f'      <geom type="sphere" contype="1" conaffinity="0" group="3" '
+      f'friction="{TRUNK_FRICTION:g} 0.01 0.0001" condim="4"/>')
+    w("    </default>")
+    w("  </default>")
+    w("  <worldbody>")
+    if scene is not None:
+        centre, half = table_box(scene)
+        w(f'    <geom name="table" type="box" pos="{_v(centre)}" size="{_v(half)}" '
+          f'contype="1" conaffinity="1" friction="{TABLE_FRICTION:g} 0.005 0.0001" '
+          f'rgba="0.6 0.45 0.3 1"/>')
+    bx, by = trunk.base_rotation[:, 0], trunk.base_rotation[:, 1]
+    indent = "    "
+    for i in range(trunk.n):
+        pos = trunk.base_position if i == 0 else np.array([0.0, 0.0, trunk.lengths[i - 1]])
+        frame = f' xyaxes="{_v(np.concatenate([bx, by]))}"' if i == 0 else ""
+        w(f'{indent}<body name="seg{i}" pos="{_v(pos)}"{frame} childclass="trunk">')
+        for role, axis, m, (a, b) in (("head", "0 1 0", trunk.motors[i][0], trunk.limits[i, 0]),
+                                      ("pitch", "1 0 0", trunk.motors[i][1], trunk.limits[i, 1])):
+            w(f'{indent}  <joint name="j{i}_{role}" axis="{axis}" range="{a:.9g} {b:.9g}" '
+              f'armature="{m.armature_kgm2:g}" frictionloss="{m.coulomb_nm:g}" '
+              f'damping="{m.viscous_nms + m.emf_damping_nms:.6g}"/>')
+        w(f'{indent}  <inertial pos="0 0 {trunk.lengths[i] / 2:.9g}" '
+          f'mass="{trunk.masses[i]:.9g}" diaginertia="{_v(trunk.inertias[i])}"/>')
+        w(f'{indent}  <geom name="flesh{i}" size="{trunk.radii[i]:.9g}" '
+          f'mass="0" rgba="0.55 0.55 0.6 0.5"/>')
+        indent += "  "
+    last = trunk.n - 1
+    w(f'{indent}<site name="tip" pos="0 0 {trunk.lengths[last]:.9g}" size="0.005"/>')
+    w(f'{indent}<geom name="flesh{trunk.n}" pos="0 0 {trunk.lengths[last]:.9g}" '
+      f'size="{trunk.radii[-1]:.9g}" mass="0" rgba="0.55 0.55 0.6 0.5"/>')
+    g = trunk.gripper
+    if g is not None:
+        w(f'{indent}<body name="gripper" pos="0 0 {trunk.lengths[last]:.9g}">')
+        lo, hi = sorted((g.open_rad, g.closed_rad))
+        w(f'{indent}  <joint name="gripper" axis="1 0 0" range="{lo:.9g} {hi:.9g}" '
+          f'armature="0.001" frictionloss="0.01"/>')
+        w(f'{indent}  <geom name="finger" type="capsule" fromto="0 0 0 0 0 {g.length_m:.9g}" '
+          f'size="{trunk.radii[-1] / 3:.9g}" mass="{g.mass_kg:.9g}"/>')
+        w(f'{indent}</body>')
+    for _ in range(trunk.n):
+        indent = indent[:-2]
+        w(f"{indent}</body>")
+    if scene is not None:
+        for f in scene.foods:
+            w(f'    <body name="{f.name}" pos="{_v(f.position)}">')
+            w("      <freejoint/>")
+            w(f'      <geom name="{f.name}" type="sphere" size="{f.radius_m:.9g}" '
+              f'mass="{f.mass_kg:.9g}" contype="1" conaffinity="1" condim="4" '
+              f'friction="{FOOD_FRICTION:g} 0.01 0.0001" rgba="0.8 0.2 0.1 1"/>')
+            w("    </body>")
+    w("  </worldbody>")
+    w("  <actuator>")
+    for i in range(trunk.n):
+        for role, m in (("head", trunk.motors[i][0]), ("pitch", trunk.motors[i][1])):
+            t = m.stall_torque_nm
+            w(f'    <motor name="j{i}_{role}" joint="j{i}_{role}" ctrlrange="{-t:g} {t:g}"/>')
+    if g is not None:
+        w('    <position name="gripper" joint="gripper" kp="2" dampratio="1"/>')
+    w("  </actuator>")
+    w("</mujoco>")
+    return "\n".join(out) + "\n"
