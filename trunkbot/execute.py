@@ -47,10 +47,12 @@ class Target:
     port: str | None = None
     realtime: bool = False
     faults: tuple[str, ...] = ()  # emulator fault specs (dry runs only)
+    physics: bool = False  # dry run: the servos drive a MuJoCo trunk (trunkbot.sim.physics)
 
     def describe(self) -> str:
         if self.dry_run:
-            return f"dry run ({'real' if self.realtime else 'virtual'} time)"
+            physics = ", physics" if self.physics else ""
+            return f"dry run ({'real' if self.realtime else 'virtual'} time{physics})"
         return f"port {self.port}"
 
 
@@ -60,6 +62,7 @@ class Execution:
     bus_stats: dict[str, int]
     chain: Chain | None = None  # the emulated chain (dry runs), for tests and checks
     warnings: list[str] = field(default_factory=list)
+    physics: dict[str, object] | None = None  # what the physics did (dry runs with physics)
 
     def executed(self) -> Trajectory:
         return self.report.telemetry.executed()
@@ -81,8 +84,9 @@ def fault_plan(specs: tuple[str, ...], ids: Iterable[int]) -> FaultPlan | None:
 
 
 @contextlib.contextmanager
-def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | None = None
-                ) -> Iterator[tuple[DynamixelBus, Clock, Chain | None]]:
+def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | None = None,
+                physics_scene: object = None
+                ) -> Iterator[tuple[DynamixelBus, Clock, Chain | None, object]]:
     """The bus ready to move (checked, configured, torque on at the present pose).
 
     ``dry_run_start`` (N, 2) rad: where the emulated servos stand at power-up (default: every
@@ -90,9 +94,14 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
     """
     if target.dry_run:
         faults = fault_plan(target.faults, (s.id for s in cfg.servos))
+        physics = None
+        if target.physics:
+            from trunkbot.sim.physics import PhysicsScene
+
+            physics = physics_scene if physics_scene is not None else PhysicsScene()
         with dry_run_bus(cfg, realtime=target.realtime, faults=faults,
-                         start_angles=dry_run_start) as dr:
-            yield dr.bus, dr.clock, dr.chain
+                         start_angles=dry_run_start, physics=physics) as dr:
+            yield dr.bus, dr.clock, dr.chain, dr.physics
         return
     bus = DynamixelBus.from_config(cfg, port=target.port)
     bus.open()
@@ -104,7 +113,7 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
                            f"{bus.port_name}'")
         bus.configure()
         bus.torque_on_safely()
-        yield bus, RealClock(), None
+        yield bus, RealClock(), None, None
     finally:
         bus.close()
 
@@ -117,8 +126,13 @@ def _progress(phase: str, t: float, total: float, rate: float) -> None:
 def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    record: str | Path | None = None, source: str = "feed",
                    progress: bool = True, stop: StopRequest | None = None,
-                   dry_run_start: np.ndarray | None = None) -> Execution:
-    """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked."""
+                   dry_run_start: np.ndarray | None = None,
+                   physics_scene: object = None) -> Execution:
+    """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked.
+
+    ``physics_scene`` (a `trunkbot.sim.physics.PhysicsScene`): what lies around the MuJoCo
+    trunk when ``target.physics``.
+    """
     stop = stop if stop is not None else StopRequest()
     settings = ControllerSettings(
         rate_hz=cfg.bus.rate_hz,
@@ -134,7 +148,8 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         writer = MotionWriter(record, MotionMeta.for_trunk(cfg, source, rate_hz=cfg.bus.rate_hz))
     # Signals first: a Ctrl-C during bring-up (torque on) then stops the motion before it
     # starts, holding, instead of interrupting the bring-up half done.
-    with stop_on_signals(stop), open_servos(cfg, target, dry_run_start) as (bus, clock, chain), \
+    servos = open_servos(cfg, target, dry_run_start, physics_scene)
+    with stop_on_signals(stop), servos as (bus, clock, chain, world), \
             (writer if writer is not None else contextlib.nullcontext()):
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
@@ -149,7 +164,8 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             print(f"trunkbot: warning: {warning}", file=sys.stderr)
         warnings = list(bus.warnings) + ([over_budget] if over_budget else [])
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
-                         warnings=warnings)
+                         warnings=warnings,
+                         physics=world.report() if world is not None else None)
 
 
 def execution_summary(ex: Execution) -> dict[str, object]:
@@ -170,6 +186,7 @@ def execution_summary(ex: Execution) -> dict[str, object]:
                 "reboots": ex.bus_stats.get("reboots", 0),
                 "bytes_per_cycle": ex.bus_stats.get("bytes_per_cycle", 0)},
         "warnings": ex.warnings,
+        **({"physics": ex.physics} if ex.physics is not None else {}),
     }
 
 

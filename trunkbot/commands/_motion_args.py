@@ -19,6 +19,10 @@ def add_target_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fault", metavar="SPEC", action="append", default=[],
                    help="dry run only: inject an emulator fault, e.g. drop:3, unplug:7@2.0, "
                         "overload:12@1.5 (see 'trunkbot virtual-bus --help')")
+    p.add_argument("--physics", action="store_true",
+                   help="dry run only: the emulated servos drive a MuJoCo model of the trunk "
+                        "(and the scene) with the firmware's position loop (needs "
+                        "trunkbot[physics]; see docs/physics.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
@@ -52,5 +56,11 @@ def target_from(args: argparse.Namespace) -> Target:
                          "emulated chain)")
     if args.realtime and not args.dry_run:
         raise UsageError("--realtime is for --dry-run (hardware always runs in real time)")
+    physics = bool(getattr(args, "physics", False))
+    if physics and not args.dry_run:
+        raise UsageError("--physics works only with --dry-run (it simulates the trunk the "
+                         "emulated servos drive)")
+    if physics and args.realtime:
+        raise UsageError("--physics runs in virtual time; leave out --realtime")
     return Target(dry_run=bool(args.dry_run), port=args.port, realtime=bool(args.realtime),
-                  faults=tuple(args.fault))
+                  faults=tuple(args.fault), physics=physics)

@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+
 from trunkbot.behaviors.feeding import holding_frame
 from trunkbot.behaviors.grasp import contact_points
 from trunkbot.cli import emit_json
@@ -54,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", progress=not args.no_progress,
-                        dry_run_start=plan.trajectory.angles[0])
+                        dry_run_start=plan.trajectory.angles[0],
+                        physics_scene=physics_scene(args, plan) if target.physics else None)
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
                       food_length_m=plan.food.length_m,
                       mouth=plan.mouth_m, table=plan.table, grasp=plan.grasp,
@@ -102,6 +105,22 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return EXIT_NOT_EATEN
     return 0
+
+
+def physics_scene(args: argparse.Namespace, plan):
+    """The table and the planned food (its scene item's mass_kg if it gives one) for physics."""
+    from trunkbot.behaviors.foods import load_scene
+    from trunkbot.export.bodies import scene_bodies
+    from trunkbot.sim.physics import PhysicsScene
+
+    mass = plan.food.mass_kg
+    if args.scene is not None:
+        for item in load_scene(args.scene).items:
+            if item.kind == plan.food.kind and np.allclose(item.position_m, plan.food_start_m):
+                mass = item.mass_kg if item.mass_kg is not None else mass
+    bodies = scene_bodies(plan.table.top_z_m, plan.table.edge_x_m,
+                          [(plan.food.kind, plan.food_start_m, plan.food.radius_m, mass)])
+    return PhysicsScene(bodies=bodies, food=0, mouth=np.asarray(plan.mouth_m, dtype=float))
 
 
 def _mm(metres: float) -> str:

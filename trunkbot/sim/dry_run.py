@@ -19,6 +19,7 @@ import multiprocessing
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,7 @@ class DryRun:
     clock: Clock
     virtual_bus: VirtualBus | None
     joint_map: JointMap
+    physics: Any = None  # the PhysicsWorld driving the chain (dry runs with physics)
 
 
 def emulated_chain(cfg: TrunkConfig, clock: Clock, *, faults: FaultPlan | None = None,
@@ -108,8 +110,13 @@ def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None) -
 
 @contextlib.contextmanager
 def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan | None = None,
-                start_angles: np.ndarray | None = None) -> Iterator[DryRun]:
-    """The bus opened, checked, configured and holding torque, on an emulated chain."""
+                start_angles: np.ndarray | None = None, physics: Any = None
+                ) -> Iterator[DryRun]:
+    """The bus opened, checked, configured and holding torque, on an emulated chain.
+
+    ``physics``: a `trunkbot.sim.physics.PhysicsScene` (virtual time only) puts the chain's
+    servos in front of a MuJoCo trunk in that scene instead of the ideal position loop.
+    """
     if faults is not None:  # in real time the chain is built in the child: check here
         faults.check_ids(s.id for s in cfg.servos)
     jm = JointMap.from_config(cfg)
@@ -124,13 +131,19 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
         return
     clock = VirtualClock()
     chain = emulated_chain(cfg, clock, faults=faults, start_angles=start_angles)
+    world = None
+    if physics is not None:
+        from trunkbot.sim.physics import PhysicsWorld
+
+        world = PhysicsWorld(cfg, chain, physics, start_angles=start_angles)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(_FAST_SWITCH_S)
     try:
         with open_virtual_bus(chain) as vbus:
             bus = _ready(cfg, vbus.port, VIRTUAL_TIME_LATENCY_MS)
             try:
-                yield DryRun(bus=bus, chain=chain, clock=clock, virtual_bus=vbus, joint_map=jm)
+                yield DryRun(bus=bus, chain=chain, clock=clock, virtual_bus=vbus, joint_map=jm,
+                             physics=world)
             finally:
                 bus.close()
     finally:

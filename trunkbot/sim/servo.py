@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Protocol
 
 from trunkbot.hardware.control_table import (
     ACCELERATION_UNIT_RPM2,
@@ -77,6 +78,14 @@ OVERLOAD_AFTER_S = 1.0
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
 
 
+class Plant(Protocol):
+    """What moves the horn instead of the ideal position loop (``EmulatedServo.plant``)."""
+
+    def sync(self, now: float, force: bool = False) -> None: ...  # the plant up to ``now``
+
+    def write_present(self, servo: EmulatedServo) -> None: ...  # the Present* registers
+
+
 class EmulatedServo:
     """A servo of model ``spec``; time comes from ``clock`` (virtual or real)."""
 
@@ -91,6 +100,10 @@ class EmulatedServo:
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
+        # The plant the horn belongs to: None, the ideal position loop below (the horn is the
+        # profile); or a physics world (trunkbot.sim.physics) that turns the profile into
+        # torque and owns the Present* registers.
+        self.plant: Plant | None = None
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
         self._vel = 0.0  # pulses/s
@@ -138,6 +151,8 @@ class EmulatedServo:
     def value(self, name: str) -> int:
         """Value of register ``name`` as a READ would return it now (motion updated)."""
         self.update()
+        if self.plant is not None:
+            self.plant.sync(self._t, force=True)
         return self.get(name)
 
     @property
@@ -217,6 +232,8 @@ class EmulatedServo:
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return ErrorCode.ACCESS, b""
         self.update()
+        if self.plant is not None:
+            self.plant.sync(self._t, force=True)
         if self._present_stale:
             self._refresh_present()
         data = bytearray(self.memory[address: address + length])
@@ -427,6 +444,8 @@ class EmulatedServo:
         self._check_overload(now - self._t)
         self._t = now
         self._present_stale = True
+        if self.plant is not None:
+            self.plant.sync(now)
 
     def _check_overload(self, dt: float) -> None:
         """An external torque above stall torque for OVERLOAD_AFTER_S latches Overload."""
@@ -598,6 +617,9 @@ class EmulatedServo:
     def _refresh_present(self) -> None:
         """Write the RAM items the firmware keeps current (positions, velocity, load...)."""
         self._present_stale = False
+        if self.plant is not None:
+            self.plant.write_present(self)
+            return
         pos = round(self._pos)
         vel_units = round(self._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
         self.set("Present Position", pos)

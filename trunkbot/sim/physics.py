@@ -1,0 +1,296 @@
+"""Physics for the emulated chain: every emulated servo drives its MuJoCo joint like firmware.
+
+`PhysicsWorld` is the *plant* behind the emulated servos (`EmulatedServo.plant`). The servos keep
+their own control table and profile generator (Position Trajectory); the world turns each
+servo's profile into torque the way an X-series servo does (`trunkbot.sim.motor`, after BAM):
+
+    PWM  = KPP·e + KPI·Σe + KDP·Δe     (e = profile − present, pulses; gains from the servo's
+                                         own Position P/I/D Gain registers, read every sync)
+    duty = clip(PWM, ±min(PWM Limit, |Goal PWM|)) / 885
+    τ    = (kt/R)·V_in·duty − (kt²/R)·ω − friction(ω, τ)    on the joint, × the servo's direction
+
+and steps MuJoCo (``TIMESTEP_S``) up to the emulator's clock whenever any servo is read or
+written, so physics runs in the emulator's time (virtual or real) and identical inputs give
+identical results. Present Position/Velocity/Current/Load/PWM/Moving/Input Voltage come from the
+simulation. Overload latches like the firmware's: output held at its PWM limit for
+``OVERLOAD_AFTER_S`` (the emulator's figure) sets the bit and, as Shutdown says, takes torque off.
+
+What is not modelled: the firmware's feedforward gains, the velocity loop of Velocity mode (its
+profile is tracked by the position loop), current-based position mode's current limit, PWM
+Slope, temperature. A joint whose servo never had torque on rests as on its stand (held by a
+large friction), so a dry run starts at its rest pose rather than from a trunk that fell
+before the bring-up; once torque has been on, torque off leaves the joint limp.
+
+The food moves only through MuJoCo's contacts and friction; the mouth takes it (holds it where
+it is) once it comes within ``mouth_tol_m`` of the mouth while lifted off the table.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from trunkbot.config import TrunkConfig
+from trunkbot.export.bodies import SceneBodies, trunk_bodies
+from trunkbot.export.mjcf import TIMESTEP_S, to_mjcf
+from trunkbot.hardware.control_table import HardwareError, OperatingMode
+from trunkbot.model import TrunkModel
+from trunkbot.sim.monitor import PhysicsMonitor
+from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL
+from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
+
+log = logging.getLogger(__name__)
+
+LAG_S = 0.02  # how far physics may lag the clock between reads
+_STAND_FRICTION_NM = 1e3  # a joint never driven rests as on its stand
+_POSITION_MODES = (OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION,
+                   OperatingMode.CURRENT_BASED_POSITION)
+
+
+@dataclass(frozen=True)
+class PhysicsScene:
+    """What lies around the trunk: the table and foods, which food is the feed's, the mouth."""
+
+    bodies: SceneBodies | None = None
+    food: int | None = 0  # index into bodies.foods of the food the feed is after
+    mouth: np.ndarray | None = None  # (3,) m
+    mouth_tol_m: float = 0.04
+
+
+def _engine() -> tuple[object, str]:
+    try:
+        import mujoco
+    except ImportError:
+        from trunkbot.errors import UsageError
+
+        raise UsageError("--physics needs MuJoCo: pip install 'trunkbot[physics]'") from None
+    return mujoco, str(mujoco.__version__)
+
+
+class PhysicsWorld:
+    """The MuJoCo trunk of ``cfg`` driven by the emulated servos of ``chain``."""
+
+    def __init__(self, cfg: TrunkConfig, chain, scene: PhysicsScene | None = None,
+                 start_angles: np.ndarray | None = None, timestep_s: float = TIMESTEP_S,
+                 supply_v: float | None = None) -> None:
+        self.mj, self.version = _engine()
+        self.scene = scene or PhysicsScene()
+        bodies = trunk_bodies(cfg)
+        self.bodies = bodies
+        self.model = self.mj.MjModel.from_xml_string(to_mjcf(bodies, self.scene.bodies,
+                                                             timestep_s))
+        self.data = self.mj.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.servos = [chain.servo(s.id) for s in cfg.servos]
+        self.labels = [f"joint {s.joint} {s.role} (id {s.id})" for s in cfg.servos]
+        m = self.model
+        self.dof = np.array([m.jnt_dofadr[m.joint(f"j{s.joint}_{s.role}").id]
+                             for s in cfg.servos])
+        self.qadr = np.array([m.jnt_qposadr[m.joint(f"j{s.joint}_{s.role}").id]
+                              for s in cfg.servos])
+        self.direction = np.array([float(s.direction) for s in cfg.servos])
+        self.centre = np.array([2048.0 + s.offset_ticks for s in cfg.servos])
+        motors = [bodies.motors[s.joint][0 if s.role == "head" else 1] for s in cfg.servos]
+        self.motors = motors
+        self.stall = np.array([p.stall_torque_nm for p in motors])
+        self.k_volt = np.array([p.torque_per_volt for p in motors])
+        self.k_emf = np.array([p.emf_damping_nms for p in motors])
+        self.kt = np.array([p.torque_constant_nm_a for p in motors])
+        self.coulomb = np.array([p.coulomb_nm for p in motors])
+        self.static = np.array([p.static_nm for p in motors])
+        self.stribeck = np.array([p.stribeck_rad_s for p in motors])
+        self.load_fric = np.array([p.load_friction for p in motors])
+        self.viscous = np.array([p.viscous_nms for p in motors])
+        self.supply_v = np.array([supply_v if supply_v is not None else p.rated_voltage_v
+                                  for p in motors])
+        n = len(self.servos)
+        self.ever_on = np.zeros(n, dtype=bool)
+        self.integral = np.zeros(n)
+        self.last_error = np.zeros(n)
+        self.saturated_s = np.zeros(n)
+        self.torque = np.zeros(n)  # motor torque at the shaft, N·m (servo's own sense)
+        self.duty = np.zeros(n)
+        if start_angles is not None:
+            q = np.asarray(start_angles, dtype=float).reshape(-1)
+            self.data.qpos[self.qadr] = q
+        self.mj.mj_forward(self.model, self.data)
+        self.t = chain.clock.now()
+        self._profile = np.array([s._pos for s in self.servos])
+        self._busy = False
+        self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
+        self._version = 0  # bumped by every physics step batch (for write_present's cache)
+        self._written: dict[int, tuple] = {}
+        self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
+        for s in self.servos:
+            s.plant = self
+        self._present()
+
+    # ------------------------------------------------------------------ the plant interface
+    def sync(self, now: float, force: bool = False) -> None:
+        """Step the physics up to ``now``: always before a read (``force``), otherwise when it
+        lags by ``LAG_S`` (every servo update calls this; re-entry is a no-op). Between two
+        syncs each servo's profile is interpolated linearly, so batching costs no accuracy
+        worth the Python time of a sync per packet."""
+        if self._busy or now < self.t + self.dt or (not force and now < self.t + LAG_S):
+            return
+        self._busy = True
+        try:
+            self._advance(now)
+        finally:
+            self._busy = False
+
+    @staticmethod
+    def _layout_of(spec) -> dict[str, tuple[int, int, bool]]:
+        """(address, size, signed) of the Present* registers; "Present Load" is Present
+        Current on models with a current sensor (same address)."""
+        layout = {}
+        for name in ("Present Position", "Position Trajectory", "Present Velocity",
+                     "Velocity Trajectory", "Present PWM", "Present Input Voltage", "Moving",
+                     "Moving Status", "Present Temperature", "Realtime Tick",
+                     "Moving Threshold"):
+            reg = spec.register(name)
+            layout[name] = (reg.address, reg.size, reg.signed)
+        reg = spec.register("Present Current" if spec.has_current_sensor else "Present Load")
+        layout["Present Load"] = (reg.address, reg.size, True)
+        return layout
+
+    def write_present(self, servo) -> None:
+        """The servo's Present* registers from the simulation (its profile gives Position and
+        Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
+        after every write and before every read."""
+        k = self._index[servo.id]
+        mem, lay = servo.memory, self._layouts[servo.id]
+        # most calls follow a write that changed no input of these registers: skip them (a
+        # new Goal Position shows in Moving Status's in-position bit from the next step on)
+        key = (self._version, servo._pos, servo._vel, mem[64])
+        if self._written.get(servo.id) == key:
+            return
+        self._written[servo.id] = key
+        profile = round(servo._pos)
+        profile_v = round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
+        moving = servo._moving()
+        vel = int(self._vel_units[k])
+        pos = int(self._pos_ticks[k])
+        if servo.spec.has_current_sensor:
+            unit = servo.spec.current_unit_ma or 1.0
+            load = round(self.torque[k] / self.kt[k] * 1000.0 / unit)
+        else:
+            load = round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000)
+        status = 0
+        if servo.torque_on and not moving and abs(servo._raw("Goal Position") - pos) <= 1:
+            status |= 0x01
+        if moving:
+            status |= 0x02 | (servo._profile_type << 4)
+        threshold = mem[lay["Moving Threshold"][0]] | (mem[lay["Moving Threshold"][0] + 1] << 8)
+        values = {
+            "Present Position": pos, "Position Trajectory": profile,
+            "Present Velocity": vel, "Velocity Trajectory": profile_v,
+            "Present PWM": round(self.duty[k] * PWM_FULL), "Present Load": load,
+            "Present Input Voltage": round(self.supply_v[k] * 10),
+            "Moving": 1 if moving or abs(vel) > threshold else 0, "Moving Status": status,
+            "Present Temperature": round(servo.temperature_c),
+            "Realtime Tick": int(servo.clock.now() * 1000) % 32768,
+        }
+        for name, v in values.items():
+            a, size, signed = lay[name]
+            mem[a:a + size] = int(v).to_bytes(size, "little", signed=signed)
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self, now: float) -> None:
+        servos = self.servos
+        for s in servos:
+            s.update(now)  # the profile generators to now (their sync calls return at once)
+        target = np.array([s._pos for s in servos])  # pulses, at `now`
+        on = np.array([s.torque_on and s.memory[11] in _POSITION_MODES for s in servos])
+        self.ever_on |= on
+        regs = self._read_registers()
+        kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
+        limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
+        homing = regs[:, 5]
+        m, d, mj = self.model, self.data, self.mj
+        steps = int((now - self.t) / self.dt + 1e-9)
+        start, span = self.t, max(now - self.t, 1e-12)
+        previous = self._profile
+        self.integral[~on] = 0.0
+        stand = ~self.ever_on
+        ms_per_step = self.dt * 1000.0
+        for k in range(steps):
+            frac = ((k + 1) * self.dt) / span
+            goal = previous + (target - previous) * min(1.0, frac)
+            q = d.qpos[self.qadr]
+            w = d.qvel[self.dof]
+            present = self.centre + homing + self.direction * q * PULSES_PER_RAD
+            error = goal - present
+            self.integral += error * ms_per_step
+            pwm = kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+            self.last_error = error
+            sat = on & (np.abs(pwm) >= limit)
+            duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
+            # the driven motor's own torque (back-EMF braking is the joint damping below,
+            # integrated implicitly by MuJoCo)
+            torque = self.k_volt * self.supply_v * duty
+            speed = np.abs(w)
+            friction = (self.coulomb + self.static * np.exp(-(speed / self.stribeck) ** 2)
+                        + self.load_fric * np.abs(torque))
+            m.dof_frictionloss[self.dof] = np.where(stand, _STAND_FRICTION_NM, friction)
+            m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
+            d.qfrc_applied[self.dof] = self.direction * torque
+            mj.mj_step(m, d)
+            self.saturated_s = np.where(sat, self.saturated_s + self.dt, 0.0)
+            # what the current sensor sees: drive minus back-EMF
+            self.torque = torque - np.where(on, self.k_emf * self.direction * w, 0.0)
+            self.duty = duty
+            self.monitor.on_step(start + (k + 1) * self.dt, goal, present, np.abs(self.torque))
+        self.t = start + steps * self.dt
+        self._profile = target
+        for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
+            servos[i]._pos = float(self.centre[i] + homing[i]
+                                   + self.direction[i] * d.qpos[self.qadr[i]] * PULSES_PER_RAD)
+            servos[i]._vel = 0.0
+        self._present(homing)
+        self._version += 1
+        self.monitor.on_sync(self.t, target, homing)
+        for i in np.flatnonzero(self.saturated_s >= OVERLOAD_AFTER_S):
+            s = servos[i]
+            if not s.hardware_error_status & HardwareError.OVERLOAD:
+                log.info("%s: output at its PWM limit for %.1f s: Overload", self.labels[i],
+                         OVERLOAD_AFTER_S)
+                self.monitor.note_overload(self.t, int(i))
+                s.raise_hardware_error(HardwareError.OVERLOAD)
+            self.saturated_s[i] = 0.0
+
+    _REGISTERS = ("Position P Gain", "Position I Gain", "Position D Gain", "PWM Limit",
+                  "Goal PWM", "Homing Offset")
+
+    def _read_registers(self) -> np.ndarray:
+        """(S, 6): the `_REGISTERS` of every servo, straight from its memory (this runs on
+        every sync: the register objects' decode is too slow for it)."""
+        if not hasattr(self, "_layout"):
+            spec = self.servos[0].spec
+            self._layout = [(spec.register(n).address, spec.register(n).end,
+                             spec.register(n).signed) for n in self._REGISTERS]
+        out = np.empty((len(self.servos), len(self._REGISTERS)))
+        for k, s in enumerate(self.servos):
+            mem = s.memory
+            out[k] = [int.from_bytes(mem[a:e], "little", signed=sg) for a, e, sg in self._layout]
+        return out
+
+    def _present(self, homing: np.ndarray | None = None) -> None:
+        if homing is None:
+            homing = self._read_registers()[:, 5]
+        self._index = {s.id: k for k, s in enumerate(self.servos)}
+        q = self.data.qpos[self.qadr]
+        w = self.data.qvel[self.dof]
+        self._pos_ticks = np.rint(self.centre + homing + self.direction * q * PULSES_PER_RAD)
+        self._vel_units = np.rint(self.direction * w * PULSES_PER_RAD
+                                  / PULSES_PER_S_PER_VELOCITY_UNIT)
+
+    # ------------------------------------------------------------------ views
+    def joint_angles(self) -> np.ndarray:
+        """The simulated joint angles (N, 2) rad."""
+        return self.data.qpos[self.qadr].reshape(-1, 2).copy()
+
+    def report(self) -> dict[str, object]:
+        return self.monitor.report()
