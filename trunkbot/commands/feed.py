@@ -73,6 +73,14 @@ def run(args: argparse.Namespace) -> int:
                                f"({target.describe()})")
     executed = {**execution_summary(ex), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
+    food = (ex.physics or {}).get("food")
+    if food is not None:
+        # With physics the food's fate is what the contacts did; the kinematic rule's verdict
+        # stays in the JSON under "kinematic" for comparison.
+        executed["kinematic"] = world.as_dict()
+        executed["grasped"] = food["fate"] in ("held", "dropped")
+        executed["reached_mouth"] = bool(food["eaten"])
+        ok = ex.report.completed and food["eaten"]
     if args.json:
         out = plan.to_json()
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
@@ -82,9 +90,17 @@ def run(args: argparse.Namespace) -> int:
         state = "completed" if ex.report.completed else f"STOPPED: {ex.report.stopped}"
         print(f"feed {plan.food.kind} ({plan.grasp} from the {plan.side}, {target.describe()}): "
               f"{state}")
-        print(f"  grasped: {world.grasped}   reached the mouth: {world.reached_mouth}   "
-              f"closest to the mouth: food {_mm(world.food_to_mouth_min_m)}, tip "
-              f"{_mm(world.tip_to_mouth_min_m)}")
+        if food is not None:
+            phys = ex.physics or {}
+            worst = phys["worst_tracking"]
+            print(f"  physics ({phys['engine']} {phys['version']}): food {food['fate']}, eaten: "
+                  f"{food['eaten']}; worst tracking {worst['worst_tracking_deg']:.1f} deg "
+                  f"({worst['servo']}, t={worst['worst_tracking_t_s']:.2f} s); tip sag up to "
+                  f"{_mm(phys['tip_sag_max_m'])}")
+        else:
+            print(f"  grasped: {world.grasped}   reached the mouth: {world.reached_mouth}   "
+                  f"closest to the mouth: food {_mm(world.food_to_mouth_min_m)}, tip "
+                  f"{_mm(world.tip_to_mouth_min_m)}")
         loop = ex.report.loop
         print(f"  loop {loop.rate_hz:.1f} Hz, {loop.missed} missed deadlines, max cycle "
               f"{loop.max_cycle_ms:.1f} ms; {ex.bus_stats.get('retries', 0)} retries; "
@@ -97,6 +113,16 @@ def run(args: argparse.Namespace) -> int:
     if not ex.report.completed:
         print(f"trunkbot feed: stopped: {ex.report.stopped}", file=sys.stderr)
         return exit_code(ex)
+    if not ok and food is not None:
+        when = "" if food["t_s"] is None else f" at t={food['t_s']:.2f} s"
+        gap = food["trunk_gap_min_m"]
+        to_mouth = food["to_mouth_min_m"]
+        print(f"trunkbot feed: physics: the {plan.food.kind} was {food['fate']}{when}, not eaten "
+              f"(closest: trunk to food {_mm(gap if gap is not None else float('inf'))}, food to "
+              f"mouth {_mm(to_mouth if to_mouth is not None else float('inf'))}; tip sag up to "
+              f"{_mm((ex.physics or {})['tip_sag_max_m'])}); see docs/physics.md",
+              file=sys.stderr)
+        return EXIT_NOT_EATEN
     if not ok:
         missed = "grasped the food" if not world.grasped else "brought it to the mouth"
         print(f"trunkbot feed: the motion ran, but the trunk never {missed} (closest: tip to "

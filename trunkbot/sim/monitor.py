@@ -65,6 +65,7 @@ class PhysicsMonitor:
         self.fate_t: float | None = None
         self.eaten_t: float | None = None
         self.food_to_mouth_min = math.inf
+        self.trunk_to_food = (math.inf, -1, 0.0)  # closest flesh surface: (m, point, t)
         self.food_path: list[tuple[float, np.ndarray]] = []
 
     # ------------------------------------------------------------------ per step
@@ -136,6 +137,11 @@ class PhysicsMonitor:
         if self.eaten:
             return
         self.touched |= self._food_touched
+        pts = np.vstack([d.xpos[self.seg_bodies], d.site_xpos[self.tip_site][None]])
+        gap = np.linalg.norm(pts - pos, axis=1) - self.model.radii - self.food_radius
+        k = int(np.argmin(gap))
+        if gap[k] < self.trunk_to_food[0]:
+            self.trunk_to_food = (float(gap[k]), k, t)
         up = pos[2] - self.food_rest[2]
         if not self.lifted and up > LIFTED_M and not self._food_on_table:
             self.lifted, self.fate_t = True, t
@@ -197,6 +203,10 @@ class PhysicsMonitor:
                 "fate": self.fate(), "t_s": None if self.fate_t is None else round(self.fate_t, 3),
                 "eaten": self.eaten,
                 "eaten_t_s": None if self.eaten_t is None else round(self.eaten_t, 3),
+                "trunk_gap_min_m": (round(self.trunk_to_food[0], 5)
+                                    if math.isfinite(self.trunk_to_food[0]) else None),
+                "trunk_gap_min_at": (f"P{self.trunk_to_food[1]} t={self.trunk_to_food[2]:.2f} s"
+                                     if self.trunk_to_food[1] >= 0 else None),
                 "to_mouth_min_m": (round(self.food_to_mouth_min, 5)
                                    if math.isfinite(self.food_to_mouth_min) else None),
                 "final_m": [round(float(v), 4) for v in self.food_path[-1][1]]
