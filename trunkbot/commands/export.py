@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 
 from trunkbot.behaviors.foods import load_foods, load_scene
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import load_config
 from trunkbot.export import to_mjcf, to_urdf, trunk_bodies
 from trunkbot.export.scene import bodies_of_scene

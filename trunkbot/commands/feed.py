@@ -17,22 +17,21 @@ import numpy as np
 
 from trunkbot.behaviors.feeding import holding_frame
 from trunkbot.behaviors.grasp import contact_points
-from trunkbot.cli import emit_json
 from trunkbot.commands._motion_args import (
     add_target_arguments,
     check_motion_outputs,
-    print_outputs,
-    target_from,
-)
-from trunkbot.commands.plan import add_plan_arguments, make_plan
-from trunkbot.config import load_config
-from trunkbot.execute import (
-    EXIT_NOT_EATEN,
     execution_summary,
     exit_code,
-    fault_plan,
-    run_trajectory,
+    print_outputs,
+    progress_printer,
+    stopped_text,
+    target_from,
 )
+from trunkbot.commands._output import emit_json
+from trunkbot.commands.plan import add_plan_arguments, make_plan
+from trunkbot.config import load_config
+from trunkbot.errors import ExitCode
+from trunkbot.execute import fault_plan, run_trajectory
 from trunkbot.sim.world import SceneSpec, simulate
 
 
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
               "above); a dry run only warns", file=sys.stderr)
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
-                        source=f"feed {plan.food.kind}", progress=not args.no_progress,
+                        source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
                         dry_run_start=plan.trajectory.angles[0],
                         physics_scene=physics_scene(args, plan) if target.physics else None)
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
@@ -71,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         render_execution(trunk.config, played, args.render, scene=scene, world=world,
                          title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
                                f"({target.describe()})")
-    executed = {**execution_summary(ex), **world.as_dict()}
+    executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     food = (ex.physics or {}).get("food")
     if food is not None:
@@ -87,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
                     "record": args.record, "ok": ok})
         emit_json(out)
     else:
-        state = "completed" if ex.report.completed else f"STOPPED: {ex.report.stopped}"
+        state = ("completed" if ex.report.completed
+                 else f"STOPPED: {stopped_text(ex, target.dry_run)}")
         print(f"feed {plan.food.kind} ({plan.grasp} from the {plan.side}, {target.describe()}): "
               f"{state}")
         if food is not None:
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  warning: {problem}")
         print_outputs(args)
     if not ex.report.completed:
-        print(f"trunkbot feed: stopped: {ex.report.stopped}", file=sys.stderr)
+        print(f"trunkbot feed: stopped: {stopped_text(ex, target.dry_run)}", file=sys.stderr)
         return exit_code(ex)
     if not ok and food is not None:
         when = "" if food["t_s"] is None else f" at t={food['t_s']:.2f} s"
@@ -122,14 +122,14 @@ def run(args: argparse.Namespace) -> int:
               f"mouth {_mm(to_mouth if to_mouth is not None else float('inf'))}; tip sag up to "
               f"{_mm((ex.physics or {})['tip_sag_max_m'])}); see docs/physics.md",
               file=sys.stderr)
-        return EXIT_NOT_EATEN
+        return ExitCode.NOT_EATEN
     if not ok:
         missed = "grasped the food" if not world.grasped else "brought it to the mouth"
         print(f"trunkbot feed: the motion ran, but the trunk never {missed} (closest: tip to "
               f"food {_mm(world.tip_to_food_min_m)}, food to mouth "
               f"{_mm(world.food_to_mouth_min_m)}); try another position or --mouth ik",
               file=sys.stderr)
-        return EXIT_NOT_EATEN
+        return ExitCode.NOT_EATEN
     return 0
 
 
