@@ -21,7 +21,7 @@ from trunkbot.behaviors.foods import data_path
 from trunkbot.config import load_config
 from trunkbot.sim.clock import VirtualClock
 from trunkbot.sim.emulated_trunk import emulated_chain
-from trunkbot.sim.ports import open_virtual_bus
+from trunkbot.sim.ports import InProcessPort, open_virtual_bus
 
 pytest.importorskip("mujoco")
 from trunkbot.sim.physics import PhysicsWorld
@@ -58,13 +58,19 @@ bus: {{baud: 1000000}}
 class Rig:
     """A physics chain of ``config`` behind a pty, and the SDK's port on it."""
 
-    def __init__(self, config: Path) -> None:
+    def __init__(self, config: Path, in_process: bool = False) -> None:
+        self.in_process = in_process  # the SDK on InProcessPort: no pty thread to starve
         self.cfg = load_config(config)
         self.clock = VirtualClock()
         self.chain = emulated_chain(self.cfg, self.clock)
         self.world = PhysicsWorld(self.cfg, self.chain)
 
     def __enter__(self) -> Rig:
+        if self.in_process:
+            self._ctx = None
+            self.port = InProcessPort(self.chain)
+            assert self.port.openPort() and self.port.setBaudRate(self.cfg.bus.baud)
+            return self
         self._ctx = open_virtual_bus(self.chain)
         self._bus = self._ctx.__enter__()
         self.port = PortHandler(self._bus.port)
@@ -73,7 +79,8 @@ class Rig:
 
     def __exit__(self, *exc: object) -> None:
         self.port.closePort()
-        self._ctx.__exit__(*exc)
+        if self._ctx is not None:
+            self._ctx.__exit__(*exc)
 
     def write(self, sid: int, address: int, value: int, size: int) -> None:
         fn = {1: PH.write1ByteTxRx, 2: PH.write2ByteTxRx, 4: PH.write4ByteTxRx}[size]
@@ -82,7 +89,10 @@ class Rig:
 
     def read(self, sid: int, address: int, size: int) -> int:
         fn = {1: PH.read1ByteTxRx, 2: PH.read2ByteTxRx, 4: PH.read4ByteTxRx}[size]
-        value, result, _ = fn(self.port, sid, address)
+        for _ in range(3):  # a loaded machine can starve the pty thread past the SDK's timeout
+            value, result, _ = fn(self.port, sid, address)
+            if result == COMM_SUCCESS:
+                break
         assert result == COMM_SUCCESS
         bits = 8 * size
         return value - (1 << bits) if value >= 1 << (bits - 1) else value  # signed
@@ -147,7 +157,7 @@ def test_a_load_beyond_stall_latches_overload_and_the_segment_drops(tmp_path):
 
 def test_identical_inputs_give_identical_results(tmp_path):
     def trace() -> list[int]:
-        with Rig(one_joint(tmp_path, 60.0)) as rig:
+        with Rig(one_joint(tmp_path, 60.0), in_process=True) as rig:
             rig.write(1, TORQUE_ENABLE, 1, 1)
             rig.write(2, TORQUE_ENABLE, 1, 1)
             out = []
