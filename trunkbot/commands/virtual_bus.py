@@ -38,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None, choices=sorted(MODELS),
                         help=f"model of the --ids servos (default: {DEFAULT_MODEL}); the "
                              f"config's servo map names each servo's own model")
+    parser.add_argument("--physics", action="store_true",
+                        help="the servos drive a MuJoCo model of the configured trunk (gravity, "
+                             "inertia, the firmware's position loop; needs trunkbot[physics]; "
+                             "see docs/physics.md)")
     parser.add_argument("--firmware", type=int, default=None, metavar="V",
                         help="firmware version the servos report (default: the model's; "
                              "older than 45 (X430) / 46 (X330) disables Fast Sync Read)")
@@ -115,6 +119,14 @@ def build_chain(args: argparse.Namespace) -> Chain:
 
 def run(args: argparse.Namespace) -> int:
     chain = build_chain(args)
+    if args.physics:
+        if args.ids is not None:
+            raise UsageError("--physics simulates the configured trunk; leave out --ids (the "
+                             "config's servo map is the chain)")
+        from trunkbot.config import load_config
+        from trunkbot.sim.physics import PhysicsWorld
+
+        PhysicsWorld(load_config(args.config), chain)  # attaches itself to the servos
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: FrameType | None) -> None:

@@ -44,6 +44,7 @@ from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 log = logging.getLogger(__name__)
 
 LAG_S = 0.02  # how far physics may lag the clock between reads
+MAX_CATCHUP_STEPS = 500  # at most this much physics (1 s) inside one sync
 _STAND_FRICTION_NM = 1e3  # a joint never driven rests as on its stand
 _POSITION_MODES = (OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION,
                    OperatingMode.CURRENT_BASED_POSITION)
@@ -211,6 +212,13 @@ class PhysicsWorld:
         homing = regs[:, 5]
         m, d, mj = self.model, self.data, self.mj
         steps = int((now - self.t) / self.dt + 1e-9)
+        if steps > MAX_CATCHUP_STEPS:
+            # real time after a long silence (a suspended process): the world pauses rather
+            # than computing minutes of physics inside one reply
+            log.warning("physics paused for %.1f s (the host was away)",
+                        (steps - MAX_CATCHUP_STEPS) * self.dt)
+            self.t += (steps - MAX_CATCHUP_STEPS) * self.dt
+            steps = MAX_CATCHUP_STEPS
         start, span = self.t, max(now - self.t, 1e-12)
         previous = self._profile
         self.integral[~on] = 0.0
