@@ -24,7 +24,7 @@ from trunkbot.export.bodies import (
     table_box,
 )
 
-TIMESTEP_S = 0.002
+TIMESTEP_S = 0.004
 
 
 def _v(values) -> str:
