@@ -92,15 +92,19 @@ def main() -> None:
 
     p = phys["physics"]
     food = p["food"]
+    stopped = "" if phys["stopped"] is None else f" (stopped: {phys['stopped']})"
+    header = ("| servo | stall N·m | static worst N·m | static / stall | physics worst N·m | "
+              "physics / stall | worst tracking deg |")
     text = f"""# Physics dry runs: speed and torque
 
 `nice .venv/bin/python benchmarks/physics.py` ({dt.date.today().isoformat()}); machine:
 {describe("mujoco", "dynamixel-sdk")}.
 
-The README's main feed, `feed apple --scene table --dry-run`, planned once ({len(plan.trajectory.times)}
-samples at {trunk.config.bus.rate_hz:g} Hz), run through the real bus on the emulated chain in virtual
-time. Real-time factor = the motion's virtual duration / the run's time (wall, or the process's CPU
-time over all its threads; the machine is shared, so wall time depends on the other processes).
+The README's main feed, `feed apple --scene table --dry-run`, planned once
+({len(plan.trajectory.times)} samples at {trunk.config.bus.rate_hz:g} Hz), run through the real
+bus on the emulated chain in virtual time. Real-time factor = the motion's virtual duration /
+the run's time (wall, or the process's CPU time over all its threads; the machine is shared, so
+wall time depends on the other processes).
 "physics" is the CPU time spent stepping MuJoCo and the firmware model.
 
 | run | virtual s | wall s | CPU s | physics CPU s | x real time (wall) | x real time (CPU) |
@@ -108,7 +112,7 @@ time over all its threads; the machine is shared, so wall time depends on the ot
 {line("kinematic", kin)}
 {line("physics", phys)}
 
-Physics run: completed {phys["completed"]}{"" if phys["stopped"] is None else f" (stopped: {phys['stopped']})"};
+Physics run: completed {phys["completed"]}{stopped};
 the apple {food["fate"]}, eaten {food["eaten"]}, closest flesh-to-apple gap
 {food["trunk_gap_min_m"]} m; tip sag against the plan up to {p["tip_sag_max_m"]:.3f} m at
 t={p["tip_sag_t_s"]:.2f} s.
@@ -119,7 +123,7 @@ Static: the largest gravity torque of the plan's poses (the load check's estimat
 no inertia). Physics: the largest torque the motor gave (stall-limited, so a servo at 100 % was
 asked for more than it has). Tracking: the servo's worst |profile - present|.
 
-| servo | stall N·m | static worst N·m | static / stall | physics worst N·m | physics / stall | worst tracking deg |
+{header}
 |---|---|---|---|---|---|---|
 """ + "\n".join(rows) + "\n"
     out = HERE / "results" / "physics.md"
