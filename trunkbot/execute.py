@@ -65,6 +65,7 @@ class Execution:
     chain: Chain | None = None  # the emulated chain (dry runs), for tests and checks
     warnings: list[str] = field(default_factory=list)
     physics: dict[str, object] | None = None  # what the physics did (dry runs with physics)
+    physics_world: object = None  # the PhysicsWorld itself (its monitor has the food's path)
 
     def executed(self) -> Trajectory:
         return self.report.telemetry.executed()
@@ -162,4 +163,5 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         warnings = list(bus.warnings) + ([over_budget] if over_budget else [])
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
                          warnings=warnings,
-                         physics=world.report() if world is not None else None)
+                         physics=world.report() if world is not None else None,
+                         physics_world=world)

@@ -11,6 +11,7 @@ Exit codes: 0 eaten, 2 bad input, 3 cannot be planned, 4 bus error, 5 stopped by
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
@@ -64,10 +65,15 @@ def run(args: argparse.Namespace) -> int:
                       carry_point=holding_frame(trunk.model, plan.grasp))
     played = ex.executed()
     world = simulate(trunk.model, played.times, played.angles, scene)
+    drawn = world
+    if ex.physics_world is not None:  # draw the food where the physics put it
+        track = ex.physics_world.monitor.food_track(played.times)
+        if track is not None:
+            drawn = dataclasses.replace(world, food_path=track)
     if args.render:
         from trunkbot.sim.render import render_execution
 
-        render_execution(trunk.config, played, args.render, scene=scene, world=world,
+        render_execution(trunk.config, played, args.render, scene=scene, world=drawn,
                          title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
                                f"({target.describe()})")
     executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}

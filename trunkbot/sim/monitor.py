@@ -164,6 +164,14 @@ class PhysicsMonitor:
         dof = m.jnt_dofadr[self.food_joint]
         d.qvel[dof: dof + 6] = 0.0
 
+    def food_track(self, times: np.ndarray) -> np.ndarray | None:
+        """The food's centre (T, 3) m at ``times`` (T,) s, from the physics samples."""
+        if not self.food_path:
+            return None
+        t = np.array([p[0] for p in self.food_path])
+        xyz = np.array([p[1] for p in self.food_path])
+        return np.stack([np.interp(times, t, xyz[:, a]) for a in range(3)], axis=1)
+
     # ------------------------------------------------------------------ report
     def fate(self) -> str:
         if self.food_body is None:
