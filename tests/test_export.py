@@ -91,3 +91,16 @@ def test_mjcf_scene_masses_and_free_foods(tmp_path):
         d.qvel[: 2 * trunk.n_joints] = 0
         mujoco.mj_step(m, d)
     assert np.linalg.norm(d.xpos[apple.id] - start) < 0.003
+
+
+@pytest.mark.parametrize("args, names", [
+    (["export", "--format", "mjcf", "--out", "trunk.png"], "--out"),
+    (["export", "--format", "urdf", "--out", "t.urdf", "--scene", "nosuchscene"], "nosuchscene"),
+    (["feed", "apple", "--scene", "table", "--port", "/dev/null", "--physics"], "--physics"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, args, names):
+    res = subprocess.run([sys.executable, "-m", "trunkbot", *args], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and names in lines[0] and "Traceback" not in res.stderr
