@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import os
 import sys
 
@@ -79,7 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     _output.start("--json" in raw)
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = _output.configure_logging(args.debug)
+    with _output.library_logging(args.debug):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args._module.run(args))
     except TrunkbotError as exc:
@@ -101,8 +104,6 @@ def main(argv: list[str] | None = None) -> int:
             _output.failure_json("interrupted", ExitCode.INTERRUPTED)
         print(f"trunkbot {args.command}: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    finally:
-        logging.getLogger("trunkbot").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

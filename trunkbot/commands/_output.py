@@ -6,9 +6,11 @@ person (or JSON for a program). ``cli.main`` starts a session per command run.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,11 +78,19 @@ class _StderrHandler(logging.Handler):
         print(f"trunkbot: {level}: {record.getMessage()}", file=sys.stderr, flush=True)
 
 
-def configure_logging(debug: bool) -> logging.Handler:
-    """Send the library's log records (``trunkbot.*``) to stderr; returns the handler."""
+@contextlib.contextmanager
+def library_logging(debug: bool) -> Iterator[None]:
+    """While a command runs, the library's log records (``trunkbot.*``) go to stderr as
+    ``trunkbot: warning: ...`` (with --debug: everything); afterwards as before."""
     handler = _StderrHandler(logging.DEBUG if debug else logging.WARNING)
-    root = logging.getLogger("trunkbot")
-    root.addHandler(handler)
-    root.setLevel(logging.DEBUG if debug else logging.INFO)
-    root.propagate = False
-    return handler
+    log = logging.getLogger("trunkbot")
+    before = (log.level, log.propagate)
+    log.addHandler(handler)
+    log.setLevel(logging.DEBUG if debug else logging.INFO)
+    log.propagate = False
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(before[0])
+        log.propagate = before[1]
