@@ -175,11 +175,19 @@ def test_a_jump_in_the_file_is_named_not_answered_with_an_impossible_speed(recor
                                                                            tmp_path):
     lines = recording.read_text().splitlines(keepends=True)
     body = []
+    previous_t, jumped = None, False
     for n, line in enumerate(lines):
-        if n >= 30 and not line.startswith("#") and line[0].isdigit():
+        if not line.startswith("#") and line[0].isdigit():
             cells = line.rstrip("\n").split(",")
-            cells[1] = "59.5"  # j0_head_deg jumps to 59.5° (its limit is 60°) from here on
-            line = ",".join(cells) + "\n"
+            if n >= 30:
+                if not jumped and previous_t is not None:
+                    # the jump takes 2 ms whatever the recording's sample interval (it was
+                    # recorded in real time): no speed factor can play it
+                    cells[0] = f"{previous_t + 0.002:.6f}"
+                    jumped = True
+                cells[1] = "59.5"  # j0_head_deg jumps to 59.5° (its limit is 60°) from here
+                line = ",".join(cells) + "\n"
+            previous_t = float(cells[0])
         body.append(line)
     jump = tmp_path / "jump.csv"
     jump.write_text("".join(body))
