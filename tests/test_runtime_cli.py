@@ -142,7 +142,7 @@ def test_bring_up_on_a_port_verifies_configures_holds_and_closes_holding(tmp_pat
     chain.servo(3).set("Return Delay Time", 50)  # an EEPROM setting to put right
     chain.push_to(5, 2300)  # the trunk sags somewhere: torque on must hold it there
     with open_virtual_bus(chain) as vbus:
-        with open_servos(CFG, Target(dry_run=False, port=vbus.port)) as (bus, clock, emu):
+        with open_servos(CFG, Target(dry_run=False, port=vbus.port)) as (bus, clock, emu, _):
             assert emu is None and isinstance(clock, RealClock)
             assert bus.torque_enabled
             chain.update()
