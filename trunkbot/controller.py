@@ -319,7 +319,10 @@ class Controller:
             if self.on_progress is not None and t >= next_progress:
                 next_progress += s.progress_every_s
                 self.on_progress(phase, t, plan.end_s, (k + 1) / max(self.clock.now() - t0, 1e-9))
-            if at_rest and not np.any(safety.velocity):
+            # at rest once the stage has settled too (bounded: a stage still catching up
+            # after a jump gets one more second, then the chain holds where it got to)
+            if at_rest and (not np.any(safety.velocity) or
+                            (k - brake_k) * dt > brake.duration_s + 1.0):
                 self._hold(safety.previous)  # the last safe pose stays the goal
                 break
             k += 1
