@@ -571,3 +571,24 @@ def test_write_goals_clips_below_and_counts_every_clip_and_names_a_port_failure(
         bus.link.port.writePort = unplugged
         with pytest.raises(PortFailure, match="during a Sync Write of Goal Position"):
             bus.write_goals(ticks)
+
+
+def test_the_counts_add_up_over_a_run():
+    s = stage()
+    goals = np.zeros((400, N, 2))
+    goals[1:, 0, 0] = 0.5  # a jump
+    goals[200:, 1, 1] = -0.5  # a second one later
+    goals[300:, 3, 0] = LIM[3, 0, 1] + 0.1  # and a goal beyond the limit, held 100 cycles
+    play(s, goals)
+    assert s.counts.speed_clamps == 3 and s.counts.acceleration_clamps >= 3  # three jumps
+    assert s.counts.position_clamps == 100
+
+
+def test_a_stage_never_reset_starts_from_its_first_finite_goal():
+    s = SafetyStage(JM, VMAX, AMAX)
+    first = np.full((N, 2), 0.2)
+    first[5, 1] = np.nan
+    safe, _ = s.limit(first, DT)
+    assert np.isfinite(safe).all()
+    assert s.previous[0, 0] == pytest.approx(0.2) and s.previous[5, 1] == 0.0
+    assert not s.velocity.any()
