@@ -304,11 +304,11 @@ def test_a_communication_loss_holds_at_the_last_goal_not_the_stale_pose_read():
         ctl = controller(dr)
         read = dr.bus.read_present
 
-        def noisy_reads():  # from t = 1 s every reply is lost, while goals still get through
-            if dr.clock.now() - started[0] >= 1.0:
+        def noisy_reads(diagnose: bool = True):  # from t = 1 s every reply is lost, while
+            if dr.clock.now() - started[0] >= 1.0:  # goals still get through
                 from trunkbot.errors import BusError
                 raise BusError("no reply to the Fast Sync Read")
-            return read()
+            return read(diagnose)
 
         started = [dr.clock.now()]
         dr.bus.read_present = noisy_reads

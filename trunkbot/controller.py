@@ -265,10 +265,11 @@ class Controller:
                 present = self.joint_map.to_angles(self.bus.read_present(diagnose=False))
                 last_read_ok = self.clock.now()
                 retries = self._retries()
-                if lost is not None or (limp_check and k % s.health_every):
-                    # back after a loss, or after a reply that needed another try (checked a
-                    # cycle later, not in a health cycle: the extra read fits the deadline):
-                    # a servo that was unplugged meanwhile (a power cycle) came back limp
+                spare = deadline - self.clock.now() > 0.5 * dt
+                if lost is not None or (limp_check and spare and k % s.health_every):
+                    # back after a loss, or after a reply that needed another try (checked in
+                    # a later cycle with time to spare, not a health cycle, so that the extra
+                    # read misses no deadline): a servo unplugged meanwhile came back limp
                     lost, limp_check = None, False
                     self._recover(safety)
                 elif retries > seen_retries:
