@@ -592,3 +592,40 @@ def test_a_stage_never_reset_starts_from_its_first_finite_goal():
     assert np.isfinite(safe).all()
     assert s.previous[0, 0] == pytest.approx(0.2) and s.previous[5, 1] == 0.0
     assert not s.velocity.any()
+
+
+def test_every_non_finite_goal_is_counted():
+    s = stage()
+    bad = np.full((N, 2), np.nan)
+    s.limit(bad, DT)
+    s.limit(bad, DT)
+    assert s.counts.position_clamps == 2
+
+
+def test_without_an_acceleration_limit_a_backward_jump_ramps_at_the_speed_limit():
+    s = SafetyStage(JM, VMAX, None)
+    start = np.full((N, 2), 0.5)
+    s.reset(start)
+    for _ in range(3):
+        s.limit(np.zeros((N, 2)), DT)
+    assert np.allclose(s.previous, 0.5 - 3 * 2.0 * DT)
+
+
+def test_an_acceleration_violation_is_judged_on_the_change_of_the_requests_speed():
+    # speeds up gently (6 rad/s²) to 0.06 rad/s, then reverses to -0.06 rad/s at once
+    v = np.r_[np.linspace(0.0, 0.06, 11), np.full(20, -0.06)]
+    goals = np.zeros((v.size, N, 2))
+    goals[:, 4, 0] = np.cumsum(v) * DT
+    s = stage()
+    play(s, goals)
+    assert s.counts.first_dynamics_violation == (
+        "joint 4 head at t=0.11 s: 688°/s² asked, limit 458°/s²")
+
+
+def test_a_goal_below_the_lower_limit_is_measured_from_it():
+    s = stage()
+    goal = np.zeros((N, 2))
+    goal[6, 0] = LIM[6, 0, 0] - math.radians(7)
+    s.limit(goal, DT, 0.5)
+    assert math.degrees(s.counts.worst_position_excess_rad) == pytest.approx(7, abs=1e-6)
+    assert s.counts.first_violation.startswith("joint 6 head at t=0.50 s")
