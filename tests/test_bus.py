@@ -258,7 +258,11 @@ def test_configure_turns_torque_off_before_the_eeprom(rig: Rig) -> None:
     with pytest.raises(BusError, match=r"servo 3 \(joint 1 head\): a write of Return Delay Time "
                                        r"= 0 was refused with Access Error"):
         rig.bus.write_register(3, "Return Delay Time", 0)
-    rig.bus.configure()
+    # a chain holding torque is holding a pose: bring-up lets it go only when asked
+    with pytest.raises(BusError, match=r"holds the trunk \(torque on\).*--release-torque"):
+        rig.bus.configure()
+    assert all(s.torque_on for s in rig.chain.servos)
+    rig.bus.configure(release_torque=True)
     for sid, (lo, hi) in EXPECTED_LIMITS.items():
         s = rig.servo(sid)
         assert not s.torque_on and s.get("Return Delay Time") == 0

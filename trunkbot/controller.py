@@ -444,3 +444,22 @@ def stop_on_signals(stop: StopRequest) -> Iterator[StopRequest]:
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+        if stop.set_at is not None and time.monotonic() - stop.set_at < SAME_CTRL_C_S:
+            _ignore_the_same_ctrl_c(stop.set_at, previous[signal.SIGINT])
+
+
+def _ignore_the_same_ctrl_c(first: float, then: object) -> None:
+    """The run braked and ended within ``SAME_CTRL_C_S`` of a Ctrl-C: the second SIGINT of
+    that same key press may still be on its way. Ignore it until the window closes, then
+    behave as ``then`` (the handler before the run)."""
+
+    def late(signum: int, frame: object) -> None:
+        if time.monotonic() - first < SAME_CTRL_C_S:
+            return
+        signal.signal(signal.SIGINT, then)  # type: ignore[arg-type]
+        if callable(then):
+            then(signum, frame)
+        elif then != signal.SIG_IGN:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, late)
