@@ -153,7 +153,7 @@ def test_calibration_file_missing_says_what_to_run(tmp_path: Path) -> None:
 
 def test_calibration_offset_out_of_range(tmp_path: Path) -> None:
     path = write_trunk(tmp_path, "calib/c.yaml", "servos:\n  - {id: 3, offset_ticks: 5000}\n")
-    with pytest.raises(ConfigError, match=r"servos\[0\]\.offset_ticks: must be within"):
+    with pytest.raises(ConfigError, match=r"servos\[0\]\.offset_ticks: must be <= 4095, got 5000"):
         load_config(path)
 
 

@@ -24,12 +24,11 @@ import numpy as np
 
 from trunkbot.errors import ConfigError
 from trunkbot.files import load_yaml
+from trunkbot.schema import trunk as schema
+from trunkbot.schema._base import validate
+from trunkbot.schema.trunk import ROLES, SDK_BAUDS, SERVO_BAUDS
 
-ROLES = ("head", "pitch")
-
-# Baud rates an X-series servo can be set to (Baud Rate register, e-manual).
-SERVO_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
-SDK_BAUDS = SERVO_BAUDS[:-1]  # dynamixel-sdk's PortHandler has no 4.5 Mbps setting
+__all__ = ["ROLES", "SDK_BAUDS", "SERVO_BAUDS", "TrunkConfig", "load_config", "parse_config"]
 
 
 def default_config_path() -> Path:
@@ -153,165 +152,6 @@ class TrunkConfig:
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
-# ---------------------------------------------------------------------------------------------
-# Validation helpers: each takes the value and its key path, and raises ConfigError naming both.
-
-
-class _Checker:
-    """Carries the file name so every message starts with it."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, path: str, message: str) -> ConfigError:
-        where = f"{self.source}: {path}" if path else self.source
-        return ConfigError(f"{where}: {message}")
-
-    def mapping(self, value: Any, path: str, allowed: set[str], required: set[str] = frozenset()
-                ) -> dict[str, Any]:
-        if not isinstance(value, dict):
-            raise self.fail(path, f"expected a mapping, got {_kind(value)}")
-        unknown = sorted(set(value) - allowed)
-        if unknown:
-            raise self.fail(_join(path, str(unknown[0])),
-                            f"unknown key (allowed here: {', '.join(sorted(allowed))})")
-        missing = sorted(required - set(value))
-        if missing:
-            raise self.fail(path, f"missing key '{missing[0]}'")
-        return value
-
-    def number(self, value: Any, path: str, *, positive: bool = False,
-               lo: float | None = None, hi: float | None = None) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(path, f"expected a number, got {_kind(value)}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.fail(path, f"{value} is not a finite number")
-        if positive and x <= 0:
-            raise self.fail(path, f"must be > 0, got {value}")
-        if lo is not None and x < lo:
-            raise self.fail(path, f"must be >= {lo}, got {value}")
-        if hi is not None and x > hi:
-            raise self.fail(path, f"must be <= {hi}, got {value}")
-        return x
-
-    def integer(self, value: Any, path: str, lo: int | None = None, hi: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(path, f"expected a whole number, got {_kind(value)}")
-        if lo is not None and value < lo:
-            raise self.fail(path, f"must be >= {lo}, got {value}")
-        if hi is not None and value > hi:
-            raise self.fail(path, f"must be <= {hi}, got {value}")
-        return int(value)
-
-    def vector(self, value: Any, path: str, length: int) -> np.ndarray:
-        if not isinstance(value, list) or len(value) != length:
-            raise self.fail(path, f"expected a list of {length} numbers, got {_kind(value)}")
-        return np.array([self.number(v, f"{path}[{k}]") for k, v in enumerate(value)])
-
-    def range_deg(self, value: Any, path: str) -> tuple[float, float]:
-        lo, hi = self.vector(value, path, 2)
-        if lo > hi:
-            raise self.fail(path, f"min {_fmt(lo)} > max {_fmt(hi)}")
-        if lo < -180 or hi > 180:
-            raise self.fail(path, "limits must lie within -180..180 degrees")
-        return float(lo), float(hi)
-
-    def string(self, value: Any, path: str) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(path, f"expected a non-empty string, got {_kind(value)}")
-        return value
-
-
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    return f"{type(value).__name__} {value!r}"[:60]
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
-def _fmt(x: float) -> str:
-    return f"{x:g}"
-
-
-# ---------------------------------------------------------------------------------------------
-# The schema, section by section.
-
-# Every top-level key a trunk file may have; anything else is a typo and is rejected.
-_TOP_KEYS = {"name", "geometry", "base", "mouth_m", "joints", "servo_defaults", "servos", "bus",
-             "calibration", "mass", "motion_limits"}
-
-
-def _geometry(c: _Checker, raw: dict[str, Any], joints: dict[str, Any]
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Segment lengths (N,) and point radii (N+1,), from the thesis taper or explicit lists."""
-    g = c.mapping(raw, "geometry",
-                  {"root_radius_m", "taper", "length_per_radius", "segments", "tip_radius_m"})
-    count = joints.get("count")
-    if "segments" in g:
-        for key in ("root_radius_m", "taper", "length_per_radius"):
-            if key in g:
-                raise c.fail(f"geometry.{key}", "give either segments or the taper, not both")
-        segs = g["segments"]
-        if not isinstance(segs, list) or not segs:
-            raise c.fail("geometry.segments", "expected a non-empty list of segments")
-        lengths, radii = [], []
-        for k, s in enumerate(segs):
-            p = f"geometry.segments[{k}]"
-            s = c.mapping(s, p, {"length_m", "radius_m"}, {"length_m", "radius_m"})
-            lengths.append(c.number(s["length_m"], f"{p}.length_m", positive=True))
-            radii.append(c.number(s["radius_m"], f"{p}.radius_m", positive=True))
-        if "tip_radius_m" not in g:
-            raise c.fail("geometry", "missing key 'tip_radius_m' (the sphere at the tip)")
-        radii.append(c.number(g["tip_radius_m"], "geometry.tip_radius_m", positive=True))
-        if count is not None and count != len(lengths):
-            raise c.fail("joints.count",
-                         f"{count} joints but geometry.segments lists {len(lengths)}")
-        return np.array(lengths), np.array(radii)
-
-    if count is None:
-        raise c.fail("joints", "missing key 'count' (needed with the thesis taper)")
-    n = c.integer(count, "joints.count", lo=1, hi=100)
-    w0 = c.number(g.get("root_radius_m"), "geometry.root_radius_m", positive=True)
-    taper = c.number(g.get("taper", 5.0), "geometry.taper", lo=1.0)
-    per_radius = c.number(g.get("length_per_radius", 0.5), "geometry.length_per_radius",
-                          positive=True)
-    if "tip_radius_m" in g:
-        raise c.fail("geometry.tip_radius_m", "only with explicit segments (the taper sets it)")
-    # THESIS.md (3.1) and (3.2): w_i = w0 (1/taper)^(i/N), l_i = w_i / 2.
-    i = np.arange(n + 1)
-    radii = w0 * (1.0 / taper) ** (i / n)
-    return per_radius * radii[:-1], radii
-
-
-def _limits(c: _Checker, joints: dict[str, Any], n: int) -> np.ndarray:
-    default = c.mapping(joints.get("default_limits", {}), "joints.default_limits",
-                        {"head_deg", "pitch_deg"})
-    head = c.range_deg(default.get("head_deg", [-60, 60]), "joints.default_limits.head_deg")
-    pitch = c.range_deg(default.get("pitch_deg", [-60, 60]), "joints.default_limits.pitch_deg")
-    limits = np.tile(np.array([head, pitch], dtype=float), (n, 1, 1))
-    overrides = joints.get("limits", [])
-    if not isinstance(overrides, list):
-        raise c.fail("joints.limits", "expected a list of {joint, head_deg, pitch_deg}")
-    seen: set[int] = set()
-    for k, entry in enumerate(overrides):
-        p = f"joints.limits[{k}]"
-        e = c.mapping(entry, p, {"joint", "head_deg", "pitch_deg"}, {"joint"})
-        j = c.integer(e["joint"], f"{p}.joint", lo=0, hi=n - 1)
-        if j in seen:
-            raise c.fail(f"{p}.joint", f"joint {j} is listed twice")
-        seen.add(j)
-        for axis, key in enumerate(("head_deg", "pitch_deg")):
-            if key in e:
-                limits[j, axis] = c.range_deg(e[key], f"{p}.{key}")
-    return np.radians(limits)
-
-
 def servo_angle(servo: ServoSpec, ticks: float) -> float:
     """The joint angle (rad) at which ``servo`` reads ``ticks`` (ServoSpec's mapping)."""
     return servo.direction * (ticks - 2048 - servo.offset_ticks) * 2.0 * math.pi / 4096
@@ -339,187 +179,64 @@ def tighter_with_servo_ranges(limits: np.ndarray, servos: tuple[ServoSpec, ...],
     return out
 
 
-def _known_models() -> set[str] | None:
-    """Model names the hardware layer knows, or None while it has no control table yet."""
-    try:
-        from trunkbot.hardware.control_table import MODELS
-    except ImportError:
-        return None
-    return set(MODELS)
+# ---------------------------------------------------------------------------------------------
+# From the validated file (trunkbot.schema.trunk) to a TrunkConfig.
 
 
-def _servo(c: _Checker, raw: Any, path: str, defaults: dict[str, Any], n: int,
-           models: set[str] | None) -> ServoSpec:
-    keys = {"joint", "role", "id", "model", "direction", "offset_ticks", "min_ticks", "max_ticks"}
-    s = c.mapping(raw, path, keys, {"joint", "role", "id"})
-    merged = {**defaults, **s}
-    joint = c.integer(merged["joint"], f"{path}.joint", lo=0, hi=n - 1)
-    role = c.string(merged["role"], f"{path}.role")
-    if role not in ROLES:
-        raise c.fail(f"{path}.role", f"'{role}' is not one of head, pitch")
-    model = c.string(merged.get("model", "XL430-W250"), f"{path}.model")
-    if models is not None and model not in models:
-        known = ", ".join(sorted(models))
-        raise c.fail(f"{path}.model", f"unknown model '{model}' (known: {known})")
-    direction = c.integer(merged.get("direction", 1), f"{path}.direction")
-    if direction not in (-1, 1):
-        raise c.fail(f"{path}.direction", f"must be 1 or -1, got {direction}")
-    lo = c.integer(merged.get("min_ticks", 0), f"{path}.min_ticks", lo=0, hi=4095)
-    hi = c.integer(merged.get("max_ticks", 4095), f"{path}.max_ticks", lo=0, hi=4095)
-    if lo >= hi:
-        raise c.fail(path, f"min_ticks {lo} >= max_ticks {hi}")
-    return ServoSpec(
-        joint=joint, role=role, id=c.integer(merged["id"], f"{path}.id", lo=0, hi=252),
-        model=model, direction=direction,
-        offset_ticks=c.integer(merged.get("offset_ticks", 0), f"{path}.offset_ticks",
-                               lo=-4095, hi=4095),
-        min_ticks=lo, max_ticks=hi,
-    )
+def _geometry(g: schema.Geometry, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Segment lengths (N,) and point radii (N+1,), from the thesis taper or explicit lists."""
+    if g.segments is not None:
+        return (np.array([s.length_m for s in g.segments], dtype=float),
+                np.array([*(s.radius_m for s in g.segments), g.tip_radius_m], dtype=float))
+    # THESIS.md (3.1) and (3.2): w_i = w0 (1/taper)^(i/N), l_i = w_i / 2.
+    i = np.arange(n + 1)
+    radii = float(g.root_radius_m) * (1.0 / g.taper) ** (i / n)
+    return g.length_per_radius * radii[:-1], radii
 
 
-def _servos(c: _Checker, raw: dict[str, Any], n: int) -> tuple[ServoSpec, ...]:
+def _limits(j: schema.Joints, n: int) -> np.ndarray:
+    d = j.default_limits
+    limits = np.tile(np.array([d.head_deg, d.pitch_deg], dtype=float), (n, 1, 1))
+    for e in j.limits:
+        for axis, value in enumerate((e.head_deg, e.pitch_deg)):
+            if value is not None:
+                limits[e.joint, axis] = value
+    return np.radians(limits)
+
+
+def _servos(f: schema.TrunkFile, n: int) -> tuple[ServoSpec, ...]:
     """The servo map: listed, or the default ids (joint i: head 2i+1, pitch 2i+2)."""
-    models = _known_models()
-    defaults = c.mapping(raw.get("servo_defaults", {}), "servo_defaults",
-                         {"model", "direction", "offset_ticks", "min_ticks", "max_ticks"})
-    if "servos" in raw:
-        listed = raw["servos"]
-        if not isinstance(listed, list):
-            raise c.fail("servos", f"expected a list of servos, got {_kind(listed)}")
-        specs = [_servo(c, s, f"servos[{k}]", defaults, n, models) for k, s in enumerate(listed)]
-    else:
-        specs = [
-            _servo(c, {"joint": j, "role": role, "id": 2 * j + 1 + r}, "servo_defaults",
-                   defaults, n, models)
-            for j in range(n) for r, role in enumerate(ROLES)
-        ]
-    by_slot: dict[tuple[int, str], int] = {}
-    by_id: dict[int, int] = {}
-    for k, s in enumerate(specs):
-        if s.id in by_id:
-            raise c.fail(f"servos[{k}].id", f"{s.id} is used twice (also servos[{by_id[s.id]}])")
-        by_id[s.id] = k
-        if (s.joint, s.role) in by_slot:
-            raise c.fail(f"servos[{k}]", f"joint {s.joint} has two {s.role} servos "
-                                         f"(also servos[{by_slot[(s.joint, s.role)]}])")
-        by_slot[(s.joint, s.role)] = k
-    for j in range(n):
-        for role in ROLES:
-            if (j, role) not in by_slot:
-                raise c.fail("servos", f"joint {j} has no {role} servo: every joint needs two "
-                                       f"(head and pitch)")
+    d = f.servo_defaults
+    listed = f.servos if f.servos is not None else [
+        schema.Servo(joint=j, role=role, id=2 * j + 1 + r)
+        for j in range(n) for r, role in enumerate(ROLES)]
+
+    def pick(value: Any, default: Any) -> Any:
+        return default if value is None else value
+
+    specs = [ServoSpec(joint=s.joint, role=s.role, id=s.id, model=pick(s.model, d.model),
+                       direction=pick(s.direction, d.direction),
+                       offset_ticks=pick(s.offset_ticks, d.offset_ticks),
+                       min_ticks=pick(s.min_ticks, d.min_ticks),
+                       max_ticks=pick(s.max_ticks, d.max_ticks)) for s in listed]
     return tuple(sorted(specs, key=lambda s: (s.joint, ROLES.index(s.role))))
-
-
-def _bus(c: _Checker, raw: Any) -> BusConfig:
-    b = c.mapping(raw, "bus", {"port", "baud", "protocol", "return_delay_us", "rate_hz",
-                               "watchdog_ms", "profile_velocity", "profile_acceleration",
-                               "on_hardware_error", "on_close", "retries", "health_rate_hz",
-                               "comm_timeout_ms"})
-    port = b.get("port")
-    if port is not None:
-        port = c.string(port, "bus.port")
-    baud = c.integer(b.get("baud", 1_000_000), "bus.baud")
-    if baud not in SERVO_BAUDS:
-        raise c.fail("bus.baud", f"{baud} is not a Dynamixel X baud rate "
-                                 f"({', '.join(str(x) for x in SERVO_BAUDS)})")
-    if baud not in SDK_BAUDS:
-        raise c.fail("bus.baud", f"{baud}: dynamixel-sdk cannot set this rate on a port; "
-                                 f"choose 4000000 or lower")
-    protocol = c.number(b.get("protocol", 2.0), "bus.protocol")
-    if protocol != 2.0:
-        raise c.fail("bus.protocol", "only Protocol 2.0 is supported (X-series)")
-    delay = c.integer(b.get("return_delay_us", 0), "bus.return_delay_us", lo=0, hi=508)
-    if delay % 2:
-        raise c.fail("bus.return_delay_us",
-                     f"{delay} is not a multiple of 2 µs (the register's unit)")
-    rate = c.number(b.get("rate_hz", 100.0), "bus.rate_hz", positive=True, hi=2000)
-    watchdog = c.integer(b.get("watchdog_ms", 0), "bus.watchdog_ms", lo=0, hi=2540)
-    if watchdog % 20:
-        raise c.fail("bus.watchdog_ms", f"{watchdog} is not a multiple of 20 ms (the unit)")
-    choices = {"on_hardware_error": ("stop", "reboot"), "on_close": ("hold", "torque_off")}
-    picked = {}
-    for key, allowed in choices.items():
-        picked[key] = c.string(b.get(key, allowed[0]), f"bus.{key}")
-        if picked[key] not in allowed:
-            raise c.fail(f"bus.{key}", f"'{picked[key]}' is not one of {', '.join(allowed)}")
-    return BusConfig(
-        port=port, baud=baud, protocol=protocol, return_delay_us=delay, rate_hz=rate,
-        watchdog_ms=watchdog,
-        profile_velocity=c.integer(b.get("profile_velocity", 0), "bus.profile_velocity",
-                                   lo=0, hi=32767),
-        profile_acceleration=c.integer(b.get("profile_acceleration", 0),
-                                       "bus.profile_acceleration", lo=0, hi=32767),
-        on_hardware_error=picked["on_hardware_error"], on_close=picked["on_close"],
-        retries=c.integer(b.get("retries", 2), "bus.retries", lo=0, hi=10),
-        health_rate_hz=c.number(b.get("health_rate_hz", 5.0), "bus.health_rate_hz",
-                                positive=True, hi=rate),
-        # at least two cycles: one lost reply (retried within the cycle) must not stop a run
-        comm_timeout_ms=c.integer(b.get("comm_timeout_ms", 250), "bus.comm_timeout_ms",
-                                  lo=max(1, math.ceil(2000 / rate)), hi=5000),
-    )
-
-
-def _mass(c: _Checker, raw: Any, n: int) -> MassConfig:
-    m = c.mapping(raw, "mass", {"structure_kg_per_m", "segments_kg", "max_load_fraction"})
-    segments = None
-    if m.get("segments_kg") is not None:
-        segments = tuple(float(v) for v in c.vector(m["segments_kg"], "mass.segments_kg", n))
-        if min(segments) < 0:
-            raise c.fail("mass.segments_kg", "masses must be >= 0 kg")
-    return MassConfig(
-        structure_kg_per_m=c.number(m.get("structure_kg_per_m", 0.25),
-                                    "mass.structure_kg_per_m", lo=0.0),
-        segments_kg=segments,
-        max_load_fraction=c.number(m.get("max_load_fraction", 0.8), "mass.max_load_fraction",
-                                   positive=True),
-    )
-
-
-def _motion_limits(c: _Checker, raw: Any) -> MotionLimits:
-    m = c.mapping(raw, "motion_limits",
-                  {"velocity_dps", "acceleration_dps2", "velocity_fraction", "ramp_s",
-                   "tracking_error_deg", "tracking_window_s"})
-    v = m.get("velocity_dps")
-    a = m.get("acceleration_dps2")
-    return MotionLimits(
-        velocity_dps=None if v is None else c.number(v, "motion_limits.velocity_dps",
-                                                     positive=True),
-        acceleration_dps2=None if a is None else c.number(a, "motion_limits.acceleration_dps2",
-                                                          positive=True),
-        velocity_fraction=c.number(m.get("velocity_fraction", 0.5),
-                                   "motion_limits.velocity_fraction", positive=True, hi=1.0),
-        ramp_s=c.number(m.get("ramp_s", 0.4), "motion_limits.ramp_s", positive=True),
-        tracking_error_deg=c.number(m.get("tracking_error_deg", 20.0),
-                                    "motion_limits.tracking_error_deg", positive=True, hi=180),
-        tracking_window_s=c.number(m.get("tracking_window_s", 0.3),
-                                   "motion_limits.tracking_window_s", positive=True, hi=10),
-    )
 
 
 def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkConfig:
     """Validate an already-parsed YAML document. ``source`` names it in error messages;
     a relative ``calibration`` path is taken from ``base_dir`` (the config's directory)."""
-    c = _Checker(source)
-    top = c.mapping(raw, "", _TOP_KEYS, {"geometry"})
-    name = c.string(top.get("name", Path(source).stem), "name")
-    joints = c.mapping(top.get("joints", {}), "joints", {"count", "default_limits", "limits"})
-    lengths, radii = _geometry(c, top["geometry"], joints)
-    n = lengths.shape[0]
-
-    base = c.mapping(top.get("base", {}), "base", {"position_m", "tilt_deg"})
-    base_position = c.vector(base.get("position_m", [0.0, 0.0, 0.0]), "base.position_m", 3)
-    tilt = c.number(base.get("tilt_deg", 25.0), "base.tilt_deg", lo=-180, hi=180)
-
-    mouth = c.vector(top.get("mouth_m", [-0.06, 0.0, -0.26]), "mouth_m", 3)
-    limits = _limits(c, joints, n)
-    servos = _servos(c, top, n)
-    bus = _bus(c, top.get("bus", {}))
+    f: schema.TrunkFile = validate(schema.TrunkFile, raw, source, "trunk configuration")
+    n = f.n_joints
+    lengths, radii = _geometry(f.geometry, n)
+    base_position = np.array(f.base.position_m, dtype=float)
+    mouth = np.array(f.mouth_m, dtype=float)
+    limits = _limits(f.joints, n)
+    servos = _servos(f, n)
     calibration = None
-    if top.get("calibration") is not None:
+    if f.calibration is not None:
         from trunkbot.hardware.calibration import apply_calibration
 
-        calib = Path(c.string(top["calibration"], "calibration"))
+        calib = Path(f.calibration)
         if not calib.is_absolute():
             calib = (base_dir or Path.cwd()) / calib
         calibration = str(calib)
@@ -528,12 +245,17 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
     limits = tighter_with_servo_ranges(limits, servos, source)
     for arr in (lengths, radii, base_position, mouth, limits):
         arr.setflags(write=False)
+    b, m, ml = f.bus, f.mass, f.motion_limits
     return TrunkConfig(
-        name=name, source=source, lengths_m=lengths, radii_m=radii,
-        base_position_m=base_position, base_tilt_rad=math.radians(tilt), mouth_m=mouth,
-        limits_rad=limits, servos=servos, bus=bus, calibration=calibration,
-        mass=_mass(c, top.get("mass", {}), n),
-        motion_limits=_motion_limits(c, top.get("motion_limits", {})),
+        name=f.name if f.name is not None else Path(source).stem, source=source,
+        lengths_m=lengths, radii_m=radii, base_position_m=base_position,
+        base_tilt_rad=math.radians(f.base.tilt_deg), mouth_m=mouth, limits_rad=limits,
+        servos=servos, calibration=calibration,
+        bus=BusConfig(**b.model_dump()),
+        mass=MassConfig(structure_kg_per_m=m.structure_kg_per_m,
+                        segments_kg=None if m.segments_kg is None else tuple(m.segments_kg),
+                        max_load_fraction=m.max_load_fraction),
+        motion_limits=MotionLimits(**ml.model_dump()),
     )
 
 

@@ -8,6 +8,7 @@ Errors are `ConfigError` (exit 2), one line naming the path and the next step.
 
 from __future__ import annotations
 
+import re
 import stat
 from collections.abc import Iterable
 from pathlib import Path
@@ -17,11 +18,17 @@ import yaml
 from trunkbot.errors import ConfigError
 
 MAX_TEXT_BYTES = 64 * 1024 * 1024  # no trunkbot file is this big; /dev/zero would be endless
+# A YAML file (config, calibration, foods, scene, keyframes) is a few kilobytes; PyYAML is slow
+# and memory-hungry on big ones, so they are capped far lower than motion files.
+MAX_YAML_BYTES = 1024 * 1024
+# Values in one YAML document, counting each use of an alias: "billion laughs" (aliases of
+# aliases) builds a small document that is astronomically big when walked.
+MAX_YAML_NODES = 200_000
 
 
-def read_text(path: str | Path, what: str = "file") -> str:
-    """The text of a regular file; FIFOs, devices and directories are refused (they block or
-    never end), and so are binary files."""
+def read_text(path: str | Path, what: str = "file", max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The text of a regular file of at most ``max_bytes``; FIFOs, devices and directories are
+    refused (they block or never end), and so are binary files."""
     p = Path(path)
     name = str(path)
     if not name:
@@ -39,14 +46,18 @@ def read_text(path: str | Path, what: str = "file") -> str:
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{name}: is not a regular file (a pipe or a device); give a "
                           f"{what} on disk")
-    if st.st_size > MAX_TEXT_BYTES:
-        raise ConfigError(f"{name}: {st.st_size} bytes is too big for a {what}")
+    if st.st_size > max_bytes:
+        raise ConfigError(f"{name}: {st.st_size} bytes is too big for a {what} (at most "
+                          f"{max_bytes} bytes)")
     try:
-        data = p.read_bytes()
+        with p.open("rb") as fh:  # the size may have changed since stat: read no more
+            data = fh.read(max_bytes + 1)
     except PermissionError:
         raise ConfigError(f"{name}: permission denied (check the file's permissions)") from None
     except OSError as exc:
         raise ConfigError(f"{name}: cannot read it ({exc.strerror})") from None
+    if len(data) > max_bytes:
+        raise ConfigError(f"{name}: too big for a {what} (at most {max_bytes} bytes)")
     if b"\0" in data:
         raise ConfigError(f"{name}: not a text file (is it the right {what}?)")
     try:
@@ -73,19 +84,48 @@ def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
                                  _unique_mapping)
+# YAML 1.2 floats: PyYAML (YAML 1.1) reads 1e-3 and 2E5 as text; people mean numbers.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def _check_size(doc: object, name: str) -> None:
+    """Refuse a document with more than MAX_YAML_NODES values (aliases counted each time they
+    are used; a recursive alias never ends), walked without recursion."""
+    stack, count = [doc], 0
+    while stack:
+        v = stack.pop()
+        count += 1
+        if count > MAX_YAML_NODES:
+            raise ConfigError(f"{name}: more than {MAX_YAML_NODES} values (aliases expanded); "
+                              f"not a trunkbot file")
+        if isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
 
 
 def load_yaml(path: str | Path, what: str = "YAML file", source: str | None = None) -> object:
     """Parse a YAML file; a syntax error is one line with its line and column."""
-    text = read_text(path, what)
+    text = read_text(path, what, MAX_YAML_BYTES)
     name = source if source is not None else str(path)
     try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
+        doc = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
+    except RecursionError:
+        raise ConfigError(f"{name}: nested too deeply to be a {what}") from None
+    except (ValueError, TypeError, OverflowError) as exc:  # a date like 2020-02-30, a list key
+        raise ConfigError(f"{name}: a value YAML cannot read ({exc}); fix it or quote it"
+                          ) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise ConfigError(f"{name}: {where}{problem} (fix the YAML syntax)") from None
+    _check_size(doc, name)
+    return doc
 
 
 def check_output(path: str | Path, what: str, suffixes: Iterable[str] | None = None, *,

@@ -20,12 +20,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-import yaml
-
+from trunkbot import files
 from trunkbot.config import ServoSpec
 from trunkbot.errors import ConfigError
+from trunkbot.schema._base import validate
+from trunkbot.schema.calibration import CalibrationFile
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,58 +42,19 @@ def _fail(source: str, path: str, message: str) -> ConfigError:
     return ConfigError(f"{source}: {path}: {message}" if path else f"{source}: {message}")
 
 
-def _int(source: str, value: Any, path: str, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise _fail(source, path, f"expected a whole number, got {value!r}")
-    if not lo <= value <= hi:
-        raise _fail(source, path, f"must be within {lo}..{hi}, got {value}")
-    return value
-
-
 def read_calibration(path: Path) -> list[ServoCalibration]:
-    """Parse a calibration file; errors name the file and the key path."""
+    """Parse a calibration file; errors name the file and the key path. It is read like every
+    other file (`trunkbot.files`): a pipe or a device is refused, not waited on."""
     source = str(path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not Path(path).exists():
         raise ConfigError(f"{source}: no such calibration file (run 'trunkbot calibrate', or "
-                          f"fix the config's calibration key)") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{source}: cannot read the calibration file ({exc.__class__.__name__})"
-                          f"; run 'trunkbot calibrate' again") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("servos"), list):
-        raise _fail(source, "servos", "expected a list of {id, offset_ticks, ...}")
-    unknown_top = sorted(set(raw) - {"trunk", "servos"})
-    if unknown_top:
-        raise _fail(source, unknown_top[0], "unknown key (allowed: trunk, servos)")
-    out = []
-    keys = {"id", "joint", "role", "offset_ticks", "min_ticks", "max_ticks"}
-    for k, entry in enumerate(raw["servos"]):
-        p = f"servos[{k}]"
-        if not isinstance(entry, dict):
-            raise _fail(source, p, "expected a mapping {id, offset_ticks, ...}")
-        extra = sorted(set(entry) - keys)
-        if extra:
-            raise _fail(source, f"{p}.{extra[0]}", f"unknown key (allowed: {', '.join(keys)})")
-        for req in ("id", "offset_ticks"):
-            if req not in entry:
-                raise _fail(source, p, f"missing key '{req}'")
-        lo = hi = None
-        if ("min_ticks" in entry) != ("max_ticks" in entry):
-            raise _fail(source, p, "give both min_ticks and max_ticks, or neither")
-        if "min_ticks" in entry:
-            lo = _int(source, entry["min_ticks"], f"{p}.min_ticks", 0, 4095)
-            hi = _int(source, entry["max_ticks"], f"{p}.max_ticks", 0, 4095)
-            if lo >= hi:
-                raise _fail(source, p, f"min_ticks {lo} >= max_ticks {hi}")
-        out.append(ServoCalibration(
-            id=_int(source, entry["id"], f"{p}.id", 0, 252),
-            joint=_int(source, entry.get("joint", -1), f"{p}.joint", -1, 100),
-            role=str(entry.get("role", "")),
-            offset_ticks=_int(source, entry["offset_ticks"], f"{p}.offset_ticks", -4095, 4095),
-            min_ticks=lo, max_ticks=hi,
-        ))
-    return out
+                          f"fix the config's calibration key)")
+    raw = files.load_yaml(path, "calibration file", source)
+    doc = validate(CalibrationFile, raw, source, "calibration file")
+    return [ServoCalibration(id=e.id, joint=-1 if e.joint is None else e.joint,
+                             role=e.role or "", offset_ticks=e.offset_ticks,
+                             min_ticks=e.min_ticks, max_ticks=e.max_ticks)
+            for e in doc.servos]
 
 
 def apply_calibration(path: Path, servos: Sequence[ServoSpec], config_source: str

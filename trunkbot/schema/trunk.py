@@ -1,0 +1,340 @@
+"""The trunk configuration file (config/trunk.yaml): geometry, limits, mouth, servos, bus.
+
+Angles are degrees (keys end in ``_deg``), lengths metres (``_m``), masses kilograms (``_kg``);
+`trunkbot.config.parse_config` validates with `TrunkFile` and builds a `TrunkConfig` in SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from trunkbot.schema._base import MAX_JOINTS, MAX_NAME, At, Name, Strict, pair, vector3
+
+ROLES = ("head", "pitch")
+# Baud rates an X-series servo can be set to (Baud Rate register, e-manual).
+SERVO_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
+SDK_BAUDS = SERVO_BAUDS[:-1]  # dynamixel-sdk's PortHandler has no 4.5 Mbps setting
+DEFAULT_MODEL = "XL430-W250"
+MAX_TRUNK_M = 10.0  # no trunk is longer: a bigger number is a typo (and overflows the planner)
+MAX_PLACE_M = 10.0  # base and mouth coordinates, metres from the world origin
+
+Range = pair(-180.0, 180.0, "[min, max] in degrees")
+
+
+def known_models() -> dict[str, float]:
+    """Model name -> no-load speed (deg/s), from the hardware control table."""
+    from trunkbot.hardware.control_table import MODELS
+
+    return {name: spec.no_load_speed_rpm * 6.0 for name, spec in MODELS.items()}
+
+
+class Segment(Strict):
+    length_m: float = Field(gt=0, le=2.0, description="segment length P_i -> P_(i+1)")
+    radius_m: float = Field(gt=0, le=1.0, description="flesh sphere radius at P_i")
+
+
+class Geometry(Strict):
+    """Either the thesis taper (root_radius_m, taper, length_per_radius with joints.count) or
+    explicit segments with tip_radius_m."""
+
+    root_radius_m: float = Field(None, gt=0, le=1.0,
+                                        description="w0: the flesh sphere at P0 (taper)")
+    taper: float = Field(5.0, ge=1.0, le=100.0, description="root : tip radius (taper)")
+    length_per_radius: float = Field(0.5, gt=0, le=10.0,
+                                     description="l_i = length_per_radius * w_i (taper)")
+    segments: list[Segment] = Field(None, min_length=1, max_length=MAX_JOINTS,
+                                           description="explicit segments, root first")
+    tip_radius_m: float = Field(None, gt=0, le=1.0,
+                                       description="the sphere at the tip (with segments)")
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Geometry:
+        if self.segments is not None:
+            for key in ("root_radius_m", "taper", "length_per_radius"):
+                if self.given(key):
+                    raise At(key, "give either segments or the taper, not both")
+            if self.tip_radius_m is None:
+                raise At("", "missing key 'tip_radius_m' (the sphere at the tip)")
+        else:
+            if self.tip_radius_m is not None:
+                raise At("tip_radius_m", "only with explicit segments (the taper sets it)")
+            if self.root_radius_m is None:
+                raise At("", "missing key 'root_radius_m' (or give segments)")
+        return self
+
+
+class Base(Strict):
+    position_m: vector3(-MAX_PLACE_M, MAX_PLACE_M) = Field(  # type: ignore[valid-type]
+        default_factory=lambda: [0.0, 0.0, 0.0], description="P0 in the world frame")
+    tilt_deg: float = Field(25.0, ge=-180, le=180,
+                            description="the straight trunk's angle from straight down, to +x")
+
+
+def _ordered(r: list[float]) -> None:
+    if r[0] > r[1]:
+        raise At("", f"min {r[0]:g} > max {r[1]:g}")
+
+
+class AxisLimits(Strict):
+    head_deg: Range = Field(default_factory=lambda: [-60.0, 60.0],  # type: ignore[valid-type]
+                            description="[min, max] of every head servo")
+    pitch_deg: Range = Field(default_factory=lambda: [-60.0, 60.0],  # type: ignore[valid-type]
+                             description="[min, max] of every pitch servo")
+
+    @model_validator(mode="after")
+    def _order(self) -> AxisLimits:
+        for key in ("head_deg", "pitch_deg"):
+            try:
+                _ordered(getattr(self, key))
+            except At as e:
+                raise At(key, e.message) from None
+        return self
+
+
+class JointLimit(Strict):
+    joint: int = Field(ge=0, lt=MAX_JOINTS, description="the joint these limits replace")
+    head_deg: Range = Field(None, description="[min, max]")  # type: ignore[valid-type]
+    pitch_deg: Range = Field(None, description="[min, max]")  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _order(self) -> JointLimit:
+        for key in ("head_deg", "pitch_deg"):
+            if getattr(self, key) is not None:
+                try:
+                    _ordered(getattr(self, key))
+                except At as e:
+                    raise At(key, e.message) from None
+        return self
+
+
+class Joints(Strict):
+    count: int = Field(None, ge=1, le=MAX_JOINTS,
+                              description="joint count N (needed with the taper)")
+    default_limits: AxisLimits = Field(default_factory=AxisLimits)
+    limits: list[JointLimit] = Field(default_factory=list, max_length=MAX_JOINTS,
+                                     description="per-joint overrides")
+
+
+class ServoDefaults(Strict):
+    model: Name = Field(DEFAULT_MODEL, description="Dynamixel model (control table name)")
+    direction: Literal[1, -1] = Field(1, description="1, or -1 for a mirrored horn")
+    offset_ticks: int = Field(0, ge=-4095, le=4095, description="ticks at the straight pose - 2048")
+    min_ticks: int = Field(0, ge=0, le=4095, description="the servo's own lower position limit")
+    max_ticks: int = Field(4095, ge=0, le=4095, description="the servo's own upper limit")
+
+    @model_validator(mode="after")
+    def _model_known(self) -> ServoDefaults:
+        _check_model(self.model)
+        return self
+
+
+def _check_model(name: str | None) -> None:
+    models = known_models()
+    if name is not None and name not in models:
+        raise At("model", f"unknown model '{name}' (known: {', '.join(sorted(models))})")
+
+
+class Servo(Strict):
+    joint: int = Field(ge=0, lt=MAX_JOINTS, description="joint index (0 = root)")
+    role: Literal["head", "pitch"] = Field(description="which axis it drives")
+    id: int = Field(ge=0, le=252, description="Dynamixel id")
+    model: Name = Field(None, description="default: servo_defaults.model")
+    direction: Literal[1, -1] = Field(None, description="default: servo_defaults")
+    offset_ticks: int = Field(None, ge=-4095, le=4095, description="default: "
+                                     "servo_defaults")
+    min_ticks: int = Field(None, ge=0, le=4095, description="default: servo_defaults")
+    max_ticks: int = Field(None, ge=0, le=4095, description="default: servo_defaults")
+
+    @model_validator(mode="after")
+    def _model_known(self) -> Servo:
+        _check_model(self.model)
+        return self
+
+
+class Bus(Strict):
+    port: Name | None = Field(None, description="serial port, e.g. /dev/ttyUSB0 (--port wins)")
+    baud: int = Field(1_000_000, description=f"one of {', '.join(map(str, SDK_BAUDS))}")
+    protocol: float = Field(2.0, description="Dynamixel protocol: 2.0 only")
+    return_delay_us: int = Field(0, ge=0, le=508, description="Return Delay Time, multiple of 2")
+    rate_hz: float = Field(100.0, gt=0, le=2000, description="control loop rate")
+    watchdog_ms: int = Field(0, ge=0, le=2540,
+                             description="Bus Watchdog, multiple of 20; 0 = off")
+    profile_velocity: int = Field(0, ge=0, le=32767,
+                                  description="Profile Velocity (112), 0.229 rpm units; 0 = none")
+    profile_acceleration: int = Field(0, ge=0, le=32767, description="Profile Acceleration "
+                                      "(108), 214.577 rpm² units; 0 = none")
+    on_hardware_error: Literal["stop", "reboot"] = Field(
+        "stop", description="stop, or reboot the servo and resync")
+    on_close: Literal["hold", "torque_off"] = Field("hold", description="torque at the end")
+    retries: int = Field(2, ge=0, le=10, description="extra tries after a lost status packet")
+    health_rate_hz: float = Field(5.0, gt=0, le=2000,
+                                  description="temperature/voltage/load reads, <= rate_hz")
+    comm_timeout_ms: int = Field(250, ge=1, le=5000, description="no positions this long stops "
+                                 "the motion; at least two cycles")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Bus:
+        shown = ", ".join(str(x) for x in SERVO_BAUDS)
+        if self.baud not in SERVO_BAUDS:
+            raise At("baud", f"{self.baud} is not a Dynamixel X baud rate ({shown})")
+        if self.baud not in SDK_BAUDS:
+            raise At("baud", f"{self.baud}: dynamixel-sdk cannot set this rate on a port; "
+                             f"choose 4000000 or lower")
+        if self.protocol != 2.0:
+            raise At("protocol", "only Protocol 2.0 is supported (X-series)")
+        if self.return_delay_us % 2:
+            raise At("return_delay_us",
+                     f"{self.return_delay_us} is not a multiple of 2 µs (the register's unit)")
+        if self.watchdog_ms % 20:
+            raise At("watchdog_ms", f"{self.watchdog_ms} is not a multiple of 20 ms (the unit)")
+        if self.health_rate_hz > self.rate_hz:
+            raise At("health_rate_hz", f"must be <= {self.rate_hz:g} (rate_hz), got "
+                                       f"{self.health_rate_hz:g}")
+        # at least two cycles: one lost reply (retried within the cycle) must not stop a run
+        least = max(1, math.ceil(2000 / self.rate_hz))
+        if self.comm_timeout_ms < least:
+            raise At("comm_timeout_ms", f"must be >= {least} (two cycles at {self.rate_hz:g} "
+                                        f"Hz), got {self.comm_timeout_ms}")
+        return self
+
+
+class Mass(Strict):
+    structure_kg_per_m: float = Field(0.25, ge=0, le=20,
+                                      description="frame and skin per metre of trunk")
+    segments_kg: list[float] | None = Field(None, min_length=1, max_length=MAX_JOINTS,
+                                            description="N masses, replaces the estimate")
+    max_load_fraction: float = Field(0.8, gt=0, le=1.0,
+                                     description="refuse above this fraction of stall torque")
+
+    @model_validator(mode="after")
+    def _masses(self) -> Mass:
+        for k, m in enumerate(self.segments_kg or ()):
+            if not 0 <= m <= 20:
+                raise At(f"segments_kg[{k}]", f"must be within 0..20 kg, got {m:g}")
+        return self
+
+
+class MotionLimitsFile(Strict):
+    velocity_dps: float | None = Field(None, gt=0, le=3600, description="joint speed limit; "
+                                       "default velocity_fraction of the servo's no-load speed")
+    acceleration_dps2: float | None = Field(None, gt=0, le=100_000, description="joint "
+                                            "acceleration limit; default from ramp_s")
+    velocity_fraction: float = Field(0.5, gt=0, le=1.0,
+                                     description="of the no-load speed, when velocity_dps unset")
+    ramp_s: float = Field(0.4, gt=0, le=10, description="rest to full speed, when "
+                          "acceleration_dps2 unset")
+    tracking_error_deg: float = Field(20.0, gt=0, le=180,
+                                      description="a servo this far from its goal ...")
+    tracking_window_s: float = Field(0.3, gt=0, le=10, description="... for this long stalls")
+
+
+class TrunkFile(Strict):
+    name: Name = Field(None, description="default: the file name")
+    geometry: Geometry
+    base: Base = Field(default_factory=Base)
+    mouth_m: vector3(-MAX_PLACE_M, MAX_PLACE_M) = Field(  # type: ignore[valid-type]
+        default_factory=lambda: [-0.06, 0.0, -0.26],
+        description="where the food must end up, world frame; when given, within the "
+                    "trunk's length of the base")
+    joints: Joints = Field(default_factory=Joints)
+    servo_defaults: ServoDefaults = Field(default_factory=ServoDefaults)
+    servos: list[Servo] = Field(None, max_length=2 * MAX_JOINTS, description="default: "
+                                       "joint i head id 2i+1, pitch id 2i+2")
+    bus: Bus = Field(default_factory=Bus)
+    calibration: str | None = Field(None, min_length=1, max_length=4096, description="a "
+                                    "calibration file, relative to this file's folder")
+    mass: Mass = Field(default_factory=Mass)
+    motion_limits: MotionLimitsFile = Field(default_factory=MotionLimitsFile)
+
+    @property
+    def n_joints(self) -> int:
+        g = self.geometry
+        return len(g.segments) if g.segments is not None else int(self.joints.count or 0)
+
+    @model_validator(mode="after")
+    def _whole(self) -> TrunkFile:
+        g, n = self.geometry, self.n_joints
+        if g.segments is not None:
+            if self.joints.count is not None and self.joints.count != n:
+                raise At("joints.count", f"{self.joints.count} joints but geometry.segments "
+                                         f"lists {n}")
+        elif self.joints.count is None:
+            raise At("joints", "missing key 'count' (needed with the thesis taper)")
+        length = self.trunk_length_m()
+        if length > MAX_TRUNK_M:
+            raise At("geometry", f"the trunk would be {length:.3g} m long; no trunk is longer "
+                                 f"than {MAX_TRUNK_M:g} m (lengths are metres)")
+        reach = math.dist(self.mouth_m, self.base.position_m)
+        if self.given("mouth_m") and reach > length:
+            raise At("mouth_m", f"{reach:.3g} m from the base, but the trunk is {length:.3g} m "
+                                f"long: the tip can never bring food there (metres, world frame)")
+        seen: set[int] = set()
+        for k, lim in enumerate(self.joints.limits):
+            if lim.joint >= n:
+                raise At(f"joints.limits[{k}].joint", f"must be <= {n - 1} ({n} joints), got "
+                                                      f"{lim.joint}")
+            if lim.joint in seen:
+                raise At(f"joints.limits[{k}].joint", f"joint {lim.joint} is listed twice")
+            seen.add(lim.joint)
+        if self.mass.segments_kg is not None and len(self.mass.segments_kg) != n:
+            raise At("mass.segments_kg", f"expected {n} masses (one per segment), got "
+                                         f"{len(self.mass.segments_kg)}")
+        self._check_servos(n)
+        self._check_speed()
+        return self
+
+    def trunk_length_m(self) -> float:
+        g = self.geometry
+        if g.segments is not None:
+            return float(sum(s.length_m for s in g.segments))
+        n, w0 = int(self.joints.count or 1), float(g.root_radius_m or 0.0)
+        return float(sum(g.length_per_radius * w0 * (1.0 / g.taper) ** (i / n)
+                         for i in range(n)))
+
+    def _check_servos(self, n: int) -> None:
+        d = self.servo_defaults
+        if self.servos is None:
+            if d.min_ticks >= d.max_ticks:
+                raise At("servo_defaults", f"min_ticks {d.min_ticks} >= max_ticks "
+                                           f"{d.max_ticks}")
+            return
+        by_id: dict[int, int] = {}
+        by_slot: dict[tuple[int, str], int] = {}
+        for k, s in enumerate(self.servos):
+            p = f"servos[{k}]"
+            if s.joint >= n:
+                raise At(f"{p}.joint", f"must be <= {n - 1} ({n} joints), got {s.joint}")
+            lo = d.min_ticks if s.min_ticks is None else s.min_ticks
+            hi = d.max_ticks if s.max_ticks is None else s.max_ticks
+            if lo >= hi:
+                raise At(p, f"min_ticks {lo} >= max_ticks {hi}")
+            if s.id in by_id:
+                raise At(f"{p}.id", f"{s.id} is used twice (also servos[{by_id[s.id]}])")
+            by_id[s.id] = k
+            if (s.joint, s.role) in by_slot:
+                raise At(p, f"joint {s.joint} has two {s.role} servos (also "
+                            f"servos[{by_slot[(s.joint, s.role)]}])")
+            by_slot[(s.joint, s.role)] = k
+        for j in range(n):
+            for role in ROLES:
+                if (j, role) not in by_slot:
+                    raise At("servos", f"joint {j} has no {role} servo: every joint needs two "
+                                       f"(head and pitch)")
+
+    def _check_speed(self) -> None:
+        v = self.motion_limits.velocity_dps
+        if v is None:
+            return
+        speeds = known_models()
+        used = {s.model or self.servo_defaults.model for s in self.servos or ()} or {
+            self.servo_defaults.model}
+        fastest = max(speeds.get(m, 0.0) for m in used)
+        if fastest and v > fastest:
+            raise At("motion_limits.velocity_dps", f"{v:g} deg/s is faster than any servo of "
+                     f"this trunk turns (the fastest, unloaded: {fastest:.0f} deg/s)")
+
+
+__all__ = ["MAX_NAME", "ROLES", "SDK_BAUDS", "SERVO_BAUDS", "TrunkFile"]
