@@ -57,7 +57,7 @@ def test_scene_errors_name_the_key():
 
 
 def test_food_errors_name_the_key():
-    with pytest.raises(ConfigError, match=re.escape("nut.grasp: 'grab' is not pinch or wrap")):
+    with pytest.raises(ConfigError, match=re.escape("nut.grasp: 'grab' is not one of pinch, wrap")):
         parse_foods({"foods": {"nut": {"radius_m": 0.01, "grasp": "grab",
                                        "sequence": "pinch_small"}}}, "f.yaml")
     with pytest.raises(ConfigError, match=re.escape("f.yaml: foods.nut.radius_m: must be > 0")):

@@ -323,7 +323,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
             raise UsageError(f"food position {position.tolist()} is not three finite numbers")
         scene = scene_for_point(food, position)
     else:
-        check_scene(scene, foods)  # every kind known, every item on its table
+        check_scene(scene, foods, model.config)  # kinds known, items on the table, mouth reachable
     if position is None:
         position = scene.item(kind).position_m
     position = np.asarray(position, dtype=float)

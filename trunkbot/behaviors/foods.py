@@ -11,7 +11,6 @@ has no edge). Every length is metres, world frame (x forward, y left, z up).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -21,6 +20,8 @@ import numpy as np
 
 from trunkbot import files
 from trunkbot.errors import ConfigError, UsageError
+from trunkbot.schema._base import validate
+from trunkbot.schema.foods import FoodsFile, SceneFile
 
 GRASPS = ("pinch", "wrap")
 # With --at: the table's near edge this far in front of the food (offered at the edge).
@@ -62,49 +63,13 @@ class FoodBook:
         return self.foods[kind]
 
 
-def _num(source: str, v: Any, path: str, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ConfigError(f"{source}: {path}: expected a number, got {v!r}")
-    if positive and v <= 0:
-        raise ConfigError(f"{source}: {path}: must be > 0, got {v}")
-    return float(v)
-
-
-def _keys(source: str, raw: Any, path: str, allowed: set[str], required: set[str] = frozenset()
-          ) -> dict[str, Any]:
-    if not isinstance(raw, dict):
-        keys = ", ".join(sorted(allowed))
-        if not path:
-            raise ConfigError(f"{source}: not a trunkbot scene or food file: expected a YAML "
-                              f"mapping with the keys {keys} (see sim/scenes/table.yaml)")
-        raise ConfigError(f"{source}: {path}: expected a mapping with the keys {keys}")
-    unknown = sorted(set(raw) - allowed)
-    if unknown:
-        where = f"{path}.{unknown[0]}" if path else unknown[0]
-        raise ConfigError(f"{source}: {where}: unknown key (allowed: "
-                          f"{', '.join(sorted(allowed))})")
-    missing = sorted(required - set(raw))
-    if missing:
-        raise ConfigError(f"{source}: {path or 'top level'}: missing key '{missing[0]}'")
-    return raw
-
-
 def parse_foods(raw: Any, source: str) -> FoodBook:
-    top = _keys(source, raw, "", {"defaults", "foods"}, {"foods"})
-    d = _keys(source, top.get("defaults", {}), "defaults", {"approach_m", "lift_m", "wrap_gap_m"})
-    dist = GraspDistances(**{k: _num(source, v, f"defaults.{k}") for k, v in d.items()})
-    foods: dict[str, Food] = {}
-    for kind, f in _keys(source, top["foods"], "foods", set(top["foods"] or {})).items():
-        p = f"foods.{kind}"
-        f = _keys(source, f, p, {"radius_m", "mass_kg", "grasp", "sequence", "length_m"},
-                  {"radius_m", "grasp", "sequence"})
-        if f["grasp"] not in GRASPS:
-            raise ConfigError(f"{source}: {p}.grasp: '{f['grasp']}' is not pinch or wrap")
-        foods[kind] = Food(kind, _num(source, f["radius_m"], f"{p}.radius_m", positive=True),
-                           _num(source, f.get("mass_kg", 0.0), f"{p}.mass_kg"), f["grasp"],
-                           str(f["sequence"]), _num(source, f.get("length_m", 0.0),
-                                                    f"{p}.length_m"))
-    return FoodBook(source, foods, dist)
+    """Validate a parsed foods file (`trunkbot.schema.foods.FoodsFile`) into a FoodBook."""
+    doc = validate(FoodsFile, raw, source, "trunkbot foods file")
+    d = doc.defaults
+    foods = {kind: Food(kind, f.radius_m, f.mass_kg, f.grasp, f.sequence, f.length_m)
+             for kind, f in doc.foods.items()}
+    return FoodBook(source, foods, GraspDistances(d.approach_m, d.lift_m, d.wrap_gap_m))
 
 
 def _read_yaml(path: Path, source: str, what: str) -> Any:
@@ -182,35 +147,16 @@ class Scene:
 
 
 def parse_scene(raw: Any, source: str) -> Scene:
-    top = _keys(source, raw, "", {"name", "table", "floor", "mouth_m", "items", "note"},
-                {"items"})
-    if ("table" in top) == ("floor" in top):
-        raise ConfigError(f"{source}: give either a table or a floor")
-    if "table" in top:
-        t = _keys(source, top["table"], "table", {"top_z_m", "edge_x_m"}, {"top_z_m"})
-        edge = t.get("edge_x_m")
-        table = Table(_num(source, t["top_z_m"], "table.top_z_m"),
-                      None if edge is None else _num(source, edge, "table.edge_x_m"))
+    """Validate a parsed scene file (`trunkbot.schema.foods.SceneFile`) into a Scene."""
+    doc = validate(SceneFile, raw, source, "trunkbot scene file")
+    if doc.table is not None:
+        table = Table(doc.table.top_z_m, doc.table.edge_x_m)
     else:
-        f = _keys(source, top["floor"], "floor", {"z_m"}, {"z_m"})
-        table = Table(_num(source, f["z_m"], "floor.z_m"))
-    mouth = None
-    if top.get("mouth_m") is not None:
-        mouth = _vec3(source, top["mouth_m"], "mouth_m")
-    items = []
-    if not isinstance(top["items"], list) or not top["items"]:
-        raise ConfigError(f"{source}: items: expected a non-empty list of {{kind, position_m}}")
-    for k, it in enumerate(top["items"]):
-        p = f"items[{k}]"
-        it = _keys(source, it, p, {"kind", "position_m"}, {"kind", "position_m"})
-        items.append(Item(str(it["kind"]), _vec3(source, it["position_m"], f"{p}.position_m")))
-    return Scene(str(top.get("name", Path(source).stem)), source, table, tuple(items), mouth)
-
-
-def _vec3(source: str, v: Any, path: str) -> np.ndarray:
-    if not isinstance(v, list) or len(v) != 3:
-        raise ConfigError(f"{source}: {path}: expected [x, y, z] in metres, got {v!r}")
-    return np.array([_num(source, x, f"{path}[{i}]") for i, x in enumerate(v)])
+        table = Table(doc.floor.z_m)
+    mouth = None if doc.mouth_m is None else np.array(doc.mouth_m, dtype=float)
+    items = tuple(Item(it.kind, np.array(it.position_m, dtype=float)) for it in doc.items)
+    name = doc.name if doc.name is not None else Path(source).stem
+    return Scene(name, source, table, items, mouth)
 
 
 def load_scene(path: str | Path, foods: FoodBook | None = None) -> Scene:
@@ -233,12 +179,21 @@ def load_scene(path: str | Path, foods: FoodBook | None = None) -> Scene:
     return scene
 
 
-def check_scene(scene: Scene, foods: FoodBook) -> None:
+def check_scene(scene: Scene, foods: FoodBook, config: Any = None) -> None:
     """Refuse (UsageError, exit 2), before planning, a scene that cannot be planned as written:
-    an unknown food kind, or food that does not lie on its table (floating above it, sunk into
-    it, or in front of the table's near edge). Errors name the scene file and the item."""
+    an unknown food kind, food that does not lie on its table (floating above it, sunk into
+    it, or in front of the table's near edge), or — given the trunk's ``config`` (a
+    `TrunkConfig`) — a mouth the trunk cannot reach. Errors name the scene file and the key."""
     source = scene.source
     table = scene.table
+    if config is not None and scene.mouth_m is not None:
+        length = float(np.sum(config.lengths_m))
+        away = float(np.linalg.norm(np.asarray(scene.mouth_m) - config.base_position_m))
+        if away > length:
+            raise UsageError(f"{source}: mouth_m: {away:.3g} m from the trunk's base, but "
+                             f"{config.name} is {length:.3g} m long: no plan can bring food "
+                             f"there (fix mouth_m, metres, world frame, or leave it out to use "
+                             f"the config's)")
     for k, it in enumerate(scene.items):
         where = f"{source}: items[{k}]"
         if it.kind not in foods.foods:

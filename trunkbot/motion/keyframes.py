@@ -21,7 +21,6 @@ never see a velocity step there.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,6 +34,8 @@ from trunkbot import files
 from trunkbot.errors import ConfigError
 from trunkbot.model import TrunkModel
 from trunkbot.motion import quat
+from trunkbot.schema import keyframes as kfs
+from trunkbot.schema._base import validate
 
 SIDES = ("left", "right")
 DEFAULT_CORNER = 0.45  # corner window: this fraction of the shorter neighbouring leg
@@ -156,80 +157,20 @@ def default_keyframes_path() -> Path:
     return Path(str(resources.files("trunkbot") / "data" / "keyframes" / "thesis.yaml"))
 
 
-def _fail(source: str, path: str, msg: str) -> ConfigError:
-    return ConfigError(f"{source}: {path}: {msg}")
-
-
-def _number(source: str, v: Any, path: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise _fail(source, path, f"expected a number, got {v!r}")
-    return float(v)
-
-
-def _axis(source: str, raw: Any, path: str) -> AxisBend:
+def _axis(raw: kfs.AxisBendFile | None) -> AxisBend:
     if raw is None:
         return AxisBend()
-    if not isinstance(raw, dict) or set(raw) - {"total_deg", "profile"}:
-        raise _fail(source, path, "expected {total_deg: number, profile: [[s, weight], ...]}")
-    total = _number(source, raw.get("total_deg", 0.0), f"{path}.total_deg")
-    prof = raw.get("profile", [[0.0, 1.0], [1.0, 1.0]])
-    if not isinstance(prof, list) or len(prof) < 2:
-        raise _fail(source, f"{path}.profile", "expected at least two [s, weight] pairs")
-    pts = []
-    for k, p in enumerate(prof):
-        if not isinstance(p, list) or len(p) != 2:
-            raise _fail(source, f"{path}.profile[{k}]", f"expected [s, weight], got {p!r}")
-        s = _number(source, p[0], f"{path}.profile[{k}][0]")
-        w = _number(source, p[1], f"{path}.profile[{k}][1]")
-        if w < 0:
-            raise _fail(source, f"{path}.profile[{k}][1]", f"weights must be >= 0, got {w:g}")
-        pts.append((s, w))
-    ss = [p[0] for p in pts]
-    if ss[0] != 0.0 or ss[-1] != 1.0 or any(b <= a for a, b in itertools.pairwise(ss)):
-        raise _fail(source, f"{path}.profile", "s must increase from 0 to 1")
-    return AxisBend(total, tuple(pts))
+    return AxisBend(raw.total_deg, tuple((p[0], p[1]) for p in raw.profile))
 
 
 def parse_keyframes(raw: Any, source: str) -> KeyframeSet:
-    if not isinstance(raw, dict) or set(raw) - {"shapes", "sequences", "rest", "ready"}:
-        raise ConfigError(f"{source}: expected the keys shapes, sequences (and rest, ready)")
-    shapes: dict[str, Shape] = {}
-    for name, s in (raw.get("shapes") or {}).items():
-        p = f"shapes.{name}"
-        allowed = {"head", "pitch", "root_head_deg", "root", "note"}
-        if not isinstance(s, dict) or set(s) - allowed:
-            bad = sorted(set(s) - allowed)[0] if isinstance(s, dict) else ""
-            raise _fail(source, f"{p}.{bad}" if bad else p,
-                        f"unknown key (allowed: {', '.join(sorted(allowed))})")
-        root = s.get("root")
-        if root not in (None, "hang"):
-            raise _fail(source, f"{p}.root", f"only 'hang' is known, got {root!r}")
-        shapes[name] = Shape(name, _axis(source, s.get("head"), f"{p}.head"),
-                             _axis(source, s.get("pitch"), f"{p}.pitch"),
-                             _number(source, s.get("root_head_deg", 0.0), f"{p}.root_head_deg"),
-                             hang=root == "hang")
-    rest = raw.get("rest", "rest")
-    if rest not in shapes:
-        raise _fail(source, "rest", f"the rest shape '{rest}' is not among the shapes")
-    ready = raw.get("ready")
-    if ready is not None and ready not in shapes:
-        raise _fail(source, "ready", f"the ready shape '{ready}' is not among the shapes")
-    sequences: dict[str, KeySequence] = {}
-    for name, seq in (raw.get("sequences") or {}).items():
-        p = f"sequences.{name}"
-        if not isinstance(seq, dict) or set(seq) != {"to_mouth", "to_rest"}:
-            raise _fail(source, p, "expected {to_mouth: [shape, ...], to_rest: [shape, ...]}")
-        for part in ("to_mouth", "to_rest"):
-            names = seq[part]
-            if not isinstance(names, list) or not names:
-                raise _fail(source, f"{p}.{part}", "expected a non-empty list of shape names")
-            for k, n in enumerate(names):
-                if n not in shapes:
-                    raise _fail(source, f"{p}.{part}[{k}]", f"no shape named {n!r}")
-        if seq["to_rest"][-1] != rest:
-            raise _fail(source, f"{p}.to_rest", f"must end at the rest shape '{rest}'")
-        sequences[name] = KeySequence(name, tuple(seq["to_mouth"]), tuple(seq["to_rest"]))
-    return KeyframeSet(source, shapes, sequences, rest, ready)
+    """Validate a parsed keyframe file (`trunkbot.schema.keyframes.KeyframesFile`)."""
+    doc = validate(kfs.KeyframesFile, raw, source, "trunkbot keyframe file")
+    shapes = {name: Shape(name, _axis(s.head), _axis(s.pitch), s.root_head_deg,
+                          hang=s.root == "hang") for name, s in doc.shapes.items()}
+    sequences = {name: KeySequence(name, tuple(q.to_mouth), tuple(q.to_rest))
+                 for name, q in doc.sequences.items()}
+    return KeyframeSet(source, shapes, sequences, doc.rest, doc.ready)
 
 
 def load_keyframes(path: str | Path | None = None) -> KeyframeSet:
