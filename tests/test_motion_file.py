@@ -108,7 +108,7 @@ def test_row_errors_name_line_and_column(tmp_path, rows, message):
 @pytest.mark.parametrize("lines, message", [
     (["t_s,a", "0,1"], "line 1: expected '# trunkbot motion v1'"),
     (["# trunkbot motion v1", "# {joints: 2}"], "line 2: the metadata is not valid JSON"),
-    (["# trunkbot motion v1", '# {"joints": 0}'], "line 2: 'joints' must be a whole number"),
+    (["# trunkbot motion v1", '# {"joints": 0}'], "line 2: joints: must be >= 1, got 0"),
     (["# trunkbot motion v1", '# {"joints": 2}', "t_s,j0_head_deg,j0_pitch_deg,j9_head_deg"],
      "line 3, column 4 (j1_head_deg): expected column 'j1_head_deg', got 'j9_head_deg'"),
 ])
@@ -159,7 +159,7 @@ def test_the_writer_keeps_its_clear_errors(tmp_path):
 @pytest.mark.parametrize("rate", ["-1", "0", "-0.5"])
 def test_a_rate_that_is_not_positive_is_refused_on_line_2(tmp_path, rate):
     head = ["# trunkbot motion v1", '# {"joints": 2, "rate_hz": ' + rate + "}", GOOD_HEAD[2]]
-    with pytest.raises(ConfigError, match=r"bad\.csv: line 2: 'rate_hz' must be a number > 0"):
+    with pytest.raises(ConfigError, match=r"bad\.csv: line 2: rate_hz: must be > 0, got"):
         read_motion(write_lines(tmp_path, head + GOOD_ROWS))
 
 

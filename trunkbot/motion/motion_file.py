@@ -15,9 +15,11 @@ Format (version 1)::
 - then one row per sample, times strictly increasing.
 
 `MotionWriter` writes and flushes row by row, so a write that is interrupted (power, Ctrl-C)
-leaves every complete row readable; `read_motion` ignores an unterminated last line for that
-reason (and says so in ``meta.truncated``). Every other defect is a `ConfigError` naming the
-line and column: ``walk.csv: line 12, column 5 (j1_pitch_deg): 'abc' is not a number``.
+leaves every complete row readable; `read_motion` keeps an unterminated last row that is
+complete and drops one that was cut short (saying so in ``meta.truncated``). A file is bounded
+(`MAX_JOINTS`, `MAX_ROWS`, `MAX_VALUES`, `MAX_DURATION_S`). Every other defect is a
+`ConfigError` naming the line and column:
+``walk.csv: line 12, column 5 (j1_pitch_deg): 'abc' is not a number``.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ import numpy as np
 from trunkbot import files
 from trunkbot.errors import ConfigError
 from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.schema import motion as schema_motion
+from trunkbot.schema._base import validate
 
 MAGIC = "# trunkbot motion v1"
 UNITS = {"t": "s", "angles": "deg"}
@@ -207,44 +211,56 @@ def write_motion(path: str | Path, meta: MotionMeta, traj: Trajectory) -> Path:
 # Reading
 
 
-def _meta_from_json(text: str, fail: Any) -> MotionMeta:
+# Bounds on what a motion file may ask for, checked before anything is allocated or played.
+MAX_JOINTS = schema_motion.MAX_JOINTS  # as in a trunk config
+MAX_DURATION_S = 3600.0  # one hour: a feed takes ~20 s; a longer recording is split
+MAX_ROWS = 1_000_000  # 2.8 h at 100 Hz: beyond MAX_DURATION_S at any sensible rate
+MAX_VALUES = 16_000_000  # rows x (1 + 2N) numbers: 128 MB as float64
+MAX_META_CHARS = 64 * 1024  # line 2: a few hundred characters in practice
+
+# Columns after the angles that trunkbot reads, by name: "text" columns are kept as strings,
+# "number" columns must hold finite numbers (add one here and in `_trajectory`). Other columns
+# may follow and are ignored.
+EXTRA_COLUMNS: dict[str, str] = {PHASE_COLUMN: "text"}
+
+
+def _meta_from_json(text: str, fail: Any, source: str) -> MotionMeta:
+    if len(text) > MAX_META_CHARS:
+        raise fail(2, None, f"the metadata is {len(text)} characters long (at most "
+                            f"{MAX_META_CHARS})")
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as e:
         raise fail(2, None, f"the metadata is not valid JSON ({e.msg} at character "
                             f"{e.pos + 3})") from None
-    if not isinstance(raw, dict):
-        raise fail(2, None, "the metadata must be a JSON object")
-    joints = raw.get("joints")
-    if isinstance(joints, bool) or not isinstance(joints, int) or joints < 1:
-        raise fail(2, None, f"'joints' must be a whole number >= 1, got {joints!r}")
-    names = raw.get("joint_names") or joint_names(joints)
-    if (not isinstance(names, list) or len(names) != joints
-            or not all(isinstance(n, str) and n for n in names)):
-        raise fail(2, None, f"'joint_names' must list {joints} names")
-    rate = raw.get("rate_hz")
-    if rate is not None and (isinstance(rate, bool) or not isinstance(rate, int | float)
-                             or not math.isfinite(rate) or rate <= 0):
-        raise fail(2, None, f"'rate_hz' must be a number > 0 (samples per second) or null, "
-                            f"got {rate!r}")
-    known = {"joints", "joint_names", "rate_hz", "source", "fingerprint", "created", "units"}
-    fingerprint = raw.get("fingerprint")
+    except (ValueError, RecursionError):  # an integer of 5000 digits, [[[[...]]]]
+        raise fail(2, None, "the metadata is not a JSON object trunkbot can read") from None
+    doc = validate(schema_motion.MotionMetaLine, raw, f"{source}: line 2", "motion metadata "
+                   "line (a JSON object)")
+    known = set(schema_motion.MotionMetaLine.model_fields)
     return MotionMeta(
-        joints=joints, joint_names=list(names), rate_hz=None if rate is None else float(rate),
-        source=str(raw.get("source", "")), fingerprint="" if fingerprint is None
-        else str(fingerprint),
-        created=str(raw.get("created", "")), units=dict(raw.get("units") or UNITS),
+        joints=doc.joints, joint_names=list(doc.joint_names or joint_names(doc.joints)),
+        rate_hz=doc.rate_hz, source=doc.source, fingerprint=doc.fingerprint or "",
+        created=doc.created, units={**UNITS, **(doc.units or {})},
         extra={k: v for k, v in raw.items() if k not in known},
-        fingerprint_missing=not fingerprint,
+        fingerprint_missing=not doc.fingerprint,
     )
+
+
+def _decimals(cell: str) -> int:
+    return len(cell) - cell.index(".") - 1 if "." in cell else 0
 
 
 def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
     """Read and validate a motion file -> (meta, Trajectory in radians).
 
-    Raises `ConfigError` ("file: line L, column C (name): what is wrong") on any defect. A
-    UTF-8 BOM and blank lines at the end are accepted (spreadsheets and editors add them); a
-    file without a fingerprint is read with ``meta.fingerprint_missing`` set.
+    Raises `ConfigError` ("file: line L, column C (name): what is wrong") on any defect, and on
+    a file beyond the bounds above (joints, rows, values, duration) before allocating for it.
+    A UTF-8 BOM and blank lines at the end are accepted (spreadsheets and editors add them); a
+    file without a fingerprint is read with ``meta.fingerprint_missing`` set. A last row
+    without a final newline is kept when it is complete; one cut short by an interrupted
+    write (too few values, a value that is not a number, or a last number with fewer decimals
+    than the row before has) is dropped and ``meta.truncated`` is set.
     """
     name = str(path)
 
@@ -256,14 +272,16 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
 
     # a regular text file only: a pipe or a device would block or never end (BOM removed)
     text = files.read_text(path, "motion file")
+    if text.count("\n") > MAX_ROWS + 3:
+        raise fail(MAX_ROWS + 4, None, f"more than {MAX_ROWS} rows; split the motion")
 
     lines = text.split("\n")
-    truncated = False
+    del text
+    unterminated: str | None = None
     if lines and not lines[-1].strip():
         lines.pop()  # the file ends with a newline: no partial row
     elif len(lines) > 3:
-        lines.pop()  # an unterminated last row: an interrupted write; keep what is complete
-        truncated = True
+        unterminated = lines.pop().rstrip("\r")  # complete, or an interrupted write
     lines = [ln.rstrip("\r") for ln in lines]
     while len(lines) > 3 and not lines[-1].strip():
         lines.pop()  # blank lines at the end (an editor's, a spreadsheet's): nothing missing
@@ -273,8 +291,7 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
         raise fail(1, None, f"expected '{MAGIC}', got {first!r} (not a trunkbot motion file)")
     if len(lines) < 2 or not lines[1].startswith("#"):
         raise fail(2, None, "expected '# {...}': the JSON metadata line")
-    meta = _meta_from_json(lines[1][1:].strip(), fail)
-    meta.truncated = truncated
+    meta = _meta_from_json(lines[1][1:].strip(), fail, name)
     if len(lines) < 3:
         raise fail(3, None, "missing the header row (t_s,<joint>_head_deg,...)")
     header = [h.strip() for h in lines[2].split(",")]
@@ -282,54 +299,101 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
     for k, want in enumerate(expected):
         got = header[k] if k < len(header) else None
         if got != want:
-            shown = "nothing" if got is None else repr(got)
+            shown = "nothing" if got is None else repr(got)[:60]
             raise fail(3, k + 1, f"expected column '{want}', got {shown} "
                                  f"({meta.joints} joints in the metadata)", want)
-    extra_cols = header[len(expected):]
-    phase_col = extra_cols.index(PHASE_COLUMN) + len(expected) if PHASE_COLUMN in extra_cols \
-        else None
+    extras = {h: k for k, h in enumerate(header) if k >= len(expected) and h in EXTRA_COLUMNS}
+    width = len(expected)
+    n_rows = len(lines) - 3 + (unterminated is not None)
+    if n_rows * width > MAX_VALUES:
+        raise fail(4, None, f"{n_rows} rows of {width} values is more than {MAX_VALUES} "
+                            f"values; split the motion")
 
-    n_angle = 2 * meta.joints
-    times: list[float] = []
-    rows: list[list[float]] = []
-    phase_names: list[str] = []
-    for ln_no, line in enumerate(lines[3:], start=4):
+    values = np.empty((max(n_rows, 1), width))
+    texts: dict[str, list[str]] = {h: [] for h, k in extras.items()
+                                   if EXTRA_COLUMNS[h] == "text"}
+    numbers: dict[str, list[float]] = {h: [] for h, k in extras.items()
+                                       if EXTRA_COLUMNS[h] == "number"}
+
+    def number(cell: str, ln_no: int, c: int) -> float:
+        try:
+            v = float(cell)
+        except ValueError:
+            raise fail(ln_no, c + 1, f"{cell[:40]!r} is not a number", header[c]) from None
+        if not math.isfinite(v):
+            raise fail(ln_no, c + 1, f"{cell!r} is not a finite number", header[c])
+        return v
+
+    def parse(row: int, ln_no: int, line: str) -> None:
         if not line.strip():
             raise fail(ln_no, None, "empty line (every row needs a sample)")
         cells = line.split(",")
-        if len(cells) < len(expected):
+        if len(cells) < width:
             raise fail(ln_no, len(cells) + 1,
                        f"row has {len(cells)} values, the header needs {len(header)}",
                        header[len(cells)] if len(cells) < len(header) else None)
         if len(cells) > len(header):
             raise fail(ln_no, len(header) + 1,
                        f"row has {len(cells)} values, the header has {len(header)} columns")
-        values = []
-        for c in range(1 + n_angle):
-            cell = cells[c].strip()
-            try:
-                v = float(cell)
-            except ValueError:
-                raise fail(ln_no, c + 1, f"{cell!r} is not a number", header[c]) from None
-            if not math.isfinite(v):
-                raise fail(ln_no, c + 1, f"{cell!r} is not a finite number", header[c])
-            values.append(v)
-        t = values[0]
-        if not times and t < 0:
+        out = values[row]
+        for c in range(width):
+            out[c] = number(cells[c].strip(), ln_no, c)
+        t = out[0]
+        if row == 0 and t < 0:
             raise fail(ln_no, 1, f"the first time {cell_repr(t)} s is negative (a motion "
                                  f"starts at t >= 0 s)", "t_s")
-        if times and t <= times[-1]:
+        if row > 0 and t <= values[row - 1, 0]:
             raise fail(ln_no, 1, f"time {cell_repr(t)} s does not increase (previous row "
-                                 f"{cell_repr(times[-1])} s)", "t_s")
-        times.append(t)
-        rows.append(values[1:])
-        phase_names.append(cells[phase_col].strip() if phase_col is not None
-                           and phase_col < len(cells) else "")
+                                 f"{cell_repr(values[row - 1, 0])} s)", "t_s")
+        if t > MAX_DURATION_S:
+            raise fail(ln_no, 1, f"time {cell_repr(t)} s: a motion lasts at most "
+                                 f"{MAX_DURATION_S:g} s (are the times in seconds?)", "t_s")
+        for h, k in extras.items():
+            cell = cells[k].strip() if k < len(cells) else ""
+            if h in texts:
+                texts[h].append(cell)
+            else:
+                numbers[h].append(number(cell, ln_no, k) if cell else math.nan)
+
+    rows = 0
+    for ln_no, line in enumerate(lines[3:], start=4):
+        parse(rows, ln_no, line)
+        rows += 1
+    if unterminated is not None:
+        if _complete(unterminated, lines[-1] if rows else None, len(header), width):
+            parse(rows, len(lines) + 1, unterminated)
+            rows += 1
+        else:
+            meta.truncated = True
+    for column in (*texts.values(), *numbers.values()):
+        del column[rows:]  # a dropped last row's cells
     if not rows:
-        raise fail(len(lines) + 1, None, "no samples after the header")
-    angles = np.radians(np.array(rows)).reshape(len(rows), meta.joints, 2)
-    tarr = np.array(times)
-    return meta, Trajectory(tarr, angles, phases_from_names(tarr, phase_names))
+        why = " (the last line, without a newline, is cut short)" if meta.truncated else ""
+        raise fail(len(lines) + 1, None, f"no samples after the header{why}")
+    tarr = values[:rows, 0].copy()
+    angles = np.radians(values[:rows, 1:]).reshape(rows, meta.joints, 2)
+    return meta, _trajectory(tarr, angles, texts, numbers)
+
+
+def _complete(line: str, previous: str | None, n_header: int, width: int) -> bool:
+    """Is an unterminated last row whole? It has a value for every column, and when it ends
+    in a number that number has as many decimals as the row before's (a writer writes a fixed
+    number of decimals; a cut keeps fewer)."""
+    cells = line.split(",")
+    if len(cells) < width or len(cells) < n_header:
+        return False
+    if previous is None or len(cells) > width:
+        return True  # a text column last (phase): a cut there loses at most part of a name
+    prev = previous.split(",")
+    return len(prev) != len(cells) or _decimals(cells[-1].strip()) >= _decimals(
+        prev[-1].strip())
+
+
+def _trajectory(times: np.ndarray, angles: np.ndarray, texts: dict[str, list[str]],
+                numbers: dict[str, list[float]]) -> Trajectory:
+    """The Trajectory from the parsed columns (the place to map a new extra column)."""
+    names = texts.get(PHASE_COLUMN, [""] * times.size)
+    return Trajectory(times, angles, phases_from_names(times, names))
 
 
 def cell_repr(v: float) -> str:
