@@ -50,8 +50,10 @@ def read_text(path: str | Path, what: str = "file", max_bytes: int = MAX_TEXT_BY
         raise ConfigError(f"{name}: {st.st_size} bytes is too big for a {what} (at most "
                           f"{max_bytes} bytes)")
     try:
-        with p.open("rb") as fh:  # the size may have changed since stat: read no more
-            data = fh.read(max_bytes + 1)
+        with p.open("rb") as fh:  # read(n) allocates n bytes: ask for the size stat gave
+            data = fh.read(st.st_size + 1)
+            if len(data) > st.st_size:  # it grew since (still being written): up to the cap
+                data += fh.read(max_bytes + 1 - len(data))
     except PermissionError:
         raise ConfigError(f"{name}: permission denied (check the file's permissions)") from None
     except OSError as exc:
