@@ -94,20 +94,36 @@ _UniqueKeyLoader.add_implicit_resolver(
 
 
 def _check_size(doc: object, name: str) -> None:
-    """Refuse a document with more than MAX_YAML_NODES values (aliases counted each time they
-    are used; a recursive alias never ends), walked without recursion."""
-    stack, count = [doc], 0
+    """Refuse a document of more than MAX_YAML_NODES values once its aliases are expanded, or
+    one that contains itself (``a: &a [*a]``). Each shared list or mapping is sized once, and
+    nothing recurses, so a small bomb costs as little as it looks."""
+    sizes: dict[int, int] = {}
+    on_path: set[int] = set()
+
+    def children(v: dict | list) -> list:
+        return [*v.keys(), *v.values()] if isinstance(v, dict) else v
+
+    stack: list[tuple[object, bool]] = [(doc, False)]
     while stack:
-        v = stack.pop()
-        count += 1
-        if count > MAX_YAML_NODES:
-            raise ConfigError(f"{name}: more than {MAX_YAML_NODES} values (aliases expanded); "
-                              f"not a trunkbot file")
-        if isinstance(v, dict):
-            stack.extend(v.keys())
-            stack.extend(v.values())
-        elif isinstance(v, list):
-            stack.extend(v)
+        v, done = stack.pop()
+        if not isinstance(v, dict | list):
+            continue
+        key = id(v)
+        if done:
+            on_path.discard(key)
+            sizes[key] = 1 + sum(sizes.get(id(c), 1) for c in children(v))
+            if sizes[key] > MAX_YAML_NODES:
+                raise ConfigError(f"{name}: more than {MAX_YAML_NODES} values (aliases "
+                                  f"expanded); not a trunkbot file")
+            continue
+        if key in sizes:
+            continue
+        if key in on_path:
+            raise ConfigError(f"{name}: an alias refers to the value that contains it; not a "
+                              f"trunkbot file")
+        on_path.add(key)
+        stack.append((v, True))
+        stack.extend((c, False) for c in children(v) if isinstance(c, dict | list))
 
 
 def load_yaml(path: str | Path, what: str = "YAML file", source: str | None = None) -> object:
