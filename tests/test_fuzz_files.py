@@ -5,6 +5,7 @@ TrunkbotError leaves a loader (so the CLI prints one line and exits non-zero), n
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -33,7 +34,7 @@ from trunkbot.errors import TrunkbotError
 from trunkbot.hardware.calibration import read_calibration
 from trunkbot.model import TrunkModel
 from trunkbot.motion.keyframes import load_keyframes, parse_keyframes
-from trunkbot.motion.motion_file import read_motion
+from trunkbot.motion.motion_file import MAX_DURATION_S, MAX_JOINTS, read_motion
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "trunkbot" / "data"
@@ -119,7 +120,8 @@ def mutated(draw, base: Any) -> Any:
         for part in where[:-1]:
             parent = parent[part]
         key = where[-1]
-        op = draw(st.sampled_from(["replace", "scale", "delete", "unknown", "duplicate"]))
+        op = draw(st.sampled_from(["replace", "scale", "delete", "unknown", "duplicate",
+                                   "empty"]))
         old = parent[key]
         if op == "replace":
             parent[key] = draw(values)
@@ -131,6 +133,8 @@ def mutated(draw, base: Any) -> Any:
             old[draw(text)] = draw(values)
         elif op == "duplicate" and isinstance(parent, list):
             parent.append(copy.deepcopy(old))
+        elif op == "empty" and isinstance(old, dict | list):
+            parent[key] = type(old)()
     return doc
 
 
@@ -142,6 +146,7 @@ def config_check(raw: Any) -> None:
     model = TrunkModel(cfg)
     assert np.all(np.isfinite(model.fk(model.straight())))
     assert np.all(np.isfinite(cfg.limits_rad)) and np.all(cfg.lengths_m > 0)
+    assert cfg.lengths_m.sum() <= 10.0 and len({s.id for s in cfg.servos}) == len(cfg.servos)
 
 
 @SETTINGS
@@ -165,7 +170,8 @@ def test_scenes(raw):
 
 def foods_check(raw: Any) -> None:
     book = parse_foods(raw, "fuzz.yaml")
-    assert book.foods
+    assert book.foods  # an empty food book is refused
+    assert min(vars(book.distances).values()) >= 0
     for f in book.foods.values():
         assert f.radius_m > 0 and f.mass_kg >= 0 and math.isfinite(f.length_m)
 
@@ -196,33 +202,69 @@ MAGIC = "# trunkbot motion v1"
 
 
 @st.composite
-def motion_texts(draw) -> str:
-    n = draw(st.one_of(st.integers(1, 3), st.integers(-2, 10**12), st.just(10**9)))
-    meta = draw(st.one_of(
-        st.fixed_dictionaries({"joints": st.one_of(st.just(n), values)},
-                              optional={"units": values, "rate_hz": numbers,
-                                        "joint_names": values, "fingerprint": values}),
-        values))
+def valid_motion(draw) -> list[str]:
+    """A well-formed motion file's lines (1..3 joints, increasing times)."""
+    n = draw(st.integers(1, 3))
+    cols = ["t_s"] + [f"j{j}_{r}_deg" for j in range(n) for r in ("head", "pitch")]
+    phase = draw(st.booleans())
+    lines = [MAGIC, "# " + json.dumps({"joints": n}), ",".join(cols + ["phase"] * phase)]
+    t = draw(st.floats(0, 10))
+    for _ in range(draw(st.integers(1, 6))):
+        t += draw(st.floats(1e-3, 5))
+        cells = [f"{t:.9f}", *(f"{v:.6f}" for v in draw(st.lists(
+            st.floats(-180, 180), min_size=2 * n, max_size=2 * n)))]
+        lines.append(",".join(cells + ["rest"] * phase))
+    return lines
+
+
+@st.composite
+def corrupted(draw, lines: list[str]) -> list[str]:
+    """One defect an audit tried: times scaled, a row cut, a cell replaced, line 2 changed."""
+    lines = list(lines)
+    k = draw(st.integers(1, len(lines) - 1))
+    what = draw(st.sampled_from(["scale", "cut", "cell", "meta", "none"]))
+    if what == "scale":
+        factor = draw(st.sampled_from([1e6, 1e3, -1, 0]))
+        for i in range(3, len(lines)):
+            t, rest = lines[i].split(",", 1)
+            lines[i] = f"{float(t) * factor:.6f},{rest}"
+    elif what == "cut":
+        lines[k] = lines[k][:draw(st.integers(0, len(lines[k])))]
+    elif what == "cell" and k >= 3:
+        cells = lines[k].split(",")
+        cells[draw(st.integers(0, len(cells) - 1))] = draw(
+            st.sampled_from(["", "x", "nan", "inf", "1e999", "-0", " 1 "]))
+        lines[k] = ",".join(cells)
+    elif what == "meta":
+        meta = json.loads(lines[1][2:])
+        meta[draw(st.sampled_from(["joints", "units", "rate_hz", "joint_names"]))] = \
+            draw(st.one_of(values, st.just(10**9)))
+        with contextlib.suppress(ValueError, TypeError):
+            lines[1] = "# " + json.dumps(meta)
+    return lines
+
+
+@st.composite
+def messy_motion(draw) -> list[str]:
+    """Anything on the first lines, random cells in the rows."""
+    meta = draw(values)
     try:
         meta_line = "# " + json.dumps(meta)
     except (ValueError, TypeError):
         meta_line = "# {}"
-    k = n if isinstance(n, int) and 1 <= n <= 3 else 1
-    cols = ["t_s"] + [f"j{j}_{r}_deg" for j in range(k) for r in ("head", "pitch")]
-    header = ",".join(cols + draw(st.lists(st.sampled_from(["phase", "x", ""]), max_size=2)))
     cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
                      st.integers(-10**6, 10**6).map(str), st.sampled_from(["", "x", "1e999"]),
                      text)
-    rows = []
-    t = 0.0
-    for _ in range(draw(st.integers(0, 8))):
-        t += draw(st.sampled_from([0.01, 0.0, -1.0, 1e6, 1e-9]))
-        rows.append(",".join([repr(t), *draw(st.lists(cell, min_size=len(cols) - 2,
-                                                      max_size=len(cols) + 1))]))
-    lines = draw(st.sampled_from([[MAGIC, meta_line, header], [MAGIC, meta_line], [MAGIC],
-                                  ["#trunkbot", meta_line, header]])) + rows
-    end = draw(st.sampled_from(["\n", "", "\r\n", "\n\n"]))
-    return "\n".join(lines) + end
+    rows = [",".join(draw(st.lists(cell, max_size=6))) for _ in range(draw(st.integers(0, 4)))]
+    head = draw(st.sampled_from([[MAGIC, meta_line, "t_s,j0_head_deg,j0_pitch_deg"],
+                                 [MAGIC, meta_line], [MAGIC], ["#trunkbot", meta_line]]))
+    return head + rows
+
+
+@st.composite
+def motion_texts(draw) -> str:
+    lines = draw(st.one_of(valid_motion().flatmap(corrupted), messy_motion()))
+    return "\n".join(lines) + draw(st.sampled_from(["\n", "", "\r\n", "\n\n"]))
 
 
 @SETTINGS
@@ -234,7 +276,8 @@ def test_motion_files(tmp_path_factory, content):
     def check() -> None:
         meta, traj = read_motion(p)
         assert traj.times.size >= 1 and np.all(np.isfinite(traj.angles))
-        assert traj.angles.shape[1:] == (meta.joints, 2)
+        assert traj.angles.shape[1:] == (meta.joints, 2) and meta.joints <= MAX_JOINTS
+        assert traj.times[0] >= 0 and traj.times[-1] <= MAX_DURATION_S  # not played for days
 
     bounded(check)
 
@@ -274,3 +317,13 @@ def test_the_cli_with_fuzzed_configs(tmp_path_factory, capsys, raw):
     if code == 2:
         assert len(err.strip().splitlines()) == 1 and result["ok"] is False
     assert tracemalloc.get_traced_memory()[1] < MEMORY_LIMIT
+
+
+@SETTINGS
+@given(valid_motion(), st.sampled_from(["\n", "", "\r\n", "\n\n"]))
+def test_a_complete_motion_file_is_read_whole_however_it_ends(tmp_path_factory, lines, end):
+    p = tmp_path_factory.mktemp("w") / "m.csv"
+    p.write_text("\n".join(lines) + end, encoding="utf-8")
+    meta, traj = read_motion(p)
+    assert not meta.truncated
+    assert traj.times.tolist() == [float(row.split(",")[0]) for row in lines[3:]]
