@@ -6,7 +6,6 @@ Run in-process through `trunkbot.cli.main`."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 from _helpers import deadline

@@ -7,7 +7,7 @@ Angles are degrees (keys end in ``_deg``), lengths metres (``_m``), masses kilog
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -204,17 +204,11 @@ class Bus(Strict):
 class Mass(Strict):
     structure_kg_per_m: float = Field(0.25, ge=0, le=20,
                                       description="frame and skin per metre of trunk")
-    segments_kg: list[float] | None = Field(None, min_length=1, max_length=MAX_JOINTS,
-                                            description="N masses, replaces the estimate")
+    segments_kg: list[Annotated[float, Field(ge=0, le=20)]] | None = Field(
+        None, min_length=1, max_length=MAX_JOINTS, description="N masses, replaces the "
+        "estimate")
     max_load_fraction: float = Field(0.8, gt=0, le=1.0,
                                      description="refuse above this fraction of stall torque")
-
-    @model_validator(mode="after")
-    def _masses(self) -> Mass:
-        for k, m in enumerate(self.segments_kg or ()):
-            if not 0 <= m <= 20:
-                raise At(f"segments_kg[{k}]", f"must be within 0..20 kg, got {m:g}")
-        return self
 
 
 class MotionLimitsFile(Strict):
