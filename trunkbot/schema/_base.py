@@ -201,7 +201,12 @@ def one_line(exc: ValidationError, root: type[BaseModel], source: str, what: str
     if "[key]" in loc:  # a mapping's key that is not a name (a number, a list)
         i = loc.index("[key]")
         path = key_path(loc[:i - 1]) if i else ""
-        msg = f"{kind(loc[i - 1]) if i else 'a key'} is not a name (names are text)"
+        key = loc[i - 1] if i else "a key"
+        msg = f"{key!r} is not a name (names are text)"
+    elif err["type"] == "invalid_key":  # a key that is not text, in a fixed mapping
+        path = key_path(loc[:-1])
+        msg = f"{loc[-1]!r} is not a key here (allowed here: " \
+              f"{allowed_keys(model_at(root, loc[:-1]))})"
     elif err["type"] == "missing":
         path, msg = key_path(loc[:-1]), f"missing key '{loc[-1]}'"
     elif not loc and err["type"] in ("model_type", "dict_type"):
