@@ -74,7 +74,7 @@ def main() -> int:
     fifo_dir.mkdir()
     os.mkfifo(fifo_dir / "calib.yaml")
     trunk = fifo_dir / "trunk.yaml"
-    trunk.write_text(Path("config/trunk.yaml").read_text() + "\ncalibration: calib.yaml\n")
+    trunk.write_text(Path("trunkbot/data/trunk.yaml").read_text() + "\ncalibration: calib.yaml\n")
     rows.append(("calibration that is a FIFO", *measure(lambda: load_config(trunk))))
     rows.append(("the shipped trunk config", *measure(lambda: load_config())))
 

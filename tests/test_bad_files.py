@@ -21,7 +21,7 @@ from trunkbot.motion.keyframes import load_keyframes
 from trunkbot.motion.motion_file import MAX_DURATION_S, read_motion
 
 REPO = Path(__file__).resolve().parents[1]
-TRUNK = (REPO / "config" / "trunk.yaml").read_text()
+TRUNK = (REPO / "trunkbot" / "data" / "trunk.yaml").read_text()
 
 
 def refused(capsys: pytest.CaptureFixture[str], *argv: str, code: int = 2) -> str:
@@ -104,7 +104,7 @@ def test_a_calibration_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path, ca
     ("[1.5, 0, 0]", "mouth_m: 1.5 m from the trunk's base, but thesis-trunk is 0.828 m long"),
 ])
 def test_a_scene_mouth_no_plan_can_reach_is_refused(tmp_path, capsys, mouth, words):
-    scene = write(tmp_path, "far.yaml", (REPO / "sim" / "scenes" / "table.yaml").read_text()
+    scene = write(tmp_path, "far.yaml", (REPO / "trunkbot" / "data" / "scenes" / "table.yaml").read_text()
                   + f"mouth_m: {mouth}\n")
     line = refused(capsys, "plan", "nut", "--scene", str(scene))
     assert f"{scene}: {words}" in line

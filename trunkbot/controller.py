@@ -34,13 +34,15 @@ import numpy as np
 from trunkbot.errors import BusError, PortFailure
 from trunkbot.hardware.faults import ServoFault
 from trunkbot.hardware.joint_map import JointMap
-from trunkbot.motion.motion_file import phases_from_names
+from trunkbot.hardware.ticks import RAD_PER_TICK
 from trunkbot.motion.timing import min_jerk
-from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.motion.trajectory import Phase, Trajectory, phases_from_names
 from trunkbot.safety import SafetyCounts, SafetyStage
 
 
-class Clock(Protocol):
+class LoopClock(Protocol):
+    """What the loop needs of a clock (seconds): `sim.clock.RealClock` or `VirtualClock`."""
+
     def now(self) -> float: ...
 
     def sleep(self, seconds: float) -> None: ...
@@ -111,6 +113,7 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+    fault: BusError | None = None  # the bus error that stopped it (its ``next_command``)
 
 
 @dataclass
@@ -129,7 +132,7 @@ def ease_in(present: np.ndarray, start: np.ndarray, speed_rad_s: float, rate_hz:
     """
     delta = np.asarray(start, dtype=float) - np.asarray(present, dtype=float)
     biggest = float(np.abs(delta).max())
-    if biggest < math.pi / 4096:
+    if biggest < RAD_PER_TICK / 2:
         return Trajectory.hold(start, 0.0, name="ease-in")
     duration = max(1.875 * biggest / speed_rad_s, 0.1)
     n = max(math.ceil(duration * rate_hz), 2)
@@ -158,7 +161,7 @@ class StopRequest:
 class Controller:
     bus: Bus
     joint_map: JointMap
-    clock: Clock
+    clock: LoopClock
     max_speed_rad_s: np.ndarray  # (N, 2) the safety stage's speed limit
     settings: ControllerSettings = field(default_factory=ControllerSettings)
     stop: StopRequest = field(default_factory=StopRequest)
@@ -202,6 +205,7 @@ class Controller:
         last_write = last_read_ok
         lost: BusError | None = None  # the bus error since the last goal that got through
         stopped: str | None = None
+        fault: BusError | None = None
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -251,17 +255,18 @@ class Controller:
                         present = self.read_pose()
                         safety.resync(present, [r.id for r in readings if r.rebooted])
             except ServoFault as exc:
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 self._hold(present)
                 break
             except PortFailure as exc:  # nothing can be sent any more: the watchdog holds
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 break
             except BusError as exc:
                 # The bus has retried already; a loss shorter than the timeout is ridden out.
                 lost = exc
                 if self.clock.now() - last_read_ok > s.comm_timeout_s:
                     stopped = f"communication lost for more than {s.comm_timeout_s:.2f} s: {exc}"
+                    fault = exc
                     # hold at the last goal: the present pose read is stale by the timeout,
                     # and the servos kept following the goals that still got through
                     self._hold(safe)
@@ -305,7 +310,7 @@ class Controller:
         if interrupted and stopped is None:
             stopped = self.stop.reason or "stop requested"
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts)
+                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault)
 
     # -- pieces ---------------------------------------------------------------------------
 

@@ -1,8 +1,8 @@
 """Foods and scenes: what there is to eat, where it lies, and what it lies on.
 
-- ``trunkbot/data/foods.yaml`` (``config/foods.yaml``): food kinds with their radius, mass,
+- ``trunkbot/data/foods.yaml``: food kinds with their radius, mass,
   grasp (pinch | wrap) and keyframe sequence, and the grasp distances shared by all foods.
-- ``trunkbot/data/scenes/*.yaml`` (``sim/scenes/``): a table (its top and near edge) or a
+- ``trunkbot/data/scenes/*.yaml``: a table (its top and near edge) or a
   floor, the food items (kind, centre position), optionally the mouth.
 
 A table is a slab in front of the elephant: it fills ``x >= edge_x_m`` below ``top_z_m`` (a floor
@@ -12,7 +12,6 @@ has no edge). Every length is metres, world frame (x forward, y left, z up).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from trunkbot import files
 from trunkbot.errors import ConfigError, UsageError
+from trunkbot.files import data_path
 from trunkbot.schema._base import validate
 from trunkbot.schema.foods import FoodsFile, SceneFile
 
@@ -28,10 +28,6 @@ GRASPS = ("pinch", "wrap")
 TABLE_EDGE_MARGIN_M = 0.03
 # A scene's food rests on its table: its lowest point within this of the top.
 REST_TOL_M = 0.005
-
-
-def data_path(*parts: str) -> Path:
-    return Path(str(resources.files("trunkbot").joinpath("data", *parts)))
 
 
 @dataclass(frozen=True)

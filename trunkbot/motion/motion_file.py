@@ -38,7 +38,7 @@ import numpy as np
 
 from trunkbot import files
 from trunkbot.errors import ConfigError
-from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.motion.trajectory import Trajectory, phases_from_names
 from trunkbot.schema import motion as schema_motion
 from trunkbot.schema._base import validate
 
@@ -398,23 +398,3 @@ def _trajectory(times: np.ndarray, angles: np.ndarray, texts: dict[str, list[str
 
 def cell_repr(v: float) -> str:
     return f"{v:g}"
-
-
-def phases_from_names(times: np.ndarray, names: list[str]) -> tuple[Phase, ...]:
-    """Contiguous runs of the same non-empty phase name -> Phases.
-
-    A phase ends where the next begins (its last sample is the next phase's first time), so the
-    phases written by `MotionWriter.write_trajectory` come back with the same boundaries.
-    """
-    phases: list[Phase] = []
-    k = 0
-    while k < len(names):
-        j = k
-        while j + 1 < len(names) and names[j + 1] == names[k]:
-            j += 1
-        if names[k]:
-            start = float(times[k])
-            end = float(times[j + 1]) if j + 1 < len(names) else float(times[j])
-            phases.append(Phase(names[k], start, end))
-        k = j + 1
-    return tuple(phases)

@@ -7,7 +7,7 @@ A model checks types, shapes, physically plausible ranges, unknown keys and dupl
 loaders (`trunkbot.config`, `trunkbot.hardware.calibration`, `trunkbot.behaviors.foods`,
 `trunkbot.motion.keyframes`, `trunkbot.motion.motion_file`) validate with it and then build
 their own dataclasses, so nothing else depends on pydantic. `validate` turns the first problem
-into one `ConfigError` line: ``config/trunk.yaml: servos[7].id: 7 is used twice``.
+into one `ConfigError` line: ``my-trunk.yaml: servos[7].id: 7 is used twice``.
 docs/files.md is generated from these models (``python -m trunkbot.schema.docs``).
 """
 

@@ -169,7 +169,7 @@ def main() -> int:
     SCHEMA_DIR.mkdir(exist_ok=True)
     for name, text in json_schemas().items():
         (SCHEMA_DIR / name).write_text(text)
-    print(f"wrote {DOC} and {len(MODELS)} files in {SCHEMA_DIR}")
+    sys.stdout.write(f"wrote {DOC} and {len(MODELS)} files in {SCHEMA_DIR}\n")
     return 0
 
 

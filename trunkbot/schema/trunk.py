@@ -1,4 +1,4 @@
-"""The trunk configuration file (config/trunk.yaml): geometry, limits, mouth, servos, bus.
+"""The trunk configuration file (trunkbot/data/trunk.yaml): geometry, limits, mouth, servos, bus.
 
 Angles are degrees (keys end in ``_deg``), lengths metres (``_m``), masses kilograms (``_kg``);
 `trunkbot.config.parse_config` validates with `TrunkFile` and builds a `TrunkConfig` in SI units.
