@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from machine import describe  # noqa: E402
+from machine import describe
 
-from trunkbot.behaviors.foods import load_scene  # noqa: E402
-from trunkbot.config import load_config  # noqa: E402
-from trunkbot.errors import TrunkbotError  # noqa: E402
-from trunkbot.motion.motion_file import MotionMeta, MotionWriter, read_motion  # noqa: E402
+from trunkbot.behaviors.foods import load_scene
+from trunkbot.config import load_config
+from trunkbot.errors import TrunkbotError
+from trunkbot.motion.motion_file import MotionMeta, MotionWriter, read_motion
 
 OUT = Path(__file__).resolve().parent / "results" / "files.md"
 
@@ -79,7 +79,7 @@ def main() -> int:
     rows.append(("the shipped trunk config", *measure(lambda: load_config())))
 
     when = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    text = [f"# Reading files (benchmarks/files.py)\n",
+    text = ["# Reading files (benchmarks/files.py)\n",
             f"Run {when} on: {describe('pydantic', 'pyyaml')}.\n",
             "Time and peak memory traced by tracemalloc (Python allocations; numpy's arrays "
             "included) of one call each, in one run. The bounds are in docs/files.md.\n",

@@ -104,8 +104,8 @@ def test_a_calibration_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path, ca
     ("[1.5, 0, 0]", "mouth_m: 1.5 m from the trunk's base, but thesis-trunk is 0.828 m long"),
 ])
 def test_a_scene_mouth_no_plan_can_reach_is_refused(tmp_path, capsys, mouth, words):
-    scene = write(tmp_path, "far.yaml", (REPO / "trunkbot" / "data" / "scenes" / "table.yaml").read_text()
-                  + f"mouth_m: {mouth}\n")
+    table = (REPO / "trunkbot" / "data" / "scenes" / "table.yaml").read_text()
+    scene = write(tmp_path, "far.yaml", table + f"mouth_m: {mouth}\n")
     line = refused(capsys, "plan", "nut", "--scene", str(scene))
     assert f"{scene}: {words}" in line
 

@@ -203,7 +203,7 @@ def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(cap
     (("nut", "--at", "0", "0", "-0.3"), "give a position with x beyond"),
     # a wrap's reach is shorter than the trunk's
     (("apple", "--at", "2", "0", "0"), "wrapped food within about 0.64 m of P0"),
-    (("nut", "--scene", "/etc/passwd"), "not a trunkbot scene or food file"),
+    (("nut", "--scene", "/etc/passwd"), "not a trunkbot scene file"),
 ])
 def test_refusals_name_a_next_step_that_applies(capsys, argv, says):
     code, _out, err = run(capsys, "plan", *argv, "--load-check", "off")
