@@ -126,3 +126,12 @@ def test_malformed_command_line(case, where, capsys):
     errors = [ln for ln in lines if "error" in ln]
     assert len(errors) == 1 and errors[-1] == lines[-1], err
     assert len(errors[0]) < 400  # one line a person reads, not a dump
+
+
+def test_a_line_break_in_a_file_name_or_key_stays_one_line(tmp_path, capsys):
+    odd = tmp_path / "two\nlines.yaml"
+    odd.write_text("geometry: {root_radius_m: 0.16}\njoints: {count: 20}\n\"bad\\rkey\": 1\n")
+    assert main(["reach", "0.3", "0", "-0.5", "--config", str(odd)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "two\\nlines.yaml" in err
+    assert "bad\\rkey: unknown key" in err

@@ -64,8 +64,10 @@ def next_step(command: NextCommand | None, dry_run: bool = False) -> str:
 
 
 def describe(exc: BaseException, dry_run: bool = False) -> str:
-    """An error as the one line the user reads."""
-    return str(exc) + next_step(getattr(exc, "next_command", None), dry_run)
+    """An error as the one line the user reads (a line break or another control character from
+    a file name or a key in a file is shown escaped, so it stays one line)."""
+    text = str(exc) + next_step(getattr(exc, "next_command", None), dry_run)
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class _StderrHandler(logging.Handler):
