@@ -272,3 +272,46 @@ def test_too_many_rows_are_refused_before_they_are_parsed(tmp_path, monkeypatch)
     monkeypatch.setattr(motion_file, "MAX_VALUES", 29)
     p = motion(tmp_path, [*HEAD, *(f"{k / 10},0,0" for k in range(10))], name="v.csv")
     assert "10 rows of 3 values is more than 29 values" in loader_refuses(read_motion, p)
+
+
+# --------------------------------------------------------------------------- the seam keys
+
+
+GRIPPER = {"id": 41, "model": "XL330-M288-T", "open_deg": 60, "closed_deg": -10,
+           "goal_current_ma": 300}
+
+
+def test_planning_head_and_gripper_keys_are_read():
+    import yaml
+
+    from trunkbot.config import parse_config
+
+    base = yaml.safe_load(TRUNK)
+    cfg = parse_config({**base, "gripper": GRIPPER, "planning": {"clearance_m": 0.02},
+                        "head": {"spheres": [{"center_m": [-0.1, 0, -0.1], "radius_m": 0.1}]}},
+                       "t.yaml")
+    assert cfg.gripper.model == "XL330-M288" and cfg.gripper.id == 41  # the canonical name
+    assert cfg.planning.clearance_m == 0.02
+    assert cfg.head[0].center_m.tolist() == [-0.1, 0, -0.1] and cfg.head[0].radius_m == 0.1
+    plain = parse_config(base, "t.yaml")
+    assert plain.gripper is None and plain.head == () and plain.planning.clearance_m == 0.010
+
+
+@pytest.mark.parametrize(("key", "value", "words"), [
+    ("gripper", {**GRIPPER, "id": 3}, "gripper.id: 3 is also joint 1's head servo"),
+    ("gripper", {**GRIPPER, "model": "XL430-W250"}, "gripper.model: XL430-W250 has no current"),
+    ("gripper", {**GRIPPER, "goal_current_ma": 1e5}, "gripper.goal_current_ma: must be <= 1750"),
+    ("gripper", {**GRIPPER, "closed_deg": 60}, "gripper: open_deg and closed_deg are the same"),
+    ("planning", {"clearance_m": 1.0}, "planning.clearance_m: must be <= 0.1, got 1"),
+    ("head", {"spheres": [{"center_m": [0, 0], "radius_m": 1}]},
+     "head.spheres[0].center_m: expected [x, y, z] in metres, got a list of 2"),
+    ("head", {"spheres": [{"center_m": [0, 0, 0], "radius_m": -1}]},
+     "head.spheres[0].radius_m: must be > 0, got -1"),
+])
+def test_bad_planning_head_and_gripper_keys(key, value, words):
+    import yaml
+
+    from trunkbot.config import parse_config
+
+    with pytest.raises(ConfigError, match=re.escape(f"t.yaml: {words}")):
+        parse_config({**yaml.safe_load(TRUNK), key: value}, "t.yaml")

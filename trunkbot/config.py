@@ -8,6 +8,11 @@ every error names the file and the key path::
 
 Files are for people, so angles are in degrees (keys end in ``_deg``); a `TrunkConfig` holds SI
 units (metres, radians) only.
+
+The file is checked by the schema (`trunkbot.schema.trunk.TrunkFile`: types, ranges, unknown
+keys, duplicates, cross-checks); `parse_config` then only converts. To add a key: a field (type,
+range, default, description) in the schema, its conversion in `parse_config`, then
+``python -m trunkbot.schema.docs`` to regenerate docs/files.md.
 """
 
 from __future__ import annotations
@@ -105,6 +110,65 @@ class MotionLimits:
 
 
 @dataclass(frozen=True)
+class PlanningConfig:
+    """The motion planner's settings (trunkbot.planning, docs/planning.md).
+
+    ``clearance_m``: the flesh keeps at least this far from the table, the other scene items,
+    the head and itself at every control-rate sample (a real trunk is off its plan by backlash,
+    encoder resolution and sag); only the grasp's own contact with its food is exempt.
+    """
+
+    clearance_m: float = 0.010
+
+
+@dataclass(frozen=True)
+class HeadSphere:
+    """One sphere of the elephant's head/body around the mouth, world frame (m)."""
+
+    center_m: np.ndarray  # (3,)
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """A gripper servo at the tip (P_N), run in current-based position mode (Operating Mode 5).
+
+    ``open_deg``/``closed_deg`` are the servo's angles (0 at tick 2048) with the fingers open
+    (``opening_m`` apart) and touching; the gap is taken as linear in the angle between them.
+    ``goal_current_ma`` (Goal Current) sets the grip force: the servo stops pushing at it.
+    ``mass_kg`` (servo and fingers) is carried at the tip by the load model.
+    """
+
+    id: int
+    model: str
+    open_deg: float
+    closed_deg: float
+    goal_current_ma: float
+    opening_m: float = 0.06
+    mass_kg: float = 0.03
+    settle_s: float = 2.0  # longest wait for the fingers to stop at a close or an open
+
+    @property
+    def open_rad(self) -> float:
+        return math.radians(self.open_deg)
+
+    @property
+    def closed_rad(self) -> float:
+        return math.radians(self.closed_deg)
+
+    def angle_for_width_rad(self, width_m: float) -> float:
+        """The angle (rad) at which the fingers are ``width_m`` apart."""
+        frac = min(1.0, max(0.0, width_m / self.opening_m))
+        return self.closed_rad + frac * (self.open_rad - self.closed_rad)
+
+    def width_at_rad(self, angle_rad: float) -> float:
+        """The finger gap (m) at servo angle ``angle_rad``."""
+        span = self.open_rad - self.closed_rad
+        frac = (angle_rad - self.closed_rad) / span if span else 0.0
+        return self.opening_m * min(1.0, max(0.0, frac))
+
+
+@dataclass(frozen=True)
 class TrunkConfig:
     """A validated trunk. Arrays are read-only views; shapes and units are in the names.
 
@@ -128,6 +192,9 @@ class TrunkConfig:
     calibration: str | None = None  # the calibration file applied to ``servos``, if any
     mass: MassConfig = MassConfig()
     motion_limits: MotionLimits = MotionLimits()
+    planning: PlanningConfig = PlanningConfig()
+    head: tuple[HeadSphere, ...] = ()  # the head/body as obstacles; () when the file has none
+    gripper: GripperConfig | None = None
 
     @property
     def n_joints(self) -> int:
@@ -257,7 +324,21 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
                         segments_kg=None if m.segments_kg is None else tuple(m.segments_kg),
                         max_load_fraction=m.max_load_fraction),
         motion_limits=MotionLimits(**ml.model_dump()),
+        planning=PlanningConfig(clearance_m=f.planning.clearance_m),
+        head=_head(f.head),
+        gripper=None if f.gripper is None else GripperConfig(**f.gripper.model_dump()),
     )
+
+
+def _head(head: schema.Head | None) -> tuple[HeadSphere, ...]:
+    if head is None:
+        return ()
+    spheres = []
+    for sph in head.spheres:
+        centre = np.array(sph.center_m, dtype=float)
+        centre.setflags(write=False)
+        spheres.append(HeadSphere(centre, sph.radius_m))
+    return tuple(spheres)
 
 
 def load_config(path: str | Path | None = None) -> TrunkConfig:

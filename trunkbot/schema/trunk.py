@@ -225,6 +225,57 @@ class MotionLimitsFile(Strict):
     tracking_window_s: float = Field(0.3, gt=0, le=10, description="... for this long stalls")
 
 
+class Planning(Strict):
+    clearance_m: float = Field(0.010, ge=0, le=0.1, description="the flesh keeps this far from "
+                               "the table, the other items, the head and itself")
+
+
+class HeadSphereFile(Strict):
+    center_m: vector3(-MAX_PLACE_M, MAX_PLACE_M) = Field(  # type: ignore[valid-type]
+        description="centre, world frame")
+    radius_m: float = Field(gt=0, le=5.0, description="radius")
+
+
+class Head(Strict):
+    spheres: list[HeadSphereFile] = Field(max_length=32, description="the elephant's head and "
+                                          "body around the mouth, as obstacles")
+
+
+class Gripper(Strict):
+    id: int = Field(ge=0, le=252, description="Dynamixel id; not one of the joints' servos")
+    model: Name = Field("XL330-M288", description="a model with current control (Goal Current)")
+    open_deg: float = Field(ge=-180, le=180, description="servo angle with the fingers open")
+    closed_deg: float = Field(ge=-180, le=180, description="servo angle with the fingers "
+                              "touching")
+    goal_current_ma: float = Field(gt=0, description="grip force: the servo stops pushing at "
+                                   "this current; at most the model's Current Limit")
+    opening_m: float = Field(0.06, gt=0, le=0.5, description="finger gap when open")
+    mass_kg: float = Field(0.03, ge=0, le=5.0, description="servo and fingers, at the tip")
+    settle_s: float = Field(2.0, gt=0, le=30, description="longest wait for the fingers to stop")
+
+    @model_validator(mode="after")
+    def _servo(self) -> Gripper:
+        from trunkbot.hardware.control_table import model as servo_model
+
+        try:
+            spec = servo_model(self.model)
+        except KeyError as exc:
+            raise At("model", str(exc).strip("'\"")) from None
+        if not spec.has("Goal Current"):
+            raise At("model", f"{self.model} has no current control (Goal Current); use a "
+                              f"model with current-based position mode, e.g. XL330-M288")
+        if self.open_deg == self.closed_deg:
+            raise At("", "open_deg and closed_deg are the same angle")
+        limit_ma = round(spec.register("Current Limit").default * (spec.current_unit_ma or 1.0),
+                         1)
+        if self.goal_current_ma > limit_ma:
+            raise At("goal_current_ma", f"must be <= {limit_ma:g} ({spec.name}'s Current "
+                                        f"Limit), got {self.goal_current_ma:g}")
+        # the canonical name ("XL330-M288-T" is the XL330-M288)
+        object.__setattr__(self, "model", spec.name)
+        return self
+
+
 class TrunkFile(Strict):
     name: Name = Field(None, description="default: the file name")
     geometry: Geometry
@@ -242,6 +293,9 @@ class TrunkFile(Strict):
                                     "calibration file, relative to this file's folder")
     mass: Mass = Field(default_factory=Mass)
     motion_limits: MotionLimitsFile = Field(default_factory=MotionLimitsFile)
+    planning: Planning = Field(default_factory=Planning)
+    head: Head | None = Field(None, description="default: no head obstacles")
+    gripper: Gripper | None = Field(None, description="a gripper servo at the tip; default none")
 
     @property
     def n_joints(self) -> int:
@@ -278,6 +332,14 @@ class TrunkFile(Strict):
                                          f"{len(self.mass.segments_kg)}")
         self._check_servos(n)
         self._check_speed()
+        if self.gripper is not None:
+            for s in self.servos or ():
+                if s.id == self.gripper.id:
+                    raise At("gripper.id", f"{s.id} is also joint {s.joint}'s {s.role} servo: "
+                                           f"give the gripper an id of its own")
+            if self.servos is None and 1 <= self.gripper.id <= 2 * n:
+                raise At("gripper.id", f"{self.gripper.id} is one of the default servo ids "
+                                       f"1..{2 * n}: give the gripper an id of its own")
         return self
 
     def trunk_length_m(self) -> float:
@@ -317,6 +379,25 @@ class TrunkFile(Strict):
                 if (j, role) not in by_slot:
                     raise At("servos", f"joint {j} has no {role} servo: every joint needs two "
                                        f"(head and pitch)")
+        self._check_dual_axis(by_slot)
+
+    def _check_dual_axis(self, by_slot: dict[tuple[int, str], int]) -> None:
+        """A dual-axis body (2XL430/2XC430) is one joint's head and pitch: both axes the same
+        model, so that the two ids of one body drive one joint."""
+        from trunkbot.hardware.control_table import MODELS
+
+        assert self.servos is not None
+        default = self.servo_defaults.model
+        for k, s in enumerate(self.servos):
+            model = s.model or default
+            if getattr(MODELS.get(model), "axes", 1) != 2:
+                continue
+            other = self.servos[by_slot[(s.joint, "pitch" if s.role == "head" else "head")]]
+            if (other.model or default) != model:
+                raise At(f"servos[{k}].model", f"{model} is a dual-axis servo (two ids in one "
+                                               f"body): joint {s.joint}'s head and pitch must "
+                                               f"both be {model} (the other is "
+                                               f"{other.model or default})")
 
     def _check_speed(self) -> None:
         v = self.motion_limits.velocity_dps
