@@ -28,16 +28,22 @@ from trunkbot.motion.motion_file import MotionMeta, MotionWriter, read_motion
 OUT = Path(__file__).resolve().parent / "results" / "files.md"
 
 
-def measure(fn: Callable[[], object]) -> tuple[float, float, str]:
-    """(seconds, peak MB, outcome) of one call."""
-    tracemalloc.start()
-    t0 = time.perf_counter()
+def _call(fn: Callable[[], object]) -> str:
     try:
         fn()
-        outcome = "read"
+        return "read"
     except TrunkbotError as exc:
-        outcome = "refused: " + str(exc).split(": ", 1)[1][:70]
+        return "refused: " + str(exc).split(": ", 1)[1][:70]
+
+
+def measure(fn: Callable[[], object]) -> tuple[float, float, str]:
+    """(seconds, peak MB, outcome): timed in one call, memory traced in another (tracing
+    slows Python down several times)."""
+    t0 = time.perf_counter()
+    outcome = _call(fn)
     dt_s = time.perf_counter() - t0
+    tracemalloc.start()
+    _call(fn)
     peak = tracemalloc.get_traced_memory()[1] / 1e6
     tracemalloc.stop()
     return dt_s, peak, outcome
@@ -81,8 +87,9 @@ def main() -> int:
     when = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     text = ["# Reading files (benchmarks/files.py)\n",
             f"Run {when} on: {describe('pydantic', 'pyyaml')}.\n",
-            "Time and peak memory traced by tracemalloc (Python allocations; numpy's arrays "
-            "included) of one call each, in one run. The bounds are in docs/files.md.\n",
+            "Wall time of one call, and the peak memory tracemalloc traced in a second call "
+            "(Python allocations, numpy's arrays included); one run, on a machine shared with "
+            "other jobs (see the load average). The bounds are in docs/files.md.\n",
             "| input | time (s) | peak memory (MB) | outcome |", "|---|---:|---:|---|"]
     text += [f"| {name} | {t:.3f} | {mb:.1f} | {out} |" for name, t, mb, out in rows]
     OUT.write_text("\n".join(text) + "\n")
