@@ -315,3 +315,8 @@ def test_bad_planning_head_and_gripper_keys(key, value, words):
 
     with pytest.raises(ConfigError, match=re.escape(f"t.yaml: {words}")):
         parse_config({**yaml.safe_load(TRUNK), key: value}, "t.yaml")
+
+
+def test_a_blank_line_before_an_unterminated_last_row_is_still_an_error(tmp_path):
+    p = motion(tmp_path, [*HEAD, "0,1,2", "", "0.1,3,4"], end="")
+    assert "line 5: empty line" in loader_refuses(read_motion, p)

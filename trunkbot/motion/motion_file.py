@@ -284,7 +284,7 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
     elif len(lines) > 3:
         unterminated = lines.pop().rstrip("\r")  # complete, or an interrupted write
     lines = [ln.rstrip("\r") for ln in lines]
-    while len(lines) > 3 and not lines[-1].strip():
+    while unterminated is None and len(lines) > 3 and not lines[-1].strip():
         lines.pop()  # blank lines at the end (an editor's, a spreadsheet's): nothing missing
 
     if not lines or lines[0].strip() != MAGIC:
