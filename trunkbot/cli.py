@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import os
 import sys
 
@@ -32,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "scan": ("trunkbot.commands.scan", "list Dynamixel adapters, or every servo on a port"),
     "assign-id": ("trunkbot.commands.assign_id", "give the one connected servo its id and baud"),
     "calibrate": ("trunkbot.commands.calibrate", "record servo offsets with the trunk straight"),
+    "export": ("trunkbot.commands.export", "write the trunk (and a scene) as MJCF or URDF"),
     "check": ("trunkbot.commands.check", "the configured chain against what answers on a port"),
 }
 
@@ -79,7 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     _output.start("--json" in raw)
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = _output.configure_logging(args.debug)
+    with _output.library_logging(args.debug):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args._module.run(args))
     except TrunkbotError as exc:
@@ -101,8 +105,6 @@ def main(argv: list[str] | None = None) -> int:
             _output.failure_json("interrupted", ExitCode.INTERRUPTED)
         print(f"trunkbot {args.command}: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    finally:
-        logging.getLogger("trunkbot").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -124,6 +124,7 @@ class Table:
 class Item:
     kind: str
     position_m: np.ndarray  # (3,) the food's centre
+    mass_kg: float | None = None  # this item's mass where it differs from its kind's
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,8 @@ def parse_scene(raw: Any, source: str) -> Scene:
     else:
         table = Table(doc.floor.z_m)
     mouth = None if doc.mouth_m is None else np.array(doc.mouth_m, dtype=float)
-    items = tuple(Item(it.kind, np.array(it.position_m, dtype=float)) for it in doc.items)
+    items = tuple(Item(it.kind, np.array(it.position_m, dtype=float), it.mass_kg)
+                  for it in doc.items)
     name = doc.name if doc.name is not None else Path(source).stem
     return Scene(name, source, table, items, mouth)
 

@@ -11,7 +11,10 @@ Exit codes: 0 eaten, 2 bad input, 3 cannot be planned, 4 bus error, 5 stopped by
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+
+import numpy as np
 
 from trunkbot.behaviors.feeding import holding_frame
 from trunkbot.behaviors.grasp import contact_points
@@ -53,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
-                        dry_run_start=plan.trajectory.angles[0])
+                        dry_run_start=plan.trajectory.angles[0],
+                        physics_scene=physics_scene(args, plan) if target.physics else None)
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
                       food_length_m=plan.food.length_m,
                       mouth=plan.mouth_m, table=plan.table, grasp=plan.grasp,
@@ -61,14 +65,27 @@ def run(args: argparse.Namespace) -> int:
                       carry_point=holding_frame(trunk.model, plan.grasp))
     played = ex.executed()
     world = simulate(trunk.model, played.times, played.angles, scene)
+    drawn = world
+    if ex.physics_world is not None:  # draw the food where the physics put it
+        track = ex.physics_world.monitor.food_track(played.times)
+        if track is not None:
+            drawn = dataclasses.replace(world, food_path=track)
     if args.render:
         from trunkbot.sim.render import render_execution
 
-        render_execution(trunk.config, played, args.render, scene=scene, world=world,
+        render_execution(trunk.config, played, args.render, scene=scene, world=drawn,
                          title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
                                f"({target.describe()})")
     executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
+    food = (ex.physics or {}).get("food")
+    if food is not None:
+        # With physics the food's fate is what the contacts did; the kinematic rule's verdict
+        # stays in the JSON under "kinematic" for comparison.
+        executed["kinematic"] = world.as_dict()
+        executed["grasped"] = food["fate"] in ("held", "dropped")
+        executed["reached_mouth"] = bool(food["eaten"])
+        ok = ex.report.completed and food["eaten"]
     if args.json:
         out = plan.to_json()
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
@@ -79,9 +96,17 @@ def run(args: argparse.Namespace) -> int:
                  else f"STOPPED: {stopped_text(ex, target.dry_run)}")
         print(f"feed {plan.food.kind} ({plan.grasp} from the {plan.side}, {target.describe()}): "
               f"{state}")
-        print(f"  grasped: {world.grasped}   reached the mouth: {world.reached_mouth}   "
-              f"closest to the mouth: food {_mm(world.food_to_mouth_min_m)}, tip "
-              f"{_mm(world.tip_to_mouth_min_m)}")
+        if food is not None:
+            phys = ex.physics or {}
+            worst = phys["worst_tracking"]
+            print(f"  physics ({phys['engine']} {phys['version']}): food {food['fate']}, eaten: "
+                  f"{food['eaten']}; worst tracking {worst['worst_tracking_deg']:.1f} deg "
+                  f"({worst['servo']}, t={worst['worst_tracking_t_s']:.2f} s); tip sag up to "
+                  f"{_mm(phys['tip_sag_max_m'])}")
+        else:
+            print(f"  grasped: {world.grasped}   reached the mouth: {world.reached_mouth}   "
+                  f"closest to the mouth: food {_mm(world.food_to_mouth_min_m)}, tip "
+                  f"{_mm(world.tip_to_mouth_min_m)}")
         loop = ex.report.loop
         print(f"  loop {loop.rate_hz:.1f} Hz, {loop.missed} missed deadlines, max cycle "
               f"{loop.max_cycle_ms:.1f} ms; {ex.bus_stats.get('retries', 0)} retries; "
@@ -94,6 +119,16 @@ def run(args: argparse.Namespace) -> int:
     if not ex.report.completed:
         print(f"trunkbot feed: stopped: {stopped_text(ex, target.dry_run)}", file=sys.stderr)
         return exit_code(ex)
+    if not ok and food is not None:
+        when = "" if food["t_s"] is None else f" at t={food['t_s']:.2f} s"
+        gap = food["trunk_gap_min_m"]
+        to_mouth = food["to_mouth_min_m"]
+        print(f"trunkbot feed: physics: the {plan.food.kind} was {food['fate']}{when}, not eaten "
+              f"(closest: trunk to food {_mm(gap if gap is not None else float('inf'))}, food to "
+              f"mouth {_mm(to_mouth if to_mouth is not None else float('inf'))}; tip sag up to "
+              f"{_mm((ex.physics or {})['tip_sag_max_m'])}); see docs/physics.md",
+              file=sys.stderr)
+        return ExitCode.NOT_EATEN
     if not ok:
         missed = "grasped the food" if not world.grasped else "brought it to the mouth"
         print(f"trunkbot feed: the motion ran, but the trunk never {missed} (closest: tip to "
@@ -102,6 +137,22 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return ExitCode.NOT_EATEN
     return 0
+
+
+def physics_scene(args: argparse.Namespace, plan):
+    """The table and the planned food (its scene item's mass_kg if it gives one) for physics."""
+    from trunkbot.behaviors.foods import load_scene
+    from trunkbot.export.bodies import scene_bodies
+    from trunkbot.sim.physics import PhysicsScene
+
+    mass = plan.food.mass_kg
+    if args.scene is not None:
+        for item in load_scene(args.scene).items:
+            if item.kind == plan.food.kind and np.allclose(item.position_m, plan.food_start_m):
+                mass = item.mass_kg if item.mass_kg is not None else mass
+    bodies = scene_bodies(plan.table.top_z_m, plan.table.edge_x_m,
+                          [(plan.food.kind, plan.food_start_m, plan.food.radius_m, mass)])
+    return PhysicsScene(bodies=bodies, food=0, mouth=np.asarray(plan.mouth_m, dtype=float))
 
 
 def _mm(metres: float) -> str:

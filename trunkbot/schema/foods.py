@@ -52,6 +52,8 @@ class Floor(Strict):
 class SceneItem(Strict):
     kind: Name = Field(description="a kind from the foods file")
     position_m: Place = Field(description="the food's centre")  # type: ignore[valid-type]
+    mass_kg: float | None = Field(None, gt=0, le=5.0, description="this item's mass where it "
+                                  "differs from its kind's")
 
 
 class SceneFile(Strict):
