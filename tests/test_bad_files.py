@@ -65,6 +65,12 @@ def test_a_mouth_out_of_the_trunks_reach_in_a_config_is_refused(tmp_path, capsys
                                                   "mouth_m: [3.0, 0.0, 0.0]"))
     line = refused(capsys, "reach", "0.3", "0", "-0.5", "--config", str(cfg))
     assert f"{cfg}: mouth_m: 3 m from the base, but the trunk is 0.828 m long" in line
+    # just out of reach: the config loads (a test rig), a feed's scene is refused
+    near = write(tmp_path, "n.yaml", TRUNK.replace("mouth_m: [-0.06, 0.0, -0.26]",
+                                                   "mouth_m: [-0.9, 0.0, 0.0]"))
+    assert load_config(near).mouth_m[0] == -0.9
+    line = refused(capsys, "plan", "nut", "--scene", "table", "--config", str(near))
+    assert f"{near}: mouth_m: 0.9 m from the trunk's base, but thesis-trunk is 0.828 m" in line
 
 
 def test_a_duplicate_servo_id_names_both(tmp_path, capsys):

@@ -184,14 +184,16 @@ def check_scene(scene: Scene, foods: FoodBook, config: Any = None) -> None:
     `TrunkConfig`) — a mouth the trunk cannot reach. Errors name the scene file and the key."""
     source = scene.source
     table = scene.table
-    if config is not None and scene.mouth_m is not None:
+    if config is not None:
         length = float(np.sum(config.lengths_m))
-        away = float(np.linalg.norm(np.asarray(scene.mouth_m) - config.base_position_m))
+        mouth = config.mouth_m if scene.mouth_m is None else scene.mouth_m
+        away = float(np.linalg.norm(np.asarray(mouth) - config.base_position_m))
         if away > length:
-            raise UsageError(f"{source}: mouth_m: {away:.3g} m from the trunk's base, but "
-                             f"{config.name} is {length:.3g} m long: no plan can bring food "
-                             f"there (fix mouth_m, metres, world frame, or leave it out to use "
-                             f"the config's)")
+            where = f"{config.source}: mouth_m" if scene.mouth_m is None else \
+                f"{source}: mouth_m"
+            raise UsageError(f"{where}: {away:.3g} m from the trunk's base, but {config.name} "
+                             f"is {length:.3g} m long: no plan can bring food there (fix "
+                             f"mouth_m, metres, world frame)")
     for k, it in enumerate(scene.items):
         where = f"{source}: items[{k}]"
         if it.kind not in foods.foods:

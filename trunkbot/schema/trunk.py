@@ -20,6 +20,9 @@ SDK_BAUDS = SERVO_BAUDS[:-1]  # dynamixel-sdk's PortHandler has no 4.5 Mbps sett
 DEFAULT_MODEL = "XL430-W250"
 MAX_TRUNK_M = 10.0  # no trunk is longer: a bigger number is a typo (and overflows the planner)
 MAX_PLACE_M = 10.0  # base and mouth coordinates, metres from the world origin
+# The mouth sits near the trunk's root; farther than the trunk's length plus this is a typo or
+# a unit slip. (A test rig may put it just out of reach; a feed then refuses its scene.)
+MOUTH_SLACK_M = 1.0
 
 Range = pair(-180.0, 180.0, "[min, max] in degrees")
 
@@ -282,8 +285,8 @@ class TrunkFile(Strict):
     base: Base = Field(default_factory=Base)
     mouth_m: vector3(-MAX_PLACE_M, MAX_PLACE_M) = Field(  # type: ignore[valid-type]
         default_factory=lambda: [-0.06, 0.0, -0.26],
-        description="where the food must end up, world frame; when given, within the "
-                    "trunk's length of the base")
+        description="where the food must end up, world frame; at most the trunk's length "
+                    "+ 1 m from the base")
     joints: Joints = Field(default_factory=Joints)
     servo_defaults: ServoDefaults = Field(default_factory=ServoDefaults)
     servos: list[Servo] = Field(None, max_length=2 * MAX_JOINTS, description="default: "
@@ -315,10 +318,11 @@ class TrunkFile(Strict):
         if length > MAX_TRUNK_M:
             raise At("geometry", f"the trunk would be {length:.3g} m long; no trunk is longer "
                                  f"than {MAX_TRUNK_M:g} m (lengths are metres)")
-        reach = math.dist(self.mouth_m, self.base.position_m)
-        if self.given("mouth_m") and reach > length:
-            raise At("mouth_m", f"{reach:.3g} m from the base, but the trunk is {length:.3g} m "
-                                f"long: the tip can never bring food there (metres, world frame)")
+        away = math.dist(self.mouth_m, self.base.position_m)
+        if away > length + MOUTH_SLACK_M:
+            raise At("mouth_m", f"{away:.3g} m from the base, but the trunk is {length:.3g} m "
+                                f"long: the mouth is at most {MOUTH_SLACK_M:g} m beyond its "
+                                f"reach (metres, world frame)")
         seen: set[int] = set()
         for k, lim in enumerate(self.joints.limits):
             if lim.joint >= n:
