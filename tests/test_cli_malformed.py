@@ -100,6 +100,11 @@ CASES = [
     "virtual-bus --ids 1-1000", "virtual-bus --ids 5-1", "virtual-bus --firmware -1",
     "virtual-bus --fault bogus", "virtual-bus --fault drop:nan", "virtual-bus --model bogus",
     "virtual-bus --config {DIR}",
+    # export
+    "export --format mjcf", "export --format stl --out m.xml", "export --format mjcf --out {DIR}",
+    "export --format mjcf --out {MISSING}/m.xml", "export --format mjcf --out m.xml --scene {TXT}",
+    "export --format urdf --out m.urdf --scene {PIPE}",
+    "export --format mjcf --out m.xml --config {LIST}",
     # no command, unknown command
     "", "bogus", "--config",
 ]
