@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from trunkbot.motion.trajectory import Phase, Trajectory
-from trunkbot.sim.render import key_times
+from trunkbot.viz.execution import key_times
 
 
 def test_key_frames_are_the_phase_ends_then_the_longest_gaps_split():

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     played = ex.executed()
     world = simulate(trunk.model, played.times, played.angles, scene)
     if args.render:
-        from trunkbot.sim.render import render_execution
+        from trunkbot.viz.execution import render_execution
 
         render_execution(trunk.config, played, args.render, scene=scene, world=world,
                          title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             side=plan.side, mouth=plan.mouth_mode, scaling=plan.scaling)
         write_motion(args.out, meta, plan.trajectory)
     if args.render:
-        from trunkbot.behaviors.render_plan import render_plan
+        from trunkbot.viz.plan import render_plan
 
         render_plan(trunk.model, plan, args.render)
     if args.json:

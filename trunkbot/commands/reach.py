@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     res = trunk.reach(target, method=args.method, tol=tol)
     points = trunk.fk(res.angles)
     if args.render:
-        from trunkbot.render import Frame, Marker, render_frames
+        from trunkbot.viz.frames import Frame, Marker, render_frames
 
         verdict = "reached" if res.converged else "not reached"
         frame = Frame(points, trunk.model.radii,

@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     ex = run_trajectory(cfg, traj, target, record=args.record, source=f"replay {args.file}",
                         progress=not args.no_progress)
     if args.render:
-        from trunkbot.sim.render import render_execution
+        from trunkbot.viz.execution import render_execution
 
         render_execution(cfg, ex.executed(), args.render, scene=None,
                          title=f"replay {args.file} ({target.describe()})")

@@ -1,5 +1,5 @@
 """Pictures of a planned feed: its key poses with the food, the mouth and the table, one row
-each, like the thesis's figure sequences (figs 4.1–4.13). Uses `trunkbot.render`."""
+each, like the thesis's figure sequences (figs 4.1–4.13). Uses `trunkbot.viz.frames`."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 
 from trunkbot.behaviors.feeding import FeedPlan
 from trunkbot.model import TrunkModel
-from trunkbot.render import Frame, Marker, render_frames
+from trunkbot.viz.frames import Frame, Marker, render_frames
 
 
 def plan_frames(model: TrunkModel, plan: FeedPlan) -> list[Frame]:

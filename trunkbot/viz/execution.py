@@ -16,8 +16,8 @@ from trunkbot.config import TrunkConfig
 from trunkbot.errors import UsageError
 from trunkbot.model import TrunkModel
 from trunkbot.motion.trajectory import Trajectory
-from trunkbot.render import Frame, Marker, draw_view, pyplot, render_frames, view_bounds
 from trunkbot.sim.world import SceneReport, SceneSpec
+from trunkbot.viz.frames import Frame, Marker, draw_view, pyplot, render_frames, view_bounds
 
 GIF_FPS = 12
 MAX_GIF_FRAMES = 240
