@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import random
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -375,13 +375,23 @@ class Chain:
                     s.raise_hardware_error(HARDWARE_ERROR_NAMES[event.kind])
 
     # ------------------------------------------------------------------ the bus
-    def receive(self, data: bytes, client_baud: int | None = None) -> list[Transmission]:
+    def receive(self, data: bytes, client_baud: int | None = None, *,
+                after_each: Callable[[bytes, list[Transmission]], None] | None = None
+                ) -> list[Transmission]:
         """Feed bytes written by a client at ``client_baud`` (None: always the chain's own);
-        return what the servos send back, in order."""
+        return what the servos send back, in order.
+
+        ``after_each(raw, replies)`` is called after each complete packet, before the next one
+        is dispatched: a virtual clock advances there by that packet's bus time, so the next
+        packet meets the servos at the same time whether the bytes came in one read or two.
+        """
         with self.lock:
             out: list[Transmission] = []
             for item in self._parser.feed(data):
-                out.extend(self._dispatch(item, client_baud))
+                replies = self._dispatch(item, client_baud)
+                if after_each is not None:
+                    after_each(item.raw, replies)
+                out.extend(replies)
             return out
 
     def discard_partial(self) -> None:

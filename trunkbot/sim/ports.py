@@ -125,7 +125,11 @@ class VirtualBus:
             if self._master not in ready:
                 if time.monotonic() - last_rx > self.idle_reset_s:
                     self.chain.discard_partial()  # the firmware drops a half packet on silence
-                self.chain.update()  # scheduled faults, watchdog, motion under real time
+                if not self.chain.clock.virtual:
+                    # Scheduled faults, watchdog, motion under real time. In virtual time
+                    # nothing happens between packets, and updating at wall-clock moments
+                    # would split the motion model's steps differently from run to run.
+                    self.chain.update()
                 continue
             try:
                 data = os.read(self._master, 65536)
@@ -145,12 +149,20 @@ class VirtualBus:
         # The pty delivers the request at once; on a wire its last byte arrives request_s
         # later. The emulator computes its answer meanwhile (a servo's firmware keeps up with
         # the bytes), so its own Python time is not added to the bus timing.
-        replies = self.chain.receive(data, baud)
-        if self.wire_timing:
-            sleep_until(start + request_s)
         clock = self.chain.clock
         if clock.virtual:
-            clock.on_wire(request_s + sum(t.delay_s + t.wire_s for t in replies))
+            # Virtual time moves packet by packet, by each one's own bus time: how the pty
+            # happened to split or join the client's writes (a matter of thread scheduling)
+            # must not change when a packet meets the servos, or two runs would differ.
+            def on_packet(raw: bytes, answers: list[Transmission]) -> None:
+                clock.on_wire((wire_time(len(raw), baud) if baud else 0.0)
+                              + sum(t.delay_s + t.wire_s for t in answers))
+
+            replies = self.chain.receive(data, baud, after_each=on_packet)
+        else:
+            replies = self.chain.receive(data, baud)
+        if self.wire_timing:
+            sleep_until(start + request_s)
         deadline = time.perf_counter()
         for tx in replies:
             deadline += tx.latency_s
