@@ -89,13 +89,22 @@ class LoopStats:
 
 @dataclass
 class Telemetry:
-    """Per cycle: ``t_s`` (T,), ``goal`` and ``present`` (T, N, 2) rad, ``cycle_ms`` (T,)."""
+    """Per cycle: ``t_s`` (T,), ``goal`` and ``present`` (T, N, 2) rad, ``cycle_ms`` (T,).
+
+    Per health reading (every other health step): ``health_t_s`` (H,), ``current_a`` and
+    ``load_pct`` (H, N, 2), NaN where a servo has no such sensor. ``events``: (t_s, kind,
+    text) for what happened on the way — "bus" (an error ridden out), "reboot", "stop" (a
+    stop request, then braking) and "fault" (what ended the run)."""
 
     t_s: np.ndarray
     goal: np.ndarray
     present: np.ndarray
     cycle_ms: np.ndarray
     phase: list[str]
+    health_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    current_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    load_pct: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    events: list[tuple[float, str, str]] = field(default_factory=list)
 
     def executed(self) -> Trajectory:
         """What the servos did, as a trajectory of present positions."""
@@ -111,6 +120,41 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+
+
+class _HealthLog:
+    """The loop's health readings, as (H, N, 2) arrays for the telemetry."""
+
+    def __init__(self, joint_map: JointMap) -> None:
+        self._index = {int(i): k for k, i in enumerate(joint_map.ids)}
+        self._n = joint_map.n_joints
+        self.t: list[float] = []
+        self.current: list[np.ndarray] = []
+        self.load: list[np.ndarray] = []
+        self.events: list[tuple[float, str, str]] = []
+
+    def add(self, t: float, readings: list) -> None:
+        current = np.full(2 * self._n, np.nan)
+        load = np.full(2 * self._n, np.nan)
+        for r in readings:
+            k = self._index.get(int(r.id))
+            if k is None:
+                continue
+            if r.current_a is not None:
+                current[k] = r.current_a
+            if r.load_pct is not None:
+                load[k] = r.load_pct
+            if r.rebooted:
+                self.events.append((t, "reboot", f"servo {r.id} rebooted and resynced"))
+        self.t.append(t)
+        self.current.append(current.reshape(self._n, 2))
+        self.load.append(load.reshape(self._n, 2))
+
+    def fill(self, telemetry: Telemetry) -> None:
+        telemetry.health_t_s = np.array(self.t)
+        telemetry.current_a = np.array(self.current).reshape(-1, self._n, 2)
+        telemetry.load_pct = np.array(self.load).reshape(-1, self._n, 2)
+        telemetry.events = list(self.events)
 
 
 @dataclass
@@ -196,6 +240,7 @@ class Controller:
         rec_present: list[np.ndarray] = []
         rec_cycle: list[float] = []
         rec_phase: list[str] = []
+        health = _HealthLog(self.joint_map)
         stats = LoopStats()
         tracking = _Tracking()
         last_read_ok = self.clock.now()
@@ -215,6 +260,7 @@ class Controller:
             cycle_start = self.clock.now()
             if self.stop.is_set() and braking is None:
                 interrupted = True
+                health.events.append((t, "stop", self.stop.reason or "stop requested"))
                 braking = (self._current_velocity(rec_goal, dt) if rec_goal else
                            np.zeros_like(safety.previous))  # stopped before the first goal
             if braking is not None:
@@ -245,6 +291,8 @@ class Controller:
                 last_read_ok = self.clock.now()
                 if k % s.health_every == 0:
                     readings = self.bus.read_health_step()  # ServoFault under "stop"
+                    if readings:
+                        health.add(t, readings)
                     if readings and any(r.rebooted for r in readings):
                         # A rebooted servo holds where it sagged to: the next goals must
                         # ramp from there, not jump back to where the motion had got to.
@@ -260,6 +308,7 @@ class Controller:
             except BusError as exc:
                 # The bus has retried already; a loss shorter than the timeout is ridden out.
                 lost = exc
+                health.events.append((t, "bus", str(exc)))
                 if self.clock.now() - last_read_ok > s.comm_timeout_s:
                     stopped = f"communication lost for more than {s.comm_timeout_s:.2f} s: {exc}"
                     # hold at the last goal: the present pose read is stale by the timeout,
@@ -304,6 +353,9 @@ class Controller:
             phase=rec_phase)
         if interrupted and stopped is None:
             stopped = self.stop.reason or "stop requested"
+        if stopped is not None and not interrupted:
+            health.events.append((rec_t[-1] if rec_t else 0.0, "fault", stopped))
+        health.fill(telemetry)
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
                          telemetry=telemetry, loop=stats, safety=safety.counts)
 

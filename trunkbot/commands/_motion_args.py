@@ -20,9 +20,16 @@ def add_target_arguments(p: argparse.ArgumentParser) -> None:
                    help="dry run only: inject an emulator fault, e.g. drop:3, unplug:7@2.0, "
                         "overload:12@1.5 (see 'trunkbot virtual-bus --help')")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--render", metavar="FILE.html|.gif|.png",
+                   help="draw what the servos did: a 3-D page (HTML), an animation (GIF) or "
+                        "key frames (PNG)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="plot, per joint, goal against present position, tracking error and "
+                        "current or load, with the phases and events")
 
 
-RENDER_SUFFIXES = (".gif", ".png")
+RENDER_SUFFIXES = (".gif", ".png", ".html")
+PLOT_SUFFIXES = (".png",)
 MOTION_SUFFIXES = (".csv",)
 
 
@@ -32,7 +39,9 @@ def check_motion_outputs(args: argparse.Namespace, inputs: tuple[str, ...] = ())
     A recording never replaces an existing file (nor the file being replayed).
     """
     if getattr(args, "render", None) is not None:
-        check_output(args.render, "animation (--render)", RENDER_SUFFIXES)
+        check_output(args.render, "picture (--render)", RENDER_SUFFIXES)
+    if getattr(args, "plot", None) is not None:
+        check_output(args.plot, "plot (--plot)", PLOT_SUFFIXES)
     if getattr(args, "record", None) is not None:
         check_output(args.record, "recording (--record)", MOTION_SUFFIXES, overwrite=False,
                      not_same_as=inputs)
@@ -42,6 +51,8 @@ def print_outputs(args: argparse.Namespace) -> None:
     """Where the picture and the recording went (human output)."""
     if getattr(args, "render", None):
         print(f"  picture: {args.render}")
+    if getattr(args, "plot", None):
+        print(f"  plot: {args.plot}")
     if getattr(args, "record", None):
         print(f"  recording: {args.record}")
 

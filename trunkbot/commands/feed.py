@@ -37,8 +37,6 @@ from trunkbot.sim.world import SceneSpec, simulate
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plan_arguments(p)
     add_target_arguments(p)
-    p.add_argument("--render", metavar="FILE.gif|.png",
-                   help="animate (GIF) or show key frames (PNG) of what the servos did")
     p.add_argument("--record", metavar="FILE.csv", help="record what the servos did")
 
 
@@ -62,18 +60,18 @@ def run(args: argparse.Namespace) -> int:
                       carry_point=holding_frame(trunk.model, plan.grasp))
     played = ex.executed()
     world = simulate(trunk.model, played.times, played.angles, scene)
-    if args.render:
-        from trunkbot.viz.execution import render_execution
+    if args.render or args.plot:
+        from trunkbot.viz.output import draw_run
 
-        render_execution(trunk.config, played, args.render, scene=scene, world=world,
-                         title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
-                               f"({target.describe()})")
+        draw_run(trunk.model, ex, plan.trajectory, render=args.render, plot=args.plot,
+                 title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} — "
+                       f"{target.describe()}", scene=scene, world=world)
     executed = {**execution_summary(ex), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     if args.json:
         out = plan.to_json()
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
-                    "record": args.record, "ok": ok})
+                    "plot": args.plot, "record": args.record, "ok": ok})
         emit_json(out)
     else:
         state = "completed" if ex.report.completed else f"STOPPED: {ex.report.stopped}"

@@ -34,7 +34,8 @@ from trunkbot.trunk import Trunk, load
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plan_arguments(p)
     p.add_argument("--out", metavar="FILE.csv", help="write the motion file")
-    p.add_argument("--render", metavar="FILE.png", help="draw the key poses")
+    p.add_argument("--render", metavar="FILE.png|.html",
+                   help="draw the key poses (PNG grid) or the plan moving in 3-D (HTML)")
 
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
@@ -91,7 +92,7 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
 
 def run(args: argparse.Namespace) -> int:
     if args.render is not None:
-        check_output(args.render, "picture (--render)", (".png",))
+        check_output(args.render, "picture (--render)", (".png", ".html"))
     if args.out is not None:
         check_output(args.out, "motion file (--out)", (".csv",))
     trunk, plan = make_plan(args)

@@ -23,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=ik.METHODS, default=ik.DEFAULT_METHOD,
                    help=f"IK solver (default {ik.DEFAULT_METHOD})")
     p.add_argument("--tol", type=str, default="0.001", help="tolerance in metres (default 0.001)")
-    p.add_argument("--render", metavar="FILE.png", help="save a picture of the reached pose")
+    p.add_argument("--render", metavar="FILE.png|.html",
+                   help="save a picture (PNG) or a 3-D page (HTML) of the reached pose")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,18 +33,19 @@ def run(args: argparse.Namespace) -> int:
     if tol <= 0:
         raise UsageError(f"--tol: must be > 0 metres, got {args.tol}")
     if args.render is not None:
-        check_output(args.render, "picture (--render)", (".png",))
+        check_output(args.render, "picture (--render)", (".png", ".html"))
     trunk = load(args.config)
     res = trunk.reach(target, method=args.method, tol=tol)
     points = trunk.fk(res.angles)
     if args.render:
-        from trunkbot.viz.frames import Frame, Marker, render_frames
+        from trunkbot.viz.output import render_show
+        from trunkbot.viz.show import from_pose
 
         verdict = "reached" if res.converged else "not reached"
-        frame = Frame(points, trunk.model.radii,
-                      title=f"{args.method}: {verdict}, error {res.error_m * 1000:.2f} mm",
-                      markers=[Marker(target, "target")])
-        render_frames([frame], args.render, title=f"trunkbot reach {target.tolist()}")
+        render_show(from_pose(trunk.model, res.angles, target=target,
+                              title=f"trunkbot reach {target.tolist()} — {args.method}: "
+                                    f"{verdict}, error {res.error_m * 1000:.2f} mm"),
+                    args.render)
     if args.json:
         emit_json({
             "converged": res.converged,

@@ -18,6 +18,7 @@ from trunkbot.commands._motion_args import (
 from trunkbot.config import TrunkConfig, load_config
 from trunkbot.errors import ConfigError, UsageError
 from trunkbot.execute import execution_summary, exit_code, fault_plan, run_trajectory
+from trunkbot.model import TrunkModel
 from trunkbot.motion.motion_file import MotionMeta, angle_columns, read_motion
 from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Phase, Trajectory
@@ -31,8 +32,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", metavar="FILE", help="motion file (CSV, '# trunkbot motion v1')")
     add_target_arguments(p)
     p.add_argument("--speed", default="1.0", help="playback speed factor (default 1.0)")
-    p.add_argument("--render", metavar="FILE.gif|.png",
-                   help="animate (GIF) or show key frames (PNG) of what the servos did")
     p.add_argument("--record", metavar="FILE", help="also record what the servos did")
 
 
@@ -148,11 +147,11 @@ def run(args: argparse.Namespace) -> int:
 
     ex = run_trajectory(cfg, traj, target, record=args.record, source=f"replay {args.file}",
                         progress=not args.no_progress)
-    if args.render:
-        from trunkbot.viz.execution import render_execution
+    if args.render or args.plot:
+        from trunkbot.viz.output import draw_run
 
-        render_execution(cfg, ex.executed(), args.render, scene=None,
-                         title=f"replay {args.file} ({target.describe()})")
+        draw_run(TrunkModel(cfg), ex, traj, render=args.render, plot=args.plot,
+                 title=f"replay {args.file} — {target.describe()}")
     executed = execution_summary(ex)
     played = ex.executed()
     executed.update(tip_and_mouth(cfg, played))
@@ -161,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
         executed["final_error_deg"] = round(math.degrees(float(err)), 3)
     out = {"file": args.file, "samples": int(traj.times.size), "speed": speed,
            "motion_duration_s": round(traj.duration_s, 3), "target": target.describe(),
-           "truncated_file": meta.truncated, "executed": executed, "render": args.render}
+           "truncated_file": meta.truncated, "executed": executed, "render": args.render,
+           "plot": args.plot}
     if args.json:
         emit_json(out)
     else:

@@ -1,5 +1,5 @@
-"""Pictures of a planned feed: its key poses with the food, the mouth and the table, one row
-each, like the thesis's figure sequences (figs 4.1–4.13). Uses `trunkbot.viz.frames`."""
+"""Pictures of a planned feed: its key poses with the food, the mouth and the table, like the
+thesis's figure sequences (figs 4.1–4.13), as a grid; or the whole plan as a 3-D page."""
 
 from __future__ import annotations
 
@@ -9,28 +9,43 @@ import numpy as np
 
 from trunkbot.behaviors.feeding import FeedPlan
 from trunkbot.model import TrunkModel
-from trunkbot.viz.frames import Frame, Marker, render_frames
+from trunkbot.viz.show import Item, Show, carried_axis, fill_eaten, from_plan, head_spheres
 
 
-def plan_frames(model: TrunkModel, plan: FeedPlan) -> list[Frame]:
-    frames = []
+def plan_title(plan: FeedPlan) -> str:
+    return (f"trunkbot plan {plan.food.kind}: {plan.grasp} from the {plan.side}, "
+            f"mouth by {plan.mouth_mode}, {plan.duration_s:.1f} s")
+
+
+def key_pose_show(model: TrunkModel, plan: FeedPlan) -> Show:
+    """One frame per key pose, named (``labels``) after it and its scene."""
     traj = plan.trajectory
-    for k, key in enumerate(plan.key_poses):
-        idx = int(np.argmin(np.abs(traj.times - key.t_s)))
-        markers = [Marker(plan.mouth_m, "mouth", color="tab:purple")]
-        food = plan.food_m[idx]
-        if np.all(np.isfinite(food)):
-            markers.insert(0, Marker(food, plan.food.kind, radius_m=plan.food.radius_m,
-                                     color="tab:orange", length_m=plan.food.length_m))
-        phase = key.scene or traj.phase_at(key.t_s) or ""
-        frames.append(Frame(model.fk(key.angles), model.radii,
-                            title=f"{k + 1}. {key.name} (t={key.t_s:.1f} s, {phase})",
-                            markers=markers))
-    return frames
+    times = np.array([k.t_s for k in plan.key_poses])
+    angles = np.stack([k.angles for k in plan.key_poses])
+    idx = np.clip(np.searchsorted(traj.times, times - 1e-9), 0, traj.times.size - 1)
+    path = fill_eaten(np.asarray(plan.food_m, dtype=float), plan.mouth_m)[idx]
+    axis = None
+    if plan.food.length_m > 0:
+        from trunkbot.behaviors.feeding import holding_frame
+
+        axis = carried_axis(model, angles, path, holding_frame(model, plan.grasp))
+    labels = [f"{k.name} ({k.scene or traj.phase_at(k.t_s) or ''})" for k in plan.key_poses]
+    return Show(title=plan_title(plan), times=times,
+                points=np.stack([model.fk(q) for q in angles]), radii=model.radii,
+                phases=[(p.name, p.start_s, p.end_s) for p in traj.phases],
+                items=[Item(plan.food.kind, path, plan.food.radius_m, plan.food.length_m, axis,
+                            eaten_s=float(plan.eaten_s))],
+                table=plan.table, head=head_spheres(model.config),
+                mouth=np.asarray(plan.mouth_m, dtype=float), labels=labels)
 
 
 def render_plan(model: TrunkModel, plan: FeedPlan, path: str | Path) -> Path:
-    title = (f"trunkbot plan {plan.food.kind}: {plan.grasp} from the {plan.side}, "
-             f"mouth by {plan.mouth_mode}, {plan.duration_s:.1f} s")
-    return render_frames(plan_frames(model, plan), path, table=plan.table,
-                         title=title)
+    """``.png``: the key poses as a grid; ``.html``: the plan moving in 3-D."""
+    from trunkbot.viz.output import render_show
+
+    out = Path(path)
+    if out.suffix.lower() == ".html":
+        return render_show(from_plan(model, plan, title=plan_title(plan)), out,
+                           gripper=getattr(model.config, "gripper", None))
+    show = key_pose_show(model, plan)
+    return render_show(show, out, key_frames=list(range(show.times.size)))
