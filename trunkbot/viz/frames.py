@@ -212,7 +212,14 @@ class ViewArtists:
         mid = v.project(np.array([edge, 0.0, t.top_z_m]))
         if np.linalg.norm(ends[1] - ends[0]) < 1e-6:  # seen end on (side view): a corner
             ax.plot(*mid, marker="|", color=TABLE_COLOR, ms=10, zorder=1)
-        label = np.clip(mid, lo + 0.02, hi - 0.02)
+            label = mid
+        else:  # along the edge, near the bottom of the panel (clear of the trunk)
+            k = np.linspace(0.0, 1.0, 201)[:, None]
+            line = ends[0] + k * (ends[1] - ends[0])
+            seen = line[np.all((line >= lo) & (line <= hi), axis=1)]
+            label = seen[np.argmin(seen[:, 1])] if seen.size else mid
+            label = label + np.array([0.0, 0.06 * (hi[1] - lo[1])])
+        label = np.clip(label, lo + 0.02, hi - 0.02)
         ax.annotate("table edge", label, xytext=(3, -10), textcoords="offset points",
                     fontsize=7, color=TABLE_COLOR, zorder=1)
 
@@ -222,8 +229,8 @@ class ViewArtists:
         polys = hull_of_circles(v.project(centres[:-1]), radii[:-1], v.project(centres[1:]),
                                 radii[1:])
         depth = v.depth((centres[:-1] + centres[1:]) / 2)
-        span = max(float(np.ptp(depth)), 1e-9)
-        shade = 0.78 + 0.3 * (depth - depth.min()) / span
+        # lighter when nearer, on one scale for every frame (a straight trunk is not striped)
+        shade = 0.8 + 0.3 * np.clip((depth - depth.min()) / 0.4, 0.0, 1.0)
         colors = [(*np.clip(FLESH_RGB * f, 0, 1), 1.0) for f in shade]
         shapes, depths = list(polys), list(depth)
         item_outlines = []

@@ -5,7 +5,7 @@ script and the motion's numbers — so it opens from ``file://`` with no network
 Content-Security-Policy forbids any request (``default-src 'none'``). It shows the trunk as a
 tapered tube of its flesh radii, the plan as a ghost, the scene, a time slider with the
 phases, play/pause, speed and an orbit camera; ``#t=SECONDS`` opens it paused at that time
-(``&hide=ghost,trunk,scene`` hides layers).
+(``&hide=ghost,trunk,scene`` hides layers, ``&view=wrap`` starts at a wrap's close-up).
 """
 
 from __future__ import annotations
@@ -54,6 +54,19 @@ def camera_for(show: Show, aspect: float = 16 / 9) -> dict[str, object]:
             "fov_deg": FOV_DEG}
 
 
+def wrap_camera(show: Show) -> dict[str, object] | None:
+    """A close look at a wrap: from the food's open side (``show.wrap_out``) and a little
+    above, at the food where it lies, near enough to see the trunk around it."""
+    if show.wrap_out is None or not show.items:
+        return None
+    food = show.items[0].path[0]
+    d = np.asarray(show.wrap_out, dtype=float) + np.array([0.0, 0.0, 0.35])
+    d /= np.linalg.norm(d)
+    distance = max(show.items[0].radius_m, 0.02) * 10 + 0.5
+    return {"position": _r(food + d * distance), "target": _r(food), "up": [0, 0, 1],
+            "fov_deg": FOV_DEG}
+
+
 def _r(a, digits: int = 4):
     return np.round(np.asarray(a, dtype=float), digits).tolist()
 
@@ -80,6 +93,7 @@ def page_data(show: Show, *, events: list[dict] | None = None,
         "mouth": _r(show.mouth) if show.mouth is not None else None,
         "bounds": {"lo": _r(lo), "hi": _r(hi)},
         "camera": camera_for(show),
+        "wrap_camera": wrap_camera(show),
         "events": events or [],
         "gripper": None,
     }
@@ -138,6 +152,8 @@ html, body {{ margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; 
   <label><input id="show-trunk" type="checkbox" checked> trunk</label>
   <label id="ghost-label"><input id="show-ghost" type="checkbox" checked> plan (ghost)</label>
   <label><input id="show-scene" type="checkbox" checked> scene</label>
+  <button id="view-all">whole view</button>
+  <button id="view-wrap">wrap close-up</button>
  </div>
  <div id="phases"></div>
 </div>

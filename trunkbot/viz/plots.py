@@ -62,7 +62,7 @@ def _figure(telemetry, events, title: str, dpi: int, torque_nm=None):
               "load (% of max torque)" if np.isfinite(load).any() else "current / load: none")
     for ax, name in zip(axes[0], ("goal (dashed) and present position", "tracking error (°)",
                                   effort), strict=True):
-        ax.set_title(name, fontsize=8)
+        ax.set_title(name, fontsize=8, pad=11)  # room for the phase names under it
     for name, start, end in phases:  # phase names above the top row
         for ax in axes[0]:
             ax.text((start + end) / 2, 1.0, name, transform=ax.get_xaxis_transform(),

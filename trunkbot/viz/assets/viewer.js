@@ -1,7 +1,7 @@
 /* trunkbot's 3-D page: the trunk as a tapered tube over time, the plan as a ghost, the scene.
    Reads window.TRUNKBOT (written by trunkbot/viz/page.py) and window.THREE (three.min.js).
    World frame as everywhere in trunkbot: x forward, y left, z up, metres.
-   URL fragment: #t=SECONDS opens paused at that time; &hide=ghost,trunk,scene hides layers. */
+   URL fragment: #t=SECONDS opens paused at that time; &hide=ghost,trunk,scene hides layers; &view=wrap starts at a wrap's close-up. */
 (function () {
   "use strict";
   const D = window.TRUNKBOT;
@@ -286,8 +286,15 @@
     bar.appendChild(mark);
   });
 
+  function lookFrom(c) {
+    camera.position.set(...c.position);
+    controls.target.set(...c.target);
+    controls.update();
+  }
+
   function applyHash() {
     const params = new URLSearchParams(window.location.hash.replace(/^#/, ""));
+    if (params.get("view") === "wrap" && D.wrap_camera) lookFrom(D.wrap_camera);
     const hidden = (params.get("hide") || "").split(",");
     Object.entries(layers).forEach(([name, g]) => { g.visible = !hidden.includes(name); });
     ["trunk", "ghost", "scene"].forEach((name) => {
@@ -314,6 +321,10 @@
     if (box) box.addEventListener("change", () => { layers[name].visible = box.checked; draw(); });
   });
   if (!D.ghost) document.getElementById("ghost-label").style.display = "none";
+  const wrapBtn = document.getElementById("view-wrap");
+  if (!D.wrap_camera) wrapBtn.style.display = "none";
+  wrapBtn.addEventListener("click", () => { lookFrom(D.wrap_camera); draw(); });
+  document.getElementById("view-all").addEventListener("click", () => { lookFrom(D.camera); draw(); });
   controls.addEventListener("change", draw);
   window.addEventListener("resize", () => { resize(); draw(); });
   window.addEventListener("hashchange", applyHash);
