@@ -120,6 +120,7 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+    fault: BusError | None = None  # the bus error that stopped it (its ``next_command``)
 
 
 class _HealthLog:
@@ -247,6 +248,7 @@ class Controller:
         last_write = last_read_ok
         lost: BusError | None = None  # the bus error since the last goal that got through
         stopped: str | None = None
+        fault: BusError | None = None
         interrupted = False
         t0 = self.clock.now()
         k = 0
@@ -299,11 +301,11 @@ class Controller:
                         present = self.read_pose()
                         safety.resync(present, [r.id for r in readings if r.rebooted])
             except ServoFault as exc:
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 self._hold(present)
                 break
             except PortFailure as exc:  # nothing can be sent any more: the watchdog holds
-                stopped = str(exc)
+                stopped, fault = str(exc), exc
                 break
             except BusError as exc:
                 # The bus has retried already; a loss shorter than the timeout is ridden out.
@@ -311,6 +313,7 @@ class Controller:
                 health.events.append((t, "bus", str(exc)))
                 if self.clock.now() - last_read_ok > s.comm_timeout_s:
                     stopped = f"communication lost for more than {s.comm_timeout_s:.2f} s: {exc}"
+                    fault = exc
                     # hold at the last goal: the present pose read is stale by the timeout,
                     # and the servos kept following the goals that still got through
                     self._hold(safe)
@@ -357,7 +360,7 @@ class Controller:
             health.events.append((rec_t[-1] if rec_t else 0.0, "fault", stopped))
         health.fill(telemetry)
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts)
+                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault)
 
     # -- pieces ---------------------------------------------------------------------------
 
