@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from scipy import ndimage
 
 from trunkbot.config import load_config
 from trunkbot.model import TrunkModel
@@ -65,12 +66,30 @@ def _result(res: subprocess.CompletedProcess) -> dict:
     return out
 
 
+def _leaves(d, path=""):
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _leaves(v, f"{path}/{k}")
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            yield from _leaves(v, f"{path}[{i}]")
+    else:
+        yield path, d
+
+
+def _differences(a: dict, b: dict) -> list:
+    la, lb = dict(_leaves(a)), dict(_leaves(b))
+    return [(k, la.get(k), lb.get(k)) for k in sorted(set(la) | set(lb)) if la.get(k) != lb.get(k)]
+
+
 def test_drawing_never_changes_the_run(runs):
     res = runs["res"]
     bare = _result(res["bare"])
-    assert _result(res["again"]) == bare  # virtual time: every run the same
-    assert _result(res["page"]) == bare  # ... with --render page, --plot and --record
-    assert _result(res["gif"]) == bare  # ... with --render GIF
+    # virtual time: every run the same, byte for byte in the JSON — with --render (a page, a
+    # GIF), --plot and --record or without
+    for name in ("again", "page", "gif"):
+        assert _result(res[name]) == bare, f"{name}: {_differences(bare, _result(res[name]))}"
+    assert res["again"].stdout == res["bare"].stdout
 
 
 def test_the_page_is_one_small_offline_file(runs):
@@ -214,7 +233,11 @@ def test_the_gif_shows_the_wrap_around_the_food(runs):
     gif.seek(round(t / ex["duration_s"] * (n - 1)))
     img = np.asarray(gif.convert("RGB")).astype(int)
     panel = img[:, 2 * img.shape[1] // 3:]  # the third panel: the close-up of the wrap
-    food = np.abs(panel - FOOD_RGB).max(axis=2) < 40
+    orange = np.abs(panel - FOOD_RGB).max(axis=2) < 40
+    blobs, count = ndimage.label(orange)
+    assert count > 0, "no food in the wrap's close-up"
+    sizes = ndimage.sum(orange, blobs, range(1, count + 1))
+    food = blobs == 1 + int(np.argmax(sizes))  # the food itself, not its legend patch
     assert food.sum() > 200, "no food in the wrap's close-up"
     ys, xs = np.nonzero(food)
     cy, cx = ys.mean(), xs.mean()

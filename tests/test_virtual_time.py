@@ -3,7 +3,7 @@ writes (a matter of thread scheduling) never changes when a packet meets the ser
 
 A Sync Write gets no answer, so a client sends its next packet at once; the pty server thread
 reads the two in one piece or in two depending on when it is scheduled. Either way the second
-packet must find the servos at the time the first one's bytes have taken on the wire.
+packet must find the servos at the same virtual time.
 """
 
 from __future__ import annotations
@@ -34,10 +34,10 @@ def _tick_read_after_sync_write(split: bool) -> tuple[int, float]:
     with open_virtual_bus(chain) as vbus, serial.Serial(vbus.port, BAUD, timeout=5.0) as ser:
         if split:
             ser.write(SYNC_WRITE_LED)
-            until = time.monotonic() + 5.0  # the server has taken the first packet in
-            while clock.now() == 0.0 and time.monotonic() < until:
+            until = time.monotonic() + 5.0  # the server has read the first packet alone
+            while vbus.bytes_in < len(SYNC_WRITE_LED) and time.monotonic() < until:
                 time.sleep(0.001)
-            assert clock.now() > 0.0, "the emulator never read the Sync Write"
+            assert vbus.bytes_in == len(SYNC_WRITE_LED), "the emulator never read the Sync Write"
         ser.write(SYNC_WRITE_LED + READ_TICK if not split else READ_TICK)
         reply = ser.read(13)  # header 4, id, len 2, instr, error, 2 data, crc 2
         assert len(reply) == 13, f"no answer to the READ ({reply!r})"
@@ -53,6 +53,7 @@ def test_a_packet_meets_the_servos_at_one_time_however_the_pty_delivers_it(first
     apart = _tick_read_after_sync_write(split=first)
     assert together == apart
     tick, t_end = together
-    # the READ was answered after the Sync Write's own wire time (e-manual: 1 ms ticks)
-    assert tick == int(wire_time(len(SYNC_WRITE_LED), BAUD) * 1000)
+    # the unanswered Sync Write and the READ after it meet the servo at one moment (the
+    # start), and afterwards both packets' bus time and the answer's have passed
+    assert tick == 0
     assert t_end >= wire_time(len(SYNC_WRITE_LED) + len(READ_TICK) + 13, BAUD)

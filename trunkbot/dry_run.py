@@ -50,8 +50,39 @@ class DryRun:
 VIRTUAL_TIME_LATENCY_MS = 50.0
 
 
-def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None) -> DynamixelBus:
-    handler = WaitingPortHandler(port, latency_timer_ms=latency_timer_ms)
+class EmulatorPortHandler(WaitingPortHandler):
+    """The SDK's port to the emulated chain in this process (virtual time).
+
+    The SDK times a status packet out on the wall clock; on a loaded machine the emulator's
+    thread may simply not have run yet, and a spurious timeout (a retry, a late reply on the
+    line) would make two runs of the same motion differ. Here a packet times out only once
+    its timeout has passed *and* the emulator is quiet (it has read and answered everything,
+    or an injected latency holds the reply back) with no reply bytes waiting: exactly when a
+    servo would not answer. ``HARD_LIMIT_MS`` bounds the wait should the emulator die.
+    """
+
+    HARD_LIMIT_MS = 5000.0
+
+    def __init__(self, port_name: str, vbus: VirtualBus, latency_timer_ms: float | None = None
+                 ) -> None:
+        super().__init__(port_name, latency_timer_ms=latency_timer_ms)
+        self.vbus = vbus
+
+    def isPacketTimeout(self) -> bool:
+        elapsed = self.getTimeSinceStart()
+        if elapsed <= self.packet_timeout:
+            return False
+        # quiet first, then the buffer: a reply written just before "quiet" is in the buffer
+        if elapsed < self.HARD_LIMIT_MS and not (self.vbus.quiet() and not self.ser.in_waiting):
+            return False
+        self.packet_timeout = 0
+        return True
+
+
+def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None,
+           vbus: VirtualBus | None = None) -> DynamixelBus:
+    handler = (WaitingPortHandler(port, latency_timer_ms=latency_timer_ms) if vbus is None
+               else EmulatorPortHandler(port, vbus, latency_timer_ms=latency_timer_ms))
     bus = DynamixelBus.from_config(cfg, port=handler)
     bus.open()
     try:
@@ -86,7 +117,7 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
     sys.setswitchinterval(_FAST_SWITCH_S)
     try:
         with open_virtual_bus(chain) as vbus:
-            bus = _ready(cfg, vbus.port, VIRTUAL_TIME_LATENCY_MS)
+            bus = _ready(cfg, vbus.port, VIRTUAL_TIME_LATENCY_MS, vbus)
             try:
                 yield DryRun(bus=bus, chain=chain, clock=clock, virtual_bus=vbus, joint_map=jm)
             finally:

@@ -82,6 +82,8 @@ class VirtualBus:
         self.bytes_in = 0
         self.bytes_out = 0
         self.error: BaseException | None = None
+        self._unanswered_s = 0.0  # virtual time: bus time of packets not yet counted
+        self._busy = threading.Event()  # reading or answering (not waiting out a latency)
 
     @property
     def client_baud(self) -> int | None:
@@ -131,16 +133,29 @@ class VirtualBus:
                     # would split the motion model's steps differently from run to run.
                     self.chain.update()
                 continue
+            self._busy.set()
             try:
-                data = os.read(self._master, 65536)
-            except OSError as exc:
-                if exc.errno in (errno.EAGAIN, errno.EIO):
-                    time.sleep(0.001)
-                    continue
-                raise
-            last_rx = time.monotonic()
-            self.bytes_in += len(data)
-            self._answer(data)
+                try:
+                    data = os.read(self._master, 65536)
+                except OSError as exc:
+                    if exc.errno in (errno.EAGAIN, errno.EIO):
+                        time.sleep(0.001)
+                        continue
+                    raise
+                last_rx = time.monotonic()
+                self.bytes_in += len(data)
+                self._answer(data)
+            finally:
+                self._busy.clear()
+
+    def quiet(self) -> bool:
+        """Everything the client wrote has been read and answered (or, under an injected
+        latency, is on its way): a reply not in the client's buffer now will not come from
+        work the emulator still has to do. Any thread may ask."""
+        if self._busy.is_set():
+            return False
+        pending, _, _ = select.select([self._master], [], [], 0)
+        return not pending and not self._busy.is_set()
 
     def _answer(self, data: bytes) -> None:
         baud = self.client_baud
@@ -151,12 +166,18 @@ class VirtualBus:
         # the bytes), so its own Python time is not added to the bus timing.
         clock = self.chain.clock
         if clock.virtual:
-            # Virtual time moves packet by packet, by each one's own bus time: how the pty
-            # happened to split or join the client's writes (a matter of thread scheduling)
-            # must not change when a packet meets the servos, or two runs would differ.
+            # Virtual time moves packet by packet, so that how the pty happened to split or
+            # join the client's writes (a matter of thread scheduling) never changes when a
+            # packet meets the servos — or two runs would differ. A packet nobody answers
+            # (Sync Write, broadcast) is followed at once by the client's next one: its bus
+            # time is counted with that one, after it, so the servos see both at one moment
+            # (a goal and the read after it: present positions lag the goal by a cycle).
             def on_packet(raw: bytes, answers: list[Transmission]) -> None:
-                clock.on_wire((wire_time(len(raw), baud) if baud else 0.0)
-                              + sum(t.delay_s + t.wire_s for t in answers))
+                self._unanswered_s += wire_time(len(raw), baud) if baud else 0.0
+                if answers:
+                    clock.on_wire(self._unanswered_s
+                                  + sum(t.delay_s + t.wire_s for t in answers))
+                    self._unanswered_s = 0.0
 
             replies = self.chain.receive(data, baud, after_each=on_packet)
         else:
@@ -165,6 +186,8 @@ class VirtualBus:
             sleep_until(start + request_s)
         deadline = time.perf_counter()
         for tx in replies:
+            if tx.latency_s > 0:  # a slow line, not a busy emulator: the client may time out
+                self._busy.clear()
             deadline += tx.latency_s
             if self.wire_timing:
                 deadline += (tx.delay_s - tx.latency_s) + tx.wire_s

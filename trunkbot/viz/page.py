@@ -5,7 +5,8 @@ script and the motion's numbers — so it opens from ``file://`` with no network
 Content-Security-Policy forbids any request (``default-src 'none'``). It shows the trunk as a
 tapered tube of its flesh radii, the plan as a ghost, the scene, a time slider with the
 phases, play/pause, speed and an orbit camera; ``#t=SECONDS`` opens it paused at that time
-(``&hide=ghost,trunk,scene`` hides layers, ``&view=wrap`` starts at a wrap's close-up).
+(``&hide=ghost,trunk,scene`` hides layers, ``&view=wrap`` starts at a wrap's close-up,
+``&ui=0`` hides the controls).
 """
 
 from __future__ import annotations
@@ -60,7 +61,10 @@ def wrap_camera(show: Show) -> dict[str, object] | None:
     if show.wrap_out is None or not show.items:
         return None
     food = show.items[0].path[0]
-    d = np.asarray(show.wrap_out, dtype=float) + np.array([0.0, 0.0, 0.35])
+    level = np.asarray(show.wrap_out, dtype=float) * [1.0, 1.0, 0.0]
+    if np.linalg.norm(level) < 1e-6:
+        return None
+    d = level / np.linalg.norm(level) + np.array([0.0, 0.0, 0.45])  # above the table top
     d /= np.linalg.norm(d)
     distance = max(show.items[0].radius_m, 0.02) * 10 + 0.5
     return {"position": _r(food + d * distance), "target": _r(food), "up": [0, 0, 1],
@@ -125,8 +129,9 @@ html, body {{ margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; 
 #help {{ position: fixed; top: 26px; left: 12px; color: #777; font-size: 11px; }}
 #panel {{ position: fixed; left: 0; right: 0; bottom: 0; padding: 6px 12px 8px;
          background: rgba(255,255,255,0.82); border-top: 1px solid #ccc; }}
-#row {{ display: flex; gap: 10px; align-items: center; }}
-#time {{ flex: 1; }}
+#row {{ display: flex; gap: 10px; align-items: center; white-space: nowrap; }}
+#row label {{ white-space: nowrap; }}
+#time {{ flex: 1; min-width: 120px; }}
 #readout {{ min-width: 15em; font-family: monospace; }}
 #phases {{ position: relative; height: 18px; margin: 4px 0 0; }}
 .phase {{ position: absolute; top: 0; height: 16px; color: white; font-size: 11px;

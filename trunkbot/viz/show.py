@@ -109,8 +109,10 @@ def carried_axis(model: TrunkModel, angles: np.ndarray, path: np.ndarray, carry:
 
 def wrap_direction(points: np.ndarray, wrapping: list[int] | tuple[int, ...],
                    food: np.ndarray) -> np.ndarray | None:
-    """From the wrapping points' centroid to the food (unit (3,)), None when degenerate."""
+    """From the wrapping points' centroid to the food, level (unit (3,), z = 0: the view
+    stays above the table), None when degenerate."""
     d = np.asarray(food, dtype=float) - points[list(wrapping)].mean(axis=0)
+    d[2] = 0.0
     n = float(np.linalg.norm(d))
     return d / n if n > 1e-6 else None
 

@@ -1,7 +1,7 @@
 /* trunkbot's 3-D page: the trunk as a tapered tube over time, the plan as a ghost, the scene.
    Reads window.TRUNKBOT (written by trunkbot/viz/page.py) and window.THREE (three.min.js).
    World frame as everywhere in trunkbot: x forward, y left, z up, metres.
-   URL fragment: #t=SECONDS opens paused at that time; &hide=ghost,trunk,scene hides layers; &view=wrap starts at a wrap's close-up. */
+   URL fragment: #t=SECONDS opens paused at that time; &hide=ghost,trunk,scene hides layers; &view=wrap starts at a wrap's close-up; &ui=0 hides the controls. */
 (function () {
   "use strict";
   const D = window.TRUNKBOT;
@@ -70,7 +70,7 @@
       normal.sub(v.copy(tangent).multiplyScalar(normal.dot(tangent))).normalize();
       bin.crossVectors(tangent, normal).normalize();
       const f = u * (nPts - 1), k = Math.min(Math.floor(f), nPts - 2), s = f - k;
-      const r = D.radii[k] * (1 - s) + D.radii[k + 1] * s;
+      const r = (D.radii[k] * (1 - s) + D.radii[k + 1] * s) * tube.userData.scale;
       for (let j = 0; j < RING; j++) {
         const a = (2 * Math.PI * j) / RING;
         v.copy(normal).multiplyScalar(Math.cos(a)).addScaledVector(bin, Math.sin(a));
@@ -86,10 +86,13 @@
     tube.userData.caps[1].position.set(...pts[pts.length - 1]);
   }
 
-  function makeTube(material, group) {
+  // scale: the ghost is a shade wider than the trunk, a haze around it where the servos
+  // followed the plan (equal surfaces would flicker through each other)
+  function makeTube(material, group, scale) {
     const tube = new T3.Mesh(tubeGeometry(), material);
+    tube.userData.scale = scale;
     const caps = [0, nPts - 1].map((k) => {
-      const m = new T3.Mesh(new T3.SphereGeometry(D.radii[k] * 0.985, 32, 20), material);
+      const m = new T3.Mesh(new T3.SphereGeometry(D.radii[k] * 0.985 * scale, 32, 20), material);
       group.add(m);
       return m;
     });
@@ -99,7 +102,7 @@
   }
 
   const flesh = new T3.MeshStandardMaterial({ color: 0xa3a29e, roughness: 0.8 });
-  const trunk = makeTube(flesh, layers.trunk);
+  const trunk = makeTube(flesh, layers.trunk, 1.0);
   const base = new T3.Mesh(new T3.BoxGeometry(0.03, 0.03, 0.03),
                            new T3.MeshLambertMaterial({ color: 0x222222 }));
   base.position.set(...D.points[0][0]);
@@ -108,7 +111,7 @@
   if (D.ghost) {
     ghost = makeTube(new T3.MeshLambertMaterial({ color: 0x4c78a8, transparent: true,
                                                   opacity: 0.18, depthWrite: false }),
-                     layers.ghost);
+                     layers.ghost, 1.06);
   }
 
   // ---------------------------------------------------------------- the gripper
@@ -295,6 +298,11 @@
   function applyHash() {
     const params = new URLSearchParams(window.location.hash.replace(/^#/, ""));
     if (params.get("view") === "wrap" && D.wrap_camera) lookFrom(D.wrap_camera);
+    const ui = params.get("ui") === "0" ? "none" : "";  // a clean picture: no controls
+    ["title", "help", "panel", "plots"].forEach((id) => {
+      const el = document.getElementById(id);
+      if (el) el.style.display = ui;
+    });
     const hidden = (params.get("hide") || "").split(",");
     Object.entries(layers).forEach(([name, g]) => { g.visible = !hidden.includes(name); });
     ["trunk", "ghost", "scene"].forEach((name) => {
