@@ -57,3 +57,31 @@ def test_a_packet_meets_the_servos_at_one_time_however_the_pty_delivers_it(first
     # start), and afterwards both packets' bus time and the answer's have passed
     assert tick == 0
     assert t_end >= wire_time(len(SYNC_WRITE_LED) + len(READ_TICK) + 13, BAUD)
+
+
+def test_a_starved_emulator_thread_costs_no_retry():
+    """A loaded machine delays the emulator's thread past the SDK's wall-clock timeout; in
+    virtual time that must not count as a lost reply (a retry would change the run)."""
+    from trunkbot.config import load_config
+    from trunkbot.dry_run import dry_run_bus
+
+    cfg = load_config(None)
+    with dry_run_bus(cfg) as dr:
+        chain = dr.virtual_bus.chain
+        receive = chain.receive
+        slow = {"left": 3}
+
+        def starved(data, baud=None, **kw):
+            if slow["left"] > 0:
+                slow["left"] -= 1
+                time.sleep(0.4)  # longer than the packet timeout (2 x 50 ms + bytes + 2 ms)
+            return receive(data, baud, **kw)
+
+        chain.receive = starved
+        before = dict(dr.bus.stats.as_dict())
+        for _ in range(3):
+            dr.bus.read_present()
+        after = dr.bus.stats.as_dict()
+        assert slow["left"] == 0
+        assert after.get("retries", 0) == before.get("retries", 0)
+        assert after.get("timeouts", 0) == before.get("timeouts", 0)
