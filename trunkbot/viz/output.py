@@ -5,12 +5,13 @@ A run is drawn after it has finished, from what it recorded; nothing here can ch
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
+from trunkbot.errors import UsageError
 from trunkbot.viz.show import Show
 
-RENDER_SUFFIXES = (".gif", ".png", ".html")
-PLOT_SUFFIXES = (".png",)
+log = logging.getLogger(__name__)
 
 
 def render_show(show: Show, path: str | Path, *, telemetry=None, events=None,
@@ -23,10 +24,13 @@ def render_show(show: Show, path: str | Path, *, telemetry=None, events=None,
         from trunkbot.viz.page import write_page
 
         png = None
-        if telemetry is not None:
+        if telemetry is not None and telemetry.t_s.size:
             from trunkbot.viz.plots import plot_png
 
-            png = plot_png(telemetry, events=events, dpi=70)
+            try:  # the page itself needs no matplotlib; its plots do
+                png = plot_png(telemetry, events=events, dpi=70)
+            except UsageError as exc:
+                log.info("the page has no plots: %s", exc)
         return write_page(show, out, events=events, plot_png=png, gripper=gripper)
     from trunkbot.viz.execution import write_gif, write_key_frames
 
