@@ -298,3 +298,24 @@ def test_reach_and_plan_write_pages(tmp_path):
     assert np.allclose(np.linalg.norm(axes, axis=1), 1.0, atol=1e-2)
     assert np.degrees(np.arccos(np.clip(axes @ [1.0, 0, 0], -1, 1))).max() > 10
     assert np.all(np.isfinite(np.array(banana["path"])))
+
+
+def test_replay_draws_what_the_servos_did_beside_the_file(tmp_path):
+    motion, page, plot = tmp_path / "nut.csv", tmp_path / "nut.html", tmp_path / "nut.png"
+    res = trunkbot("plan", "nut", "--at", "0.2", "0.08", "-0.45", "--config", "prototype8",
+                   "--out", str(motion))
+    assert res.returncode == 0, res.stderr
+    res = trunkbot("replay", str(motion), "--config", "prototype8", "--dry-run", "--json",
+                   "--no-progress", "--render", str(page), "--plot", str(plot))
+    assert res.returncode == 0, res.stderr
+    data = _page_data(page)
+    executed = np.array(data["points"])
+    ghost = np.array(data["ghost"])  # the file, beside what the servos did
+    assert executed.shape == ghost.shape and executed.shape[1] == 9  # prototype8: P0..P8
+    # after the ease-in from where the servos stood, they followed the file: the two trunks
+    # nearly coincide
+    eased = max([p["end_s"] for p in data["phases"] if p["name"] == "ease-in"], default=0.0)
+    after = np.array(data["times"]) >= eased
+    assert after.sum() > 10
+    assert np.abs(executed[after] - ghost[after]).max() < 0.02
+    assert Image.open(plot).height >= 60 * 8
