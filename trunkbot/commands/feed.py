@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
         draw_run(trunk.model, ex, plan.trajectory, render=args.render, plot=args.plot,
                  title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} — "
-                       f"{target.describe()}", scene=scene, world=world)
+                       f"{target.describe()}", scene=scene, world=world,
+                 food_label=plan.food.kind)
     executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     if args.json:

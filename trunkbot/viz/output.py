@@ -46,7 +46,7 @@ def write_plot(telemetry, path: str | Path, *, events=None, title: str = "") -> 
 
 
 def draw_run(model, ex, plan_traj, *, render: str | None, plot: str | None, title: str,
-             scene=None, world=None) -> None:
+             scene=None, world=None, food_label: str = "food") -> None:
     """``--render`` and ``--plot`` of a finished run (``ex``: trunkbot.execute.Execution).
 
     The executed motion is what the servos did; ``plan_traj`` the trajectory it was asked to
@@ -61,7 +61,7 @@ def draw_run(model, ex, plan_traj, *, render: str | None, plot: str | None, titl
         fps, frames = (25.0, 600) if suffix == ".html" else (12.0, 240)
         show = from_run(model, ex.executed(), title=title, plan=plan_traj,
                         plan_offset_s=ex.report.ease_in_s, scene=scene, world=world,
-                        fps=fps, max_frames=frames)
+                        fps=fps, max_frames=frames, food_label=food_label)
         render_show(show, render, telemetry=telemetry, events=events,
                     gripper=getattr(model.config, "gripper", None))
     if plot:

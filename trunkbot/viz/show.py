@@ -132,7 +132,8 @@ def sample_times(traj: Trajectory, fps: float, max_frames: int) -> np.ndarray:
 
 def from_run(model: TrunkModel, executed: Trajectory, *, title: str,
              plan: Trajectory | None = None, plan_offset_s: float = 0.0,
-             scene=None, world=None, fps: float = 25.0, max_frames: int = 600) -> Show:
+             scene=None, world=None, fps: float = 25.0, max_frames: int = 600,
+             food_label: str = "food") -> Show:
     """What the servos did (``executed``, present positions) with the ``plan`` as a ghost
     (its time shifted by ``plan_offset_s``, the ease-in); ``scene``/``world``: the simulated
     food (trunkbot.sim.world) when there is one."""
@@ -157,7 +158,7 @@ def from_run(model: TrunkModel, executed: Trajectory, *, title: str,
             carry = model.n if scene.carry_point is None else int(scene.carry_point)
             axis = carried_axis(model, angles, path, carry)
         eaten = world.mouth_t_s if world is not None and world.reached_mouth else None
-        items.append(Item("food", path, scene.food_radius_m, scene.food_length_m, axis,
+        items.append(Item(food_label, path, scene.food_radius_m, scene.food_length_m, axis,
                           eaten_s=eaten))
         if scene.grasp == "wrap" and scene.grasp_points:
             t_grasp = world.grasp_t_s if world is not None and world.grasp_t_s is not None \
