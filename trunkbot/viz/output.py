@@ -58,7 +58,8 @@ def draw_run(model, ex, plan_traj, *, render: str | None, plot: str | None, titl
     telemetry = ex.report.telemetry
     if render:
         suffix = Path(render).suffix.lower()
-        fps, frames = (25.0, 600) if suffix == ".html" else (12.0, 240)
+        # a page stays under 2 MB: at most 400 frames (a long run gets fewer per second)
+        fps, frames = (25.0, 400) if suffix == ".html" else (12.0, 240)
         show = from_run(model, ex.executed(), title=title, plan=plan_traj,
                         plan_offset_s=ex.report.ease_in_s, scene=scene, world=world,
                         fps=fps, max_frames=frames, food_label=food_label)

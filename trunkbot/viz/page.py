@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import logging
 import math
 from importlib import resources
 from pathlib import Path
@@ -22,6 +23,8 @@ import numpy as np
 
 from trunkbot.errors import UsageError
 from trunkbot.viz.show import Show
+
+log = logging.getLogger(__name__)
 
 MAX_PAGE_BYTES = 2_000_000
 FOV_DEG = 35.0
@@ -180,8 +183,15 @@ def write_page(show: Show, path: str | Path, *, events: list[dict] | None = None
                  f'<img alt="per-joint plots" src="{data.pop("plot")}"></details>')
     # "</" cannot end the inline script early: JSON escapes it as "<\\/"
     blob = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    text = PAGE.format(title=html.escape(show.title), plots=plots, three=_asset("three.min.js"),
-                       data=blob, viewer=_asset("viewer.js"))
+
+    def page(plots: str) -> str:
+        return PAGE.format(title=html.escape(show.title), plots=plots,
+                           three=_asset("three.min.js"), data=blob, viewer=_asset("viewer.js"))
+
+    text = page(plots)
+    if plots and len(text.encode("utf-8")) > MAX_PAGE_BYTES:
+        log.warning("%s: the plots do not fit in the page's 2 MB; use --plot FILE.png", out)
+        text = page("")
     size = len(text.encode("utf-8"))
     if size > MAX_PAGE_BYTES:
         raise UsageError(f"{out}: the page would be {size / 1e6:.1f} MB (limit 2 MB); render a "
