@@ -64,13 +64,13 @@ def recording(tmp_path_factory) -> Path:
             assert proc.poll() is None, proc.stderr.read()
             assert time.monotonic() < deadline, "the recorder did not start"
             time.sleep(0.02)
-        t0 = time.monotonic()
-        while (s := (time.monotonic() - t0) / 1.5) < 1.0:
-            for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(s)), strict=True):
+        # 150 small steps, at least 10 ms apart: however the machine's load stalls this loop
+        # or the recorder, the hand never moves faster than 1/150 of the curl per 10 ms
+        steps = 150
+        for k in range(1, steps + 1):
+            for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(k / steps)), strict=True):
                 chain.push_to(int(sid), float(ticks))
             time.sleep(0.01)
-        for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(1.0)), strict=True):
-            chain.push_to(int(sid), float(ticks))
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=20)
