@@ -161,6 +161,7 @@ class PhysicsWorld:
         """The servo's Present* registers from the simulation (its profile gives Position and
         Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
         after every write and before every read."""
+        self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
         k = self._index[servo.id]
         mem, lay = servo.memory, self._layouts[servo.id]
         # most calls follow a write that changed no input of these registers: skip them (a

@@ -45,7 +45,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 from trunkbot.hardware.control_table import (
     ACCELERATION_UNIT_RPM2,
@@ -62,6 +61,7 @@ from trunkbot.hardware.control_table import (
 )
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
+from trunkbot.sim.plant import Plant
 from trunkbot.sim.protocol import ErrorCode
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
@@ -78,14 +78,6 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 OVERLOAD_AFTER_S = 1.0
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
-
-
-class Plant(Protocol):
-    """What moves the horn instead of the ideal position loop (``EmulatedServo.plant``)."""
-
-    def sync(self, now: float, force: bool = False) -> None: ...  # the plant up to ``now``
-
-    def write_present(self, servo: EmulatedServo) -> None: ...  # the Present* registers
 
 
 @dataclass(frozen=True)
@@ -128,9 +120,7 @@ class EmulatedServo:
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
-        # The plant the horn belongs to: None, the ideal position loop below (the horn is the
-        # profile); or a physics world (trunkbot.sim.physics) that turns the profile into
-        # torque and owns the Present* registers.
+        # None: the ideal position loop below; or what turns the profile into motion (physics)
         self.plant: Plant | None = None
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
@@ -179,8 +169,6 @@ class EmulatedServo:
     def value(self, name: str) -> int:
         """Value of register ``name`` as a READ would return it now (motion updated)."""
         self.update()
-        if self.plant is not None:
-            self.plant.sync(self._t, force=True)
         return self.get(name)
 
     @property
@@ -261,8 +249,6 @@ class EmulatedServo:
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return ErrorCode.ACCESS, b""
         self.update()
-        if self.plant is not None:
-            self.plant.sync(self._t, force=True)
         if self._present_stale:
             self._refresh_present()
         data = bytearray(self.memory[address: address + length])
