@@ -118,6 +118,7 @@ class PhysicsWorld:
             self.data.qpos[self.qadr] = q
         self.mj.mj_forward(self.model, self.data)
         self.t = chain.clock.now()
+        self._virtual = bool(getattr(chain.clock, "virtual", False))
         self._profile = np.array([s._pos for s in self.servos])
         self._busy = False
         self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
@@ -134,7 +135,12 @@ class PhysicsWorld:
         lags by ``LAG_S`` (every servo update calls this; re-entry is a no-op). Between two
         syncs each servo's profile is interpolated linearly, so batching costs no accuracy
         worth the Python time of a sync per packet."""
-        if self._busy or now < self.t + self.dt or (not force and now < self.t + LAG_S):
+        if self._busy or now < self.t + self.dt:
+            return
+        if not force and (self._virtual or now < self.t + LAG_S):
+            # In virtual time only packets (reads and writes, at deterministic times) move the
+            # physics: the pty server's idle updates come at wall-clock moments, and a sync
+            # there would change where the profiles are sampled, so no two runs would agree.
             return
         self._busy = True
         try:
