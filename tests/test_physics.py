@@ -212,3 +212,36 @@ def test_a_ten_times_heavier_cabbage_is_not_eaten(tmp_path):
     # moved only by contacts: a cabbage the trunk never lifted is still on the table
     if food["fate"] in ("slipped", "untouched"):
         assert food["final_m"][2] == pytest.approx(-0.58, abs=0.005)
+
+
+def pushed_food(tmp_path: Path, pitch_goal_deg: float) -> float:
+    """How far (m) a nut on a table moves while a horizontal segment swings sideways."""
+    from trunkbot.export.bodies import scene_bodies
+    from trunkbot.sim.physics import PhysicsScene
+
+    cfg = load_config(one_joint(tmp_path, 90.0, mass_kg=0.2))
+    clock = VirtualClock()
+    chain = emulated_chain(cfg, clock)
+    # the tip's sphere (r 2 cm) at (0.2, 0, 0); the nut (r 1.2 cm) on a table 2 cm lower, on
+    # the elephant's right where pitch > 0 swings the tip
+    start = np.array([0.2, -0.07, -0.008])
+    scene = PhysicsScene(bodies=scene_bodies(-0.02, -1.0, [("nut", start, 0.012, 0.005)]),
+                         food=0)
+    world = PhysicsWorld(cfg, chain, scene)
+    port = InProcessPort(chain)
+    assert port.openPort() and port.setBaudRate(cfg.bus.baud)
+    for sid in (1, 2):
+        assert PH.write1ByteTxRx(port, sid, TORQUE_ENABLE, 1)[0] == COMM_SUCCESS
+    goal = 2048 + round(pitch_goal_deg / 360.0 * 4096)
+    assert PH.write4ByteTxRx(port, 2, GOAL, goal)[0] == COMM_SUCCESS
+    for _ in range(150):
+        clock.advance(0.01)
+        PH.read4ByteTxRx(port, 2, PRESENT_POSITION)
+    port.closePort()
+    food = world.data.xpos[world.model.body("food0_nut").id]
+    return float(np.linalg.norm(food - start))
+
+
+def test_food_moves_only_when_the_trunk_touches_it(tmp_path):
+    assert pushed_food(tmp_path, 40.0) > 0.01  # swung through it: pushed away
+    assert pushed_food(tmp_path, -40.0) < 0.001  # swung away from it: it lies still
