@@ -245,3 +245,37 @@ def pushed_food(tmp_path: Path, pitch_goal_deg: float) -> float:
 def test_food_moves_only_when_the_trunk_touches_it(tmp_path):
     assert pushed_food(tmp_path, 40.0) > 0.01  # swung through it: pushed away
     assert pushed_food(tmp_path, -40.0) < 0.001  # swung away from it: it lies still
+
+
+def test_food_fates_dropped_and_eaten(tmp_path):
+    """The monitor's verdicts: food that leaves the table and falls back is dropped; food that
+    comes, off the table, within the mouth's tolerance is eaten and stays in the mouth. (The
+    test lifts the food by hand: the fate rules, not the grasp, are under test.)"""
+    from trunkbot.export.bodies import scene_bodies
+    from trunkbot.sim.physics import PhysicsScene
+
+    def world_with_apple(mouth):
+        cfg = load_config(one_joint(tmp_path, 0.0))
+        chain = emulated_chain(cfg, VirtualClock())
+        rest = np.array([0.3, 0.0, 0.04])  # on a table at z = 0, far from the hanging segment
+        scene = PhysicsScene(bodies=scene_bodies(0.0, 0.1, [("apple", rest, 0.04, 0.18)]),
+                             food=0, mouth=np.asarray(mouth, dtype=float))
+        return chain, PhysicsWorld(cfg, chain, scene)
+
+    def lift_to(chain, world, z, seconds):
+        adr = world.model.jnt_qposadr[world.model.body_jntadr[world.monitor.food_body]]
+        world.data.qpos[adr + 2] = z
+        for _ in range(round(seconds / 0.01)):
+            chain.clock.advance(0.01)
+            chain.servos[0].read(132, 4)
+        return world.report()["food"]
+
+    chain, world = world_with_apple(mouth=[-1.0, 0.0, 0.0])
+    food = lift_to(chain, world, 0.2, 1.0)
+    assert food["fate"] == "dropped" and not food["eaten"]
+    assert food["final_m"][2] == pytest.approx(0.04, abs=0.005)  # back on the table
+
+    chain, world = world_with_apple(mouth=[0.3, 0.0, 0.2])
+    food = lift_to(chain, world, 0.2, 1.0)
+    assert food["eaten"] and food["fate"] == "held"
+    assert food["final_m"][2] > 0.15  # the mouth holds it

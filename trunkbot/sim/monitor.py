@@ -62,6 +62,7 @@ class PhysicsMonitor:
             self.food_radius = f.radius_m
             self.table_top = sb.table_top_z_m
         self.touched = self.lifted = self.dropped = self.eaten = False
+        self._held: tuple | None = None  # the eaten food's (qpos slice, qpos, qvel slice)
         self.fate_t: float | None = None
         self.eaten_t: float | None = None
         self.food_to_mouth_min = math.inf
@@ -156,13 +157,21 @@ class PhysicsMonitor:
                 self._mouth_takes_it()
 
     def _mouth_takes_it(self) -> None:
-        """The mouth holds the food where it is: no more gravity, contacts or motion."""
+        """The mouth holds the food where it is: no more contacts; `hold` pins it each step."""
         m, d = self.w.model, self.w.data
-        m.body_gravcomp[self.food_body] = 1.0
         m.geom_contype[self.food_geom] = 0
         m.geom_conaffinity[self.food_geom] = 0
-        dof = m.jnt_dofadr[self.food_joint]
-        d.qvel[dof: dof + 6] = 0.0
+        q = m.jnt_qposadr[self.food_joint]
+        v = m.jnt_dofadr[self.food_joint]
+        self._held = (slice(q, q + 7), d.qpos[q: q + 7].copy(), slice(v, v + 6))
+        self.hold()
+
+    def hold(self) -> None:
+        """After a step: the food the mouth took stays put (called by the world)."""
+        if self._held is not None:
+            qs, qpos, vs = self._held
+            self.w.data.qpos[qs] = qpos
+            self.w.data.qvel[vs] = 0.0
 
     def food_track(self, times: np.ndarray) -> np.ndarray | None:
         """The food's centre (T, 3) m at ``times`` (T,) s, from the physics samples."""

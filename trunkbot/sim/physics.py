@@ -253,6 +253,7 @@ class PhysicsWorld:
             m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
             d.qfrc_applied[self.dof] = self.direction * torque
             mj.mj_step(m, d)
+            self.monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + self.dt, 0.0)
             # what the current sensor sees: drive minus back-EMF
             self.torque = torque - np.where(on, self.k_emf * self.direction * w, 0.0)
