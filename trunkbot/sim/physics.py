@@ -118,6 +118,7 @@ class PhysicsWorld:
             self.data.qpos[self.qadr] = q
         self.mj.mj_forward(self.model, self.data)
         self.t = chain.clock.now()
+        self._virtual = bool(getattr(chain.clock, "virtual", False))
         self._profile = np.array([s._pos for s in self.servos])
         self._busy = False
         self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
@@ -134,7 +135,12 @@ class PhysicsWorld:
         lags by ``LAG_S`` (every servo update calls this; re-entry is a no-op). Between two
         syncs each servo's profile is interpolated linearly, so batching costs no accuracy
         worth the Python time of a sync per packet."""
-        if self._busy or now < self.t + self.dt or (not force and now < self.t + LAG_S):
+        if self._busy or now < self.t + self.dt:
+            return
+        if not force and (self._virtual or now < self.t + LAG_S):
+            # In virtual time only packets (reads and writes, at deterministic times) move the
+            # physics: the pty server's idle updates come at wall-clock moments, and a sync
+            # there would change where the profiles are sampled, so no two runs would agree.
             return
         self._busy = True
         try:
@@ -161,6 +167,7 @@ class PhysicsWorld:
         """The servo's Present* registers from the simulation (its profile gives Position and
         Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
         after every write and before every read."""
+        self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
         k = self._index[servo.id]
         mem, lay = servo.memory, self._layouts[servo.id]
         # most calls follow a write that changed no input of these registers: skip them (a
@@ -246,6 +253,7 @@ class PhysicsWorld:
             m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
             d.qfrc_applied[self.dof] = self.direction * torque
             mj.mj_step(m, d)
+            self.monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + self.dt, 0.0)
             # what the current sensor sees: drive minus back-EMF
             self.torque = torque - np.where(on, self.k_emf * self.direction * w, 0.0)
