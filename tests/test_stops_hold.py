@@ -6,7 +6,9 @@ cannot ride out are blamed on what failed.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import time
 
 import numpy as np
 
@@ -47,7 +49,10 @@ def controller(dr, **settings) -> Controller:
 
 def chain_state(dr, seconds: float = 0.1) -> tuple[np.ndarray, np.ndarray, list[bool]]:
     """After ``seconds`` more of chain time: Goal Position, Present Position, torque on.
-    (Within the Bus Watchdog's 200 ms: once it expires, each servo stops where it is.)"""
+    (Within the Bus Watchdog's 200 ms: once it expires, each servo stops where it is.)
+    A read first: the pty's server thread has then handled every packet sent before it."""
+    with contextlib.suppress(BusError):
+        dr.bus.read_register(int(dr.joint_map.ids[0]), "Goal Position", tries=1)
     dr.clock.sleep(seconds)
     dr.chain.update()
     servos = [dr.chain.servo(int(i)) for i in dr.joint_map.ids]
@@ -92,6 +97,7 @@ def test_a_communication_loss_brakes_blind_and_holds_at_the_last_goal():
 
         def lose_replies(diagnose: bool = True):  # replies lost from t = 1 s, goals get through
             if dr.clock.now() - start >= 1.0:
+                time.sleep(0.001)  # as long as a real timeout: the pty's server thread runs
                 raise BusError("no reply to the Fast Sync Read")
             return read(diagnose)
 

@@ -23,6 +23,7 @@ Safety, always on:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import signal
@@ -515,3 +516,9 @@ def _ignore_the_same_ctrl_c(first: float, then: object) -> None:
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, late)
+
+    def at_exit() -> None:  # the interpreter's own shutdown restores the default: not yet
+        if time.monotonic() - first < SAME_CTRL_C_S:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    atexit.register(at_exit)
