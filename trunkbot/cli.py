@@ -46,10 +46,15 @@ _emitted = False  # has this command printed its one JSON object yet?
 _argv: list[str] | None = None  # the arguments main() was given (None: sys.argv)
 
 
-def _failure_json(message: str, exit_code: int) -> None:
-    """With --json, a failure is still one JSON object on stdout (unless one was printed)."""
+def _failure_json(message: str, exit_code: int, exc: Exception | None = None) -> None:
+    """With --json, a failure is still one JSON object on stdout (unless one was printed);
+    a planning refusal adds its machine-readable ``reason`` and what was ``tried``."""
     if not _emitted:
-        emit_json({"ok": False, "error": message, "exit_code": exit_code})
+        out: dict[str, Any] = {"ok": False, "error": message, "exit_code": exit_code}
+        if hasattr(exc, "reason"):
+            out["reason"] = getattr(exc, "reason", None)
+            out["tried"] = list(getattr(exc, "tried", []))
+        emit_json(out)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -95,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         if args.json:
-            _failure_json(str(exc), exc.exit_code)
+            _failure_json(str(exc), exc.exit_code, exc)
         print(f"trunkbot {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:

@@ -105,6 +105,26 @@ class MotionLimits:
 
 
 @dataclass(frozen=True)
+class PlanningConfig:
+    """The motion planner's settings (trunkbot.planning, docs/planning.md).
+
+    ``clearance_m``: the flesh keeps at least this far from the table, the other scene items,
+    the head and itself at every control-rate sample (a real trunk is off its plan by backlash,
+    encoder resolution and sag); only the grasp's own contact with its food is exempt.
+    """
+
+    clearance_m: float = 0.010
+
+
+@dataclass(frozen=True)
+class HeadSphere:
+    """One sphere of the elephant's head/body around the mouth, world frame (m)."""
+
+    center_m: np.ndarray  # (3,)
+    radius_m: float
+
+
+@dataclass(frozen=True)
 class TrunkConfig:
     """A validated trunk. Arrays are read-only views; shapes and units are in the names.
 
@@ -128,6 +148,8 @@ class TrunkConfig:
     calibration: str | None = None  # the calibration file applied to ``servos``, if any
     mass: MassConfig = MassConfig()
     motion_limits: MotionLimits = MotionLimits()
+    planning: PlanningConfig = PlanningConfig()
+    head: tuple[HeadSphere, ...] = ()  # the head/body as obstacles; () when the file has none
 
     @property
     def n_joints(self) -> int:
@@ -244,7 +266,7 @@ def _fmt(x: float) -> str:
 
 # Every top-level key a trunk file may have; anything else is a typo and is rejected.
 _TOP_KEYS = {"name", "geometry", "base", "mouth_m", "joints", "servo_defaults", "servos", "bus",
-             "calibration", "mass", "motion_limits"}
+             "calibration", "mass", "motion_limits", "planning", "head"}
 
 
 def _geometry(c: _Checker, raw: dict[str, Any], joints: dict[str, Any]
@@ -497,6 +519,28 @@ def _motion_limits(c: _Checker, raw: Any) -> MotionLimits:
     )
 
 
+def _planning(c: _Checker, raw: Any) -> PlanningConfig:
+    m = c.mapping(raw, "planning", {"clearance_m"})
+    return PlanningConfig(clearance_m=c.number(m.get("clearance_m", 0.010),
+                                               "planning.clearance_m", lo=0.0, hi=0.1))
+
+
+def _head(c: _Checker, raw: Any) -> tuple[HeadSphere, ...]:
+    """``head: {spheres: [{center_m: [x, y, z], radius_m: r}, ...]}``."""
+    m = c.mapping(raw, "head", {"spheres"}, {"spheres"})
+    if not isinstance(m["spheres"], list) or len(m["spheres"]) > 32:
+        raise c.fail("head.spheres", "expected a list of at most 32 {center_m, radius_m}")
+    out = []
+    for k, sph in enumerate(m["spheres"]):
+        path = f"head.spheres[{k}]"
+        sph = c.mapping(sph, path, {"center_m", "radius_m"}, {"center_m", "radius_m"})
+        centre = c.vector(sph["center_m"], f"{path}.center_m", 3)
+        centre.setflags(write=False)
+        out.append(HeadSphere(centre, c.number(sph["radius_m"], f"{path}.radius_m",
+                                               positive=True, hi=5.0)))
+    return tuple(out)
+
+
 def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkConfig:
     """Validate an already-parsed YAML document. ``source`` names it in error messages;
     a relative ``calibration`` path is taken from ``base_dir`` (the config's directory)."""
@@ -534,6 +578,8 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
         limits_rad=limits, servos=servos, bus=bus, calibration=calibration,
         mass=_mass(c, top.get("mass", {}), n),
         motion_limits=_motion_limits(c, top.get("motion_limits", {})),
+        planning=_planning(c, top.get("planning", {})),
+        head=_head(c, top["head"]) if top.get("head") is not None else (),
     )
 
 

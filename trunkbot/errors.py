@@ -27,9 +27,20 @@ class UsageError(TrunkbotError):
 
 
 class PlanError(TrunkbotError):
-    """A motion cannot be planned (food out of reach, IK failed, a limit would be crossed)."""
+    """A motion cannot be planned (food out of reach, IK failed, a limit would be crossed).
+
+    ``reason`` is machine-readable (docs/planning.md): out_of_reach, no_path, rest_blocked,
+    unsafe_load, mouth_unreachable, no_hold, limits; None where none applies. ``tried`` says
+    what the planner tried before it refused (for the JSON report).
+    """
 
     exit_code = 3
+
+    def __init__(self, message: str, reason: str | None = None,
+                 tried: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason
+        self.tried = list(tried or [])
 
 
 class BusError(TrunkbotError):

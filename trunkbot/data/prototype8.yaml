@@ -21,6 +21,16 @@ base:
 
 mouth_m: [-0.05, 0.0, -0.20]
 
+# The head and body around the mouth (spheres, world frame, m): skull, jaw, chest.
+head:
+  spheres:
+    - {center_m: [-0.25, 0.0, 0.06], radius_m: 0.15}
+    - {center_m: [-0.22, 0.0, -0.24], radius_m: 0.08}
+    - {center_m: [-0.38, 0.0, -0.42], radius_m: 0.16}
+
+planning:
+  clearance_m: 0.010
+
 joints:
   default_limits: {head_deg: [-70, 70], pitch_deg: [-50, 50]}
 

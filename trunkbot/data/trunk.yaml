@@ -18,6 +18,19 @@ base:
 # Where the food must end up: below and behind the trunk's root.
 mouth_m: [-0.06, 0.0, -0.26]
 
+# The elephant's head and body around the mouth, as spheres the trunk's flesh keeps clear of
+# (world frame, m): the skull above and behind the root, the jaw behind and below the mouth,
+# the chest further down. Clear of the resting trunk and of the mouth itself.
+head:
+  spheres:
+    - {center_m: [-0.45, 0.0, 0.10], radius_m: 0.25}    # skull
+    - {center_m: [-0.30, 0.0, -0.32], radius_m: 0.12}   # lower jaw
+    - {center_m: [-0.55, 0.0, -0.55], radius_m: 0.25}   # chest
+
+# The motion planner (docs/planning.md).
+planning:
+  clearance_m: 0.010       # the flesh keeps this far from the table, items, head and itself
+
 joints:
   count: 20
   default_limits: {head_deg: [-60, 60], pitch_deg: [-60, 60]}

@@ -1,0 +1,163 @@
+"""Checks of a timed feed, sample by sample, and the measures the tests and benchmarks use."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from trunkbot.behaviors import grasp as g
+from trunkbot.behaviors.foods import Food, Table
+from trunkbot.errors import PlanError
+from trunkbot.model import TrunkModel
+from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.planning.collision import CHECK_TOL_M, CONTACT_TOL_M
+from trunkbot.planning.ik_poses import carried_positions
+
+TABLE_TOL_M = 0.001
+
+
+def merge_phases(phases: tuple[Phase, ...]) -> tuple[Phase, ...]:
+    """Neighbouring phases of the same name become one."""
+    out: list[Phase] = []
+    for p in phases:
+        if out and out[-1].name == p.name:
+            out[-1] = Phase(p.name, out[-1].start_s, p.end_s)
+        else:
+            out.append(p)
+    return tuple(out)
+
+
+def time_at_pose(traj: Trajectory, phase: Phase, angles: np.ndarray) -> float:
+    """When, within ``phase``, the trajectory comes closest to ``angles``."""
+    sl = (traj.times >= phase.start_s - 1e-9) & (traj.times <= phase.end_s + 1e-9)
+    idx = np.flatnonzero(sl)
+    d = np.abs(traj.angles[idx] - angles[None]).reshape(idx.size, -1).max(axis=1)
+    return float(traj.times[idx[int(np.argmin(d))]])
+
+
+def food_track(model: TrunkModel, traj: Trajectory, start: np.ndarray, hold: int,
+                offset: np.ndarray, grasp_t: float, eaten_t: float) -> np.ndarray:
+    """The food's centre (T, 3): resting until the grasp, carried until eaten, then NaN."""
+    out = np.full((traj.times.size, 3), np.nan)
+    before = traj.times < grasp_t
+    out[before] = start
+    held = (traj.times >= grasp_t) & (traj.times <= eaten_t)
+    out[held] = carried_positions(model, traj.angles[held], hold, offset)
+    return out
+
+
+def check_hold(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,
+                position: np.ndarray, grasp_t: float) -> None:
+    """The grasp pose, as the timed motion reaches it, must hold the food by the simulator's
+    rule (`grasp.hold_check`), with PLAN_HOLD_MARGIN_M to spare: a grasp that does not hold
+    is not a grasp."""
+    k = int(np.argmin(np.abs(traj.times - grasp_t)))
+    hold = g.hold_check(model, traj.angles[k], grasp, position, food.radius_m,
+                        g.PLAN_HOLD_MARGIN_M)
+    if hold.holds:
+        return
+    where = np.round(position, 3).tolist()
+    if grasp == "wrap":
+        hint = ("the trunk is too thick to close around food this small there; try --grasp "
+                "pinch" if food.radius_m < float(model.radii[hold.points].min())
+                else "move the food closer to the trunk's root, or try --grasp pinch")
+        raise PlanError(f"the wrap would not hold the {food.kind} at {where}: at the wrapped "
+                        f"pose {hold.describe()}; {hint}")
+    raise PlanError(f"the pinch would not hold the {food.kind} at {where}: at the grasp "
+                    f"{hold.describe()}; move the food or try --grasp wrap")
+
+
+def check_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,
+                     start: np.ndarray, table: Table, food_m: np.ndarray, grasp_t: float,
+                     eaten_t: float) -> float:
+    """No flesh sphere inside the table or through the food at any sample; returns the
+    smallest clearance of the spheres that are not grasping (m)."""
+    radii = model.radii
+    contact = np.zeros(model.n + 1, dtype=bool)
+    contact[g.contact_points(model, grasp)] = True
+    worst = math.inf
+    for t, a, fm in zip(traj.times, traj.angles, food_m, strict=True):
+        pts = model.fk(a)
+        tc = table.clearance(pts, radii)
+        k = int(np.argmin(tc))
+        if tc[k] < -TABLE_TOL_M:
+            raise PlanError(f"P{k}'s flesh would be {-tc[k] * 1000:.0f} mm inside the table at "
+                            f"t={t:.2f} s ({traj.phase_at(float(t))})")
+        worst = min(worst, float(tc.min()))
+        if t <= eaten_t and np.all(np.isfinite(fm)):
+            fc = np.linalg.norm(pts - fm, axis=1) - radii - food.radius_m
+            free = fc[~contact]
+            if t < grasp_t and free.size:
+                k = int(np.flatnonzero(~contact)[int(np.argmin(free))])
+                if fc[k] < -CONTACT_TOL_M:
+                    raise PlanError(f"P{k}'s flesh would pass {-fc[k] * 1000:.0f} mm through "
+                                    f"the {food.kind} at t={t:.2f} s "
+                                    f"({traj.phase_at(float(t))})")
+                worst = min(worst, float(free.min()))
+            touch = fc[contact]
+            if touch.min() < -CONTACT_TOL_M and t < grasp_t:
+                k = int(np.flatnonzero(contact)[int(np.argmin(touch))])
+                raise PlanError(f"P{k} would press {-fc[k] * 1000:.0f} mm into the "
+                                f"{food.kind} at t={t:.2f} s ({traj.phase_at(float(t))})")
+            if t > grasp_t:
+                ft = float(table.clearance(fm[None], np.array([food.radius_m]))[0])
+                if ft < -TABLE_TOL_M - 1e-3:
+                    raise PlanError(f"the held {food.kind} would go {-ft * 1000:.0f} mm into "
+                                    f"the table at t={t:.2f} s ({traj.phase_at(float(t))})")
+    return worst
+
+
+def velocity_reversals(traj: Trajectory, start_s: float, end_s: float,
+                       min_fraction: float = 0.02, min_speed: float = 1e-3) -> np.ndarray:
+    """Per servo (N, 2): how often its velocity changes sign between ``start_s`` and ``end_s``.
+
+    Samples slower than ``min_fraction`` of that servo's peak speed in the window (or than
+    ``min_speed`` rad/s) are ignored: a joint at rest is not moving back and forth.
+    """
+    v = traj.velocities()
+    mid = (traj.times[1:] + traj.times[:-1]) / 2
+    w = v[(mid >= start_s) & (mid <= end_s)]
+    if w.shape[0] < 2:
+        return np.zeros(v.shape[1:], dtype=int)
+    peak = np.abs(w).max(axis=0)
+    out = np.zeros(w.shape[1:], dtype=int)
+    for j in range(w.shape[1]):
+        for r in range(2):
+            x = w[:, j, r]
+            thr = max(min_speed, min_fraction * peak[j, r])
+            s = np.sign(x[np.abs(x) > thr])
+            out[j, r] = int(np.count_nonzero(s[1:] != s[:-1])) if s.size > 1 else 0
+    return out
+
+
+def check_worlds(worlds: Any, traj: Trajectory, above_t: float, grasp_t: float,
+                 lift_t: float, eaten_t: float) -> float:
+    """Every sample against what its stretch keeps clear of (`phases.Worlds`): raises
+    PlanError (no_path) naming the pair, the time and the phase at the first sample closer
+    than its requirement; returns the smallest flesh clearance outside the grasp's own
+    contact (m)."""
+    t = traj.times
+    eps = 1e-9
+    stretches = [(worlds.approach, t < above_t - eps, True),
+                 (worlds.touch, (t >= above_t - eps) & (t <= grasp_t + eps), False),
+                 (worlds.lift, (t > grasp_t + eps) & (t <= lift_t + eps), False),
+                 (worlds.carry, (t > lift_t + eps) & (t <= eaten_t + eps), True),
+                 (worlds.back, t > eaten_t + eps, True)]
+    smallest = math.inf
+    for world, sel, plain in stretches:
+        idx = np.flatnonzero(sel)
+        if idx.size == 0 or world is None:
+            continue
+        worst = world.worst(traj.angles[idx])
+        k = int(np.argmin(worst))
+        if worst[k] < -CHECK_TOL_M:
+            margin, what = world.describe_worst(traj.angles[idx[k]])
+            tk = float(t[idx[k]])
+            raise PlanError(f"{what} would come {-margin * 1000:.1f} mm closer than "
+                            f"{world.clearance * 1000:.0f} mm at t={tk:.2f} s "
+                            f"({traj.phase_at(tk)})", reason="no_path")
+        if plain:
+            smallest = min(smallest, float(worst.min()) + world.clearance)
+    return smallest

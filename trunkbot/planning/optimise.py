@@ -1,0 +1,162 @@
+"""Trajectory optimisation (CHOMP/TrajOpt-like) and constrained pose optimisation, by scipy.
+
+- `optimise_path`: the poses between two fixed ends. Cost: smoothness (Σ ||q_(k+1) − q_k||²,
+  the path's kinetic energy at uniform speed), style (Σ ||q_k − seed_k||², the thesis's blend
+  it was seeded from), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
+  midpoint); L-BFGS-B within the joint limits, analytic gradients (`collision.World.penalty`).
+  The obstacle weight μ is raised until the densely sampled path is clear (TrajOpt's penalty
+  loop), each round warm-started from the last.
+- `clear_pose`: one pose, as close as possible to a seed, holding its goals (equalities) and
+  clear of everything (inequalities, one per pair near contact): SLSQP.
+
+Deterministic: the same inputs give the same path (no random restarts here).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from trunkbot.planning.collision import CHECK_TOL_M, World
+
+log = logging.getLogger(__name__)
+
+BUFFER_M = 0.004  # optimise to this much beyond the requirement; the check needs 0
+DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
+STYLE_WEIGHT = 0.05
+PENALTIES = (1e4, 1e5, 1e6, 1e7)
+ACTIVE_M = 0.08  # clear_pose constrains the pairs within this of contact at the seed
+
+
+def densify(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
+    """The piecewise-linear path through poses (K, N, 2), sampled every ``step`` rad of its
+    largest joint travel: (S, N, 2), the poses included."""
+    out = [poses[:1]]
+    for a, b in itertools.pairwise(poses):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        f = np.linspace(0.0, 1.0, n + 1)[1:, None, None]
+        out.append(a[None] + f * (b - a)[None])
+    return np.concatenate(out)
+
+
+def path_margin(world: World, poses: np.ndarray) -> float:
+    """The smallest margin along the piecewise-linear path through ``poses`` (m)."""
+    return float(world.worst(densify(poses)).min())
+
+
+@dataclass
+class PathResult:
+    poses: np.ndarray  # (K, N, 2), the ends included
+    margin_m: float  # the smallest margin along the dense path
+    rounds: int
+
+    @property
+    def clear(self) -> bool:
+        return self.margin_m >= -CHECK_TOL_M
+
+
+def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
+                  buffer: float = BUFFER_M) -> PathResult:
+    """Optimise the interior of ``seed`` (K, N, 2) (its first and last pose stay), toward a
+    clear, smooth path near ``style`` (default: the seed)."""
+    model = world.model
+    seed = np.asarray(seed, dtype=float)
+    first, last = seed[0], seed[-1]
+    k = seed.shape[0] - 2
+    margin = path_margin(world, seed)
+    if k <= 0 or margin >= -CHECK_TOL_M:
+        return PathResult(seed, margin, 0)
+    style = seed if style is None else style
+    shape = (k, model.n, 2)
+    lo = np.broadcast_to(model.lower(), shape).ravel()
+    hi = np.broadcast_to(model.upper(), shape).ravel()
+    scale = float(k + 1)
+
+    def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
+        inner = x.reshape(shape)
+        full = np.concatenate([first[None], inner, last[None]])
+        d = np.diff(full, axis=0)
+        smooth = scale * float(np.sum(d * d))
+        g = np.zeros(shape)
+        g += 2 * scale * (d[:-1] - d[1:])
+        dev = inner - style[1:-1]
+        st = STYLE_WEIGHT * float(np.sum(dev * dev))
+        g += 2 * STYLE_WEIGHT * dev
+        mids = (full[:-1] + full[1:]) / 2
+        pv, pg = world.penalty(np.concatenate([inner, mids]), buffer)
+        g += mu * pg[:k]
+        gm = mu * pg[k:] / 2  # each midpoint moves with its two ends
+        g += gm[1:] + gm[:-1]
+        return smooth + st + mu * pv, g.ravel()
+
+    x = seed[1:-1].ravel().copy()
+    rounds = 0
+    for mu in PENALTIES:
+        rounds += 1
+        res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
+                       bounds=list(zip(lo, hi, strict=True)), options={"maxiter": 300})
+        x = res.x
+        poses = np.concatenate([first[None], x.reshape(shape), last[None]])
+        margin = path_margin(world, poses)
+        log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
+        if margin >= -CHECK_TOL_M:
+            break
+    return PathResult(poses, margin, rounds)
+
+
+@dataclass
+class PoseResult:
+    angles: np.ndarray  # (N, 2)
+    margin_m: float  # the pose's smallest margin
+    goal_error_m: float  # the largest goal error
+
+    def ok(self, tol: float) -> bool:
+        return self.margin_m >= -CHECK_TOL_M and self.goal_error_m <= tol
+
+
+def _goal_error(model, q: np.ndarray, goals: list[tuple[int, np.ndarray]]) -> float:
+    if not goals:
+        return 0.0
+    pts = model.fk(q)
+    return float(max(np.linalg.norm(pts[k] - t) for k, t in goals))
+
+
+def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray]],
+               buffer: float = BUFFER_M, rounds: int = 3) -> PoseResult:
+    """The pose nearest ``seed`` (N, 2) that meets ``goals`` [(point, target (3,))] and keeps
+    ``buffer`` beyond every requirement (SLSQP)."""
+    model = world.model
+    q0 = np.asarray(seed, dtype=float)
+    ks = np.array([k for k, _ in goals], dtype=int)
+    targets = np.array([t for _, t in goals]).reshape(-1)
+    bounds = list(zip(model.lower().ravel(), model.upper().ravel(), strict=True))
+    x = q0.ravel().copy()
+    best = PoseResult(q0, float(world.worst(q0[None])[0]), _goal_error(model, q0, goals))
+    for _ in range(rounds):
+        rows = np.flatnonzero(world.margin_rows(x.reshape(model.n, 2)) < ACTIVE_M)
+        cons = [{"type": "ineq",
+                 "fun": lambda v, r=rows: world.margin_rows(v.reshape(model.n, 2))[r] - buffer,
+                 "jac": lambda v, r=rows: world.margin_jacobian(v.reshape(model.n, 2), r)}]
+        if ks.size:
+            def eq(v: np.ndarray) -> np.ndarray:
+                return model.fk(v.reshape(model.n, 2))[ks].ravel() - targets
+
+            def eq_jac(v: np.ndarray) -> np.ndarray:
+                return model.kinematics(v.reshape(model.n, 2), ks)[1].T
+
+            cons.append({"type": "eq", "fun": eq, "jac": eq_jac})
+        res = minimize(lambda v: (float(np.sum((v - q0.ravel()) ** 2)), 2 * (v - q0.ravel())),
+                       x, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
+                       options={"maxiter": 100, "ftol": 1e-9})
+        x = np.clip(res.x, model.lower().ravel(), model.upper().ravel())
+        q = x.reshape(model.n, 2)
+        out = PoseResult(q, float(world.worst(q[None])[0]), _goal_error(model, q, goals))
+        if out.margin_m >= -CHECK_TOL_M:
+            return out
+        if out.goal_error_m <= 1e-3 and out.margin_m > best.margin_m:
+            best = out
+    return best

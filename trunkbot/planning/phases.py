@@ -1,0 +1,260 @@
+"""The default planner: every phase of the feed planned in the scene it is given.
+
+rest -> above the food -> grasp -> lift -> (the keyframes, or IK) -> mouth -> rest.
+
+1. **Goal poses** (`_grasp_poses`): the grasp and the pose above it by IK (the thesis's goals,
+   `trunkbot.behaviors.grasp`), from several starts (rest, the raised ``ready`` shape,
+   straight); a pose that IK leaves within the clearance of anything is moved clear with its
+   goals held (`optimise.clear_pose`, SLSQP). No clear grasp pose from any start: the food
+   is out of reach (``out_of_reach``), and the refusal lists what was tried.
+2. **Key poses**: the thesis's keyframes for the kind of food (its *style*), each moved clear
+   the same way (no goals: the nearest clear shape) when it is not.
+3. **Paths** between consecutive poses (`_leg`): the quaternion blend of the thesis seeds a
+   trajectory optimisation (`optimise.optimise_path`); when that cannot clear it, the way
+   through the raised ``ready`` shape is tried, then a sampling planner (`sampling`, OMPL)
+   whose path is shortcut and then optimised the same way. No clear path: ``no_path``.
+4. **Descent and lift**: straight down onto the food and straight up with it, by IK along the
+   line (the joints move one way: no back-and-forth at the food), each pose cleared.
+
+What each stretch must keep clear of is a `collision.World`: the food is an obstacle until
+it is grasped (only the grasping spheres may touch it), then it is carried (and kept clear of
+the table, the items and the head itself); the scene's other items and the head always are.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from trunkbot import ik
+from trunkbot.behaviors import grasp as g
+from trunkbot.motion import keyframes as kf
+from trunkbot.planning import optimise as opt
+from trunkbot.planning.collision import Ball, Held, World
+from trunkbot.planning.ik_poses import (
+    Carry,
+    Obstacles,
+    Solver,
+    attach_offset,
+    holding_frame,
+    mouth_by_ik,
+    plan_wrap,
+)
+from trunkbot.planning.route import SCENES, Part, Request, Route
+
+log = logging.getLogger(__name__)
+
+DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up with it)
+LEG_STEP_RAD = 0.08  # a leg's seed has a pose every this much of its largest joint travel
+MIN_LEG_POSES = 6
+
+
+@dataclass
+class Worlds:
+    """What each stretch of the feed keeps clear of (see the module docstring)."""
+
+    approach: World  # rest -> above the food: everything, the food included
+    touch: World  # above the food -> grasp: the grasping spheres may touch the food
+    lift: World | None = None  # grasp -> lift: the food held, still on the table
+    carry: World | None = None  # lift -> mouth: the food held
+    back: World | None = None  # mouth -> rest: the food eaten
+
+    def holding(self, held: Held, contact: tuple[int, ...]) -> None:
+        base = self.approach
+        balls = base.balls[1:]  # the food is held now, no longer an obstacle
+        self.lift = base.with_(balls=balls, held=held, contact=contact, food=None,
+                               held_on_table=True)
+        self.carry = base.with_(balls=balls, held=held)
+        self.back = base.with_(balls=balls)
+
+
+def make_worlds(req: Request) -> Worlds:
+    m = req.model
+    clearance = float(getattr(m.config, "planning", None).clearance_m
+                      if getattr(m.config, "planning", None) is not None else 0.010)
+    food = Ball(f"the {req.food.kind}", np.asarray(req.position, float), req.food.radius_m)
+    items = [Ball(f"the {kind} at {np.round(c, 3).tolist()}", np.asarray(c, float), r)
+             for kind, c, r in req.others]
+    head = [Ball(f"the head (head.spheres[{i}])", np.asarray(h.center_m, float),
+                 float(h.radius_m)) for i, h in enumerate(getattr(m.config, "head", ()))]
+    approach = World(m, req.scene.table, [food, *items, *head], clearance)
+    contact = tuple(int(k) for k in g.contact_points(m, req.grasp))
+    return Worlds(approach, approach.with_(contact=contact, food=0))
+
+
+def _goals(goals: list[ik.Goal]) -> list[tuple[int, np.ndarray]]:
+    return [(int(q.point), np.asarray(q.position, float)) for q in goals]
+
+
+def _lerp_goals(a: list[ik.Goal], b: list[ik.Goal], f: float) -> list[ik.Goal]:
+    return [ik.Goal(x.point, (1 - f) * x.position + f * y.position)
+            for x, y in zip(a, b, strict=True)]
+
+
+def _clear(world: World, q: np.ndarray, goals: list[ik.Goal], tol: float,
+           converged: bool = True) -> tuple[np.ndarray, bool]:
+    """``q`` if it meets its goals and is clear, else the nearest such pose (or a failure)."""
+    if converged and world.worst(q[None])[0] >= 0.0:
+        return q, True
+    res = opt.clear_pose(world, q, _goals(goals))
+    return res.angles, res.ok(tol)
+
+
+def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal],
+          goals_to: list[ik.Goal], carry: Carry | None = None
+          ) -> tuple[list[np.ndarray], bool]:
+    """Poses along the straight line between two goal sets (IK from the last), each clear."""
+    poses, q, ok = [], q0, True
+    for k in range(1, DESCENT_STEPS + 1):
+        goals = _lerp_goals(goals_from, goals_to, k / DESCENT_STEPS)
+        res = solver.solve(goals, q)
+        q, good = _clear(world, res.angles, goals, solver.tol, res.converged)
+        ok = ok and good
+        poses.append(q)
+    return poses, ok and opt.path_margin(world, np.stack([q0, *poses])) >= 0.0
+
+
+def _blend(poses: list[np.ndarray]) -> np.ndarray:
+    """The thesis's blend through ``poses``, sampled as an optimisation seed (K, N, 2)."""
+    travel = sum(float(np.abs(b - a).max()) for a, b in itertools.pairwise(poses))
+    k = max(MIN_LEG_POSES, int(np.ceil(travel / LEG_STEP_RAD)) + 1)
+    return kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
+
+
+def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, tried: list[str],
+         what: str) -> np.ndarray | None:
+    """A clear path (K, N, 2) from ``a`` to ``b``, or None; what was tried goes to ``tried``."""
+    seeds = [("the blend", [a, b])]
+    if req.keys.ready is not None:
+        seeds.append(("the blend through the ready shape",
+                      [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
+    for name, vias in seeds:
+        res = opt.optimise_path(world, _blend(vias))
+        if res.clear:
+            return res.poses
+        tried.append(f"{what}: optimised {name} ({res.margin_m * 1000:.1f} mm short)")
+    from trunkbot.planning import sampling
+
+    path = sampling.plan(world, a, b)
+    if path is not None:
+        res = opt.optimise_path(world, path)
+        if res.clear:
+            return res.poses
+    tried.append(f"{what}: {sampling.describe()}")
+    return None
+
+
+def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
+    """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
+    gives clear poses meeting their goals."""
+    m, food, pos, dist = req.model, req.food, req.position, req.distances
+    starts = [("rest", req.rest)]
+    if req.keys.ready is not None:
+        starts.append(("ready", req.keys.pose(m, req.keys.ready, req.side)))
+    starts.append(("straight", m.straight()))
+    best = None
+    for name, start in starts:
+        if req.grasp == "pinch":
+            above, grip = g.pinch_goals(m, pos, food.radius_m, dist.approach_m)
+            high, goals = g.from_above(m, above), g.from_above(m, grip)
+            first = solver.solve_clear(high, start)
+            q_above, ok_a = _clear(worlds.approach, first.angles, high, solver.tol,
+                                   first.converged)
+        else:
+            reach, goals, _, _, conv = plan_wrap(m, solver, food, pos, req.side,
+                                                 req.scene.table, start, dist)
+            high = g.lifted(goals, dist.approach_m)
+            q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
+        descent, ok_d = _line(worlds.touch, solver, q_above, high, goals)
+        q_grasp = descent[-1]
+        err = float(max(ik.goal_errors(m, q_grasp, goals)))
+        hold = g.hold_check(m, q_grasp, req.grasp, pos, food.radius_m, g.PLAN_HOLD_MARGIN_M)
+        ok = ok_a and ok_d and hold.holds
+        got = (q_above, descent, q_grasp, goals, err, ok)
+        if ok:
+            return got
+        tried.append(f"grasp from {name}: " + ("above-the-food pose not clear" if not ok_a
+                                               else "descent not clear" if not ok_d
+                                               else f"would not hold ({hold.describe()})"))
+        best = best or got
+    return best
+
+
+def build_route(req: Request) -> Route:
+    m, food, pos, dist = req.model, req.food, req.position, req.distances
+    worlds = make_worlds(req)
+    tried: list[str] = []
+    rest_margin, what = worlds.approach.describe_worst(req.rest)
+    if rest_margin < 0.0:
+        return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3), False,
+                     [f"at rest {what} are {-rest_margin * 1000:.0f} mm closer than the "
+                      f"clearance"], "rest_blocked")
+    touching = tuple(int(k) for k in g.contact_points(m, req.grasp)) \
+        if req.grasp == "pinch" else ()
+    # IK seeds are pushed out of the table and the food the old way; the worlds decide.
+    solver = Solver(m, req.method, table=Obstacles(req.scene.table, pos, food.radius_m,
+                                                   touching))
+    q_above, descent, q_grasp, goals, err, ok = _grasp_poses(req, worlds, solver, tried)
+    hold = holding_frame(m, req.grasp)
+    offset = attach_offset(m, q_grasp, hold, pos)
+    gname = "grasp" if req.grasp == "pinch" else "wrapped"
+    key_poses = [("above the food", 0, q_above), (gname, 0, q_grasp)]
+
+    def refuse(reason: str) -> Route:
+        return Route([], key_poses, q_grasp, err, False, False, q_grasp, hold, offset, False,
+                     tried, reason)
+
+    if not ok:
+        return refuse("out_of_reach")
+    approach = _leg(req, worlds.approach, req.rest, q_above, tried, "rest -> above the food")
+    if approach is None:
+        return refuse("no_path")
+
+    # -- scene 2: lift and to the mouth, the food held --------------------------------------
+    held = Held(hold, offset, food.radius_m)
+    worlds.holding(held, tuple(int(k) for k in g.contact_points(m, req.grasp)))
+    assert worlds.lift is not None and worlds.carry is not None and worlds.back is not None
+    carry = Carry(hold, offset, food.radius_m)
+    solver.table = req.scene.table
+    lift_poses, lift_ok = _line(worlds.lift, solver, q_grasp, goals,
+                                g.lifted(goals, dist.lift_m), carry)
+    q_lift = lift_poses[-1]
+    key_poses.append(("lift", 1, q_lift))
+    mouth_ok = True
+    if req.mouth_mode == "keyframes":
+        names = list(req.seq.to_mouth)
+        kposes = [_clear(worlds.carry, req.keys.pose(m, n, req.side), [], solver.tol)[0]
+                  for n in names]
+        q_mouth = kposes[-1]
+        back_names = list(req.seq.to_rest)
+        back_poses = [_clear(worlds.back, req.keys.pose(m, n, req.side), [], solver.tol)[0]
+                      for n in back_names[:-1]] + [req.rest]
+    else:
+        q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
+        q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
+        names, kposes = ["below the mouth", "in the mouth"], [q_near, q_mouth]
+        back_names, back_poses = ["below the mouth", "rest"], [q_near, req.rest]
+        if not mouth_ok:
+            tried.append("the food to the mouth by IK")
+    key_poses += [(n, 1, p) for n, p in zip(names, kposes, strict=True)]
+    key_poses += [(n, 2, p) for n, p in zip(back_names, back_poses, strict=True)]
+
+    to_mouth = [q_grasp, *lift_poses]
+    for a, b, n in zip([q_lift, *kposes[:-1]], kposes, names, strict=True):
+        leg = _leg(req, worlds.carry, a, b, tried, f"to {n}")
+        if leg is None:
+            return refuse("no_path")
+        to_mouth += list(leg[1:])
+    back = [q_mouth]
+    for a, b, n in zip([q_mouth, *back_poses[:-1]], back_poses, back_names, strict=True):
+        leg = _leg(req, worlds.back, a, b, tried, f"back to {n}")
+        if leg is None:
+            return refuse("no_path")
+        back += list(leg[1:])
+    parts = [Part(SCENES[0], list(approach)), Part(SCENES[0], [q_above, *descent]),
+             Part(SCENES[1], to_mouth), Part(SCENES[2], back)]
+    return Route(parts, key_poses, q_grasp, err, True, lift_ok and mouth_ok, q_mouth, hold,
+                 offset, False, tried, worlds=worlds)

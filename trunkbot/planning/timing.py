@@ -1,0 +1,118 @@
+"""Time-optimal parameterisation of a planned path within every servo's limits (toppra).
+
+A scene's geometric path is the shape-preserving cubic (PCHIP) through its poses, over the
+arc length in joint space: it passes exactly through every pose and never overshoots between
+two (no joint moves back and forth where the poses move it one way). TOPP-RA then finds the
+fastest timing along it with every servo within its velocity and acceleration limits
+(`trunkbot.motion.timing.joint_limits`, planned to LIMIT_MARGIN of each), starting and ending
+at rest: the speed is zero at every scene change.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import toppra
+import toppra.algorithm
+import toppra.constraint
+from scipy.interpolate import PchipInterpolator
+
+from trunkbot.errors import PlanError
+from trunkbot.motion.timing import JointLimits
+from trunkbot.motion.trajectory import Phase, Trajectory
+
+log = logging.getLogger(__name__)
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+LIMIT_MARGIN = 0.9  # of each limit: TOPP-RA holds the limits at its grid points only
+MIN_SCENE_S = 0.2
+GRID_POINTS = 200
+
+
+class _Pchip(toppra.interpolator.AbstractGeometricPath):
+    """A toppra path: PCHIP through poses over s in [0, 1]."""
+
+    def __init__(self, s: np.ndarray, q: np.ndarray) -> None:
+        self._f = PchipInterpolator(s, q, axis=0)
+        self._d1 = self._f.derivative(1)
+        self._d2 = self._f.derivative(2)
+        self._dof = q.shape[1]
+
+    def __call__(self, ss: float | np.ndarray, order: int = 0) -> np.ndarray:
+        return (self._f, self._d1, self._d2)[order](ss)
+
+    @property
+    def dof(self) -> int:
+        return self._dof
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([0.0, 1.0])
+
+
+def arc_parameter(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(s (K',), poses (K', D)): the poses without repeats, s their normalised arc length."""
+    step = np.linalg.norm(np.diff(flat, axis=0), axis=1)
+    keep = np.concatenate([[True], step > 1e-9])
+    flat = flat[keep]
+    s = np.concatenate([[0.0], np.cumsum(step[step > 1e-9])])
+    return s / s[-1] if s[-1] > 0 else s, flat
+
+
+def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float
+               ) -> Trajectory:
+    """The path through ``poses`` (K, N, 2), timed at ``rate_hz``, from rest to rest."""
+    s, flat = arc_parameter(poses.reshape(poses.shape[0], -1))
+    if flat.shape[0] < 2:  # nothing moves: hold the pose for the shortest scene
+        k = max(2, int(np.ceil(MIN_SCENE_S * rate_hz)))
+        t = np.linspace(0.0, MIN_SCENE_S, k + 1)
+        return Trajectory(t, np.repeat(poses[:1], t.size, axis=0), (Phase(name, 0.0, t[-1]),))
+    path = _Pchip(s, flat)
+    v = LIMIT_MARGIN * limits.velocity.ravel()
+    a = LIMIT_MARGIN * limits.acceleration.ravel()
+    cons = [toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+            toppra.constraint.JointAccelerationConstraint(
+                np.stack([-a, a], axis=1),
+                discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
+    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRID_POINTS), s]))
+    algo = toppra.algorithm.TOPPRA(cons, path, gridpoints=grid,
+                                   parametrizer="ParametrizeConstAccel")
+    traj = algo.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise PlanError(f"the {name} path could not be timed within the servos' limits",
+                        reason="no_path")
+    natural = float(traj.duration)
+    duration = max(natural, MIN_SCENE_S)
+    out = _sample(traj, natural, duration, poses, name, rate_hz)
+    # The limits hold at the grid; between grid points, and in the samples, a little over is
+    # possible: stretch time (uniformly: speeds / f, accelerations / f²) until every
+    # finite-difference speed and acceleration is within.
+    for _ in range(8):
+        worst = _excess(out, limits)
+        if worst <= 1.0:
+            break
+        duration *= float(np.sqrt(worst)) * 1.02
+        out = _sample(traj, natural, duration, poses, name, rate_hz)
+    return out
+
+
+def _sample(traj: object, natural: float, duration: float, poses: np.ndarray, name: str,
+            rate_hz: float) -> Trajectory:
+    """TOPP-RA's timing ``traj`` (``natural`` s long) played over ``duration`` s."""
+    k = max(2, int(np.ceil(duration * rate_hz)))
+    t = np.linspace(0.0, duration, k + 1)
+    q = traj(np.minimum(t * (natural / duration), natural))  # type: ignore[operator]
+    q = q.reshape(t.size, *poses.shape[1:])
+    q[0], q[-1] = poses[0], poses[-1]
+    return Trajectory(t, q, (Phase(name, 0.0, duration),))
+
+
+def _excess(traj: Trajectory, limits: JointLimits) -> float:
+    """max over servos and samples of |v|/v_max and |a|/a_max (finite differences)."""
+    v = traj.velocities()
+    dt = np.diff(traj.times)
+    acc = np.diff(v, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None, None]
+    ev = float((np.abs(v) / limits.velocity[None]).max()) if v.size else 0.0
+    ea = float((np.abs(acc) / limits.acceleration[None]).max()) if acc.size else 0.0
+    return max(ev, ea)
