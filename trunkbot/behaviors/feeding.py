@@ -333,7 +333,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
             parts.append(timing.time_scene(path, limits, part.scene, rate_hz=rate,
                                            scaling=opt.scaling))
         else:
-            parts.append(ptiming.time_poses(poses, limits, part.scene, rate))
+            parts.append(ptiming.time_poses(poses, limits, part.scene, rate, part.curve))
     traj = Trajectory.concatenate(parts)
     traj = Trajectory(traj.times, np.clip(traj.angles, model.lower(), model.upper()),
                       checks.merge_phases(traj.phases))

@@ -140,6 +140,10 @@ class World:
         req_b[0] = -np.inf
         self.req_t, self.req_b = req_t, req_b
         self.req_p = np.full(self.pairs.shape[0], self.clearance)
+        # pair -> body incidence (+1 first, -1 second): the pairs' gradients in one product
+        self.incidence = np.zeros((b, self.pairs.shape[0]))
+        self.incidence[self.pairs[:, 0], np.arange(self.pairs.shape[0])] = 1.0
+        self.incidence[self.pairs[:, 1], np.arange(self.pairs.shape[0])] = -1.0
 
     def with_(self, **changes: object) -> World:
         kw = {k: getattr(self, k) for k in ("model", "table", "balls", "clearance", "contact",
@@ -209,8 +213,7 @@ class World:
             value += float(np.sum(hp * hp))
             unit = dp / np.maximum(lp, 1e-12)[..., None]
             gp = -2 * hp[..., None] * unit
-            np.add.at(g, (slice(None), pi), gp)
-            np.add.at(g, (slice(None), pj), -gp)
+            g += np.einsum("bp,kpj->kbj", self.incidence, gp)
         return margins, (value, g)
 
     def margin_rows(self, angle: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize
 
 from trunkbot.planning.collision import CHECK_TOL_M, World
@@ -29,6 +30,7 @@ BUFFER_M = 0.004  # optimise to this much beyond the requirement; the check need
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
 PENALTIES = (1e4, 1e5, 1e6, 1e7)
+SUBSAMPLES = 4  # obstacle cost points per knot interval of an optimised spline
 ACTIVE_M = 0.08  # clear_pose constrains the pairs within this of contact at the seed
 
 
@@ -50,62 +52,78 @@ def path_margin(world: World, poses: np.ndarray) -> float:
 
 @dataclass
 class PathResult:
-    poses: np.ndarray  # (K, N, 2), the ends included
-    margin_m: float  # the smallest margin along the dense path
+    poses: np.ndarray  # (K, N, 2), the ends included: the knots of ``curve``
+    margin_m: float  # the smallest margin along the densely sampled curve
     rounds: int
+    curve: str = "linear"  # "linear" (the poses as given) or "spline" (`spline_basis`)
 
     @property
     def clear(self) -> bool:
         return self.margin_m >= -CHECK_TOL_M
 
 
+def spline_basis(knots: int, samples: int) -> np.ndarray:
+    """B (S, K): the natural cubic spline through K knots at uniform parameters, sampled at
+    S uniform parameters, is B @ knots (the spline is linear in its knot values)."""
+    u = np.linspace(0.0, 1.0, knots)
+    return CubicSpline(u, np.eye(knots), bc_type="natural")(np.linspace(0.0, 1.0, samples))
+
+
+def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
+    """The natural cubic spline through ``poses`` (K, N, 2), every ``step`` rad of travel."""
+    travel = float(np.abs(np.diff(poses, axis=0)).max(axis=(1, 2)).sum())
+    s = max(2, int(np.ceil(1.5 * travel / step)) + 1)
+    flat = poses.reshape(poses.shape[0], -1)
+    return (spline_basis(poses.shape[0], s) @ flat).reshape(s, *poses.shape[1:])
+
+
 def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
                   buffer: float = BUFFER_M) -> PathResult:
-    """Optimise the interior of ``seed`` (K, N, 2) (its first and last pose stay), toward a
-    clear, smooth path near ``style`` (default: the seed)."""
+    """Optimise the interior knots of ``seed`` (K, N, 2) (its first and last pose stay) for
+    a clear, smooth natural cubic spline near ``style`` (default: the seed). The obstacle cost
+    is taken at SUBSAMPLES points of the spline per knot interval (through `spline_basis`, so
+    its gradient is exact), the result checked on the spline sampled densely."""
     model = world.model
     seed = np.asarray(seed, dtype=float)
-    first, last = seed[0], seed[-1]
-    k = seed.shape[0] - 2
-    margin = path_margin(world, seed)
-    if k <= 0 or margin >= -CHECK_TOL_M:
-        return PathResult(seed, margin, 0)
+    kk = seed.shape[0]
+    k = kk - 2
+    if k <= 0:
+        return PathResult(seed, path_margin(world, seed), 0)
     style = seed if style is None else style
     shape = (k, model.n, 2)
     lo = np.broadcast_to(model.lower(), shape).ravel()
     hi = np.broadcast_to(model.upper(), shape).ravel()
     scale = float(k + 1)
+    basis = spline_basis(kk, (kk - 1) * SUBSAMPLES + 1)  # (S, K)
+    inner_basis = basis[:, 1:-1]
+    fixed = basis[:, [0, -1]] @ seed[[0, -1]].reshape(2, -1)  # the ends' share, (S, D)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
-        full = np.concatenate([first[None], inner, last[None]])
+        full = np.concatenate([seed[:1], inner, seed[-1:]])
         d = np.diff(full, axis=0)
         smooth = scale * float(np.sum(d * d))
-        g = np.zeros(shape)
-        g += 2 * scale * (d[:-1] - d[1:])
+        g = 2 * scale * (d[:-1] - d[1:])
         dev = inner - style[1:-1]
-        st = STYLE_WEIGHT * float(np.sum(dev * dev))
         g += 2 * STYLE_WEIGHT * dev
-        mids = (full[:-1] + full[1:]) / 2
-        pv, pg = world.penalty(np.concatenate([inner, mids]), buffer)
-        g += mu * pg[:k]
-        gm = mu * pg[k:] / 2  # each midpoint moves with its two ends
-        g += gm[1:] + gm[:-1]
-        return smooth + st + mu * pv, g.ravel()
+        samples = (fixed + inner_basis @ x.reshape(k, -1)).reshape(-1, model.n, 2)
+        pv, pg = world.penalty(samples, buffer)
+        g += mu * (inner_basis.T @ pg.reshape(pg.shape[0], -1)).reshape(shape)
+        return smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv, g.ravel()
 
     x = seed[1:-1].ravel().copy()
-    rounds = 0
+    rounds, margin, poses = 0, -np.inf, seed
     for mu in PENALTIES:
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(lo, hi, strict=True)), options={"maxiter": 300})
+                       bounds=list(zip(lo, hi, strict=True)), options={"maxiter": 150})
         x = res.x
-        poses = np.concatenate([first[None], x.reshape(shape), last[None]])
-        margin = path_margin(world, poses)
+        poses = np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
+        margin = float(world.worst(spline_samples(poses)).min())
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
         if margin >= -CHECK_TOL_M:
             break
-    return PathResult(poses, margin, rounds)
+    return PathResult(poses, margin, rounds, "spline")
 
 
 @dataclass

@@ -48,8 +48,9 @@ from trunkbot.planning.route import SCENES, Part, Request, Route
 log = logging.getLogger(__name__)
 
 DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up with it)
-LEG_STEP_RAD = 0.08  # a leg's seed has a pose every this much of its largest joint travel
-MIN_LEG_POSES = 6
+SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
+KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
+MIN_KNOTS = 5  # grows with the number of variables)
 
 
 @dataclass
@@ -117,32 +118,36 @@ def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal
     return poses, ok and opt.path_margin(world, np.stack([q0, *poses])) >= 0.0
 
 
-def _blend(poses: list[np.ndarray]) -> np.ndarray:
-    """The thesis's blend through ``poses``, sampled as an optimisation seed (K, N, 2)."""
+def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
+    """The thesis's blend through ``poses``, a pose every ``step`` rad (K, N, 2)."""
     travel = sum(float(np.abs(b - a).max()) for a, b in itertools.pairwise(poses))
-    k = max(MIN_LEG_POSES, int(np.ceil(travel / LEG_STEP_RAD)) + 1)
+    k = max(least, int(np.ceil(travel / step)) + 1)
     return kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
 
 
-def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, tried: list[str],
-         what: str) -> np.ndarray | None:
-    """A clear path (K, N, 2) from ``a`` to ``b``, or None; what was tried goes to ``tried``."""
+def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
+         tried: list[str], what: str) -> Part | None:
+    """A clear path from ``a`` to ``b`` (a Part of ``scene``, from rest to rest), or None;
+    what was tried goes to ``tried``."""
     seeds = [("the blend", [a, b])]
     if req.keys.ready is not None:
         seeds.append(("the blend through the ready shape",
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
     for name, vias in seeds:
-        res = opt.optimise_path(world, _blend(vias))
+        fine = _blend(vias, SEED_STEP_RAD)
+        if opt.path_margin(world, fine) >= 0.0:
+            return Part(scene, list(fine))  # the thesis's own blend is clear: keep it
+        res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
         if res.clear:
-            return res.poses
-        tried.append(f"{what}: optimised {name} ({res.margin_m * 1000:.1f} mm short)")
+            return Part(scene, list(res.poses), res.curve)
+        tried.append(f"{what}: optimised {name} ({-res.margin_m * 1000:.1f} mm short)")
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
     if path is not None:
         res = opt.optimise_path(world, path)
         if res.clear:
-            return res.poses
+            return Part(scene, list(res.poses), res.curve)
     tried.append(f"{what}: {sampling.describe()}")
     return None
 
@@ -209,7 +214,8 @@ def build_route(req: Request) -> Route:
 
     if not ok:
         return refuse("out_of_reach")
-    approach = _leg(req, worlds.approach, req.rest, q_above, tried, "rest -> above the food")
+    approach = _leg(req, worlds.approach, req.rest, q_above, SCENES[0], tried,
+                    "rest -> above the food")
     if approach is None:
         return refuse("no_path")
 
@@ -242,19 +248,17 @@ def build_route(req: Request) -> Route:
     key_poses += [(n, 1, p) for n, p in zip(names, kposes, strict=True)]
     key_poses += [(n, 2, p) for n, p in zip(back_names, back_poses, strict=True)]
 
-    to_mouth = [q_grasp, *lift_poses]
+    parts = [approach, Part(SCENES[0], [q_above, *descent]),
+             Part(SCENES[1], [q_grasp, *lift_poses])]
     for a, b, n in zip([q_lift, *kposes[:-1]], kposes, names, strict=True):
-        leg = _leg(req, worlds.carry, a, b, tried, f"to {n}")
+        leg = _leg(req, worlds.carry, a, b, SCENES[1], tried, f"to {n}")
         if leg is None:
             return refuse("no_path")
-        to_mouth += list(leg[1:])
-    back = [q_mouth]
+        parts.append(leg)
     for a, b, n in zip([q_mouth, *back_poses[:-1]], back_poses, back_names, strict=True):
-        leg = _leg(req, worlds.back, a, b, tried, f"back to {n}")
+        leg = _leg(req, worlds.back, a, b, SCENES[2], tried, f"back to {n}")
         if leg is None:
             return refuse("no_path")
-        back += list(leg[1:])
-    parts = [Part(SCENES[0], list(approach)), Part(SCENES[0], [q_above, *descent]),
-             Part(SCENES[1], to_mouth), Part(SCENES[2], back)]
+        parts.append(leg)
     return Route(parts, key_poses, q_grasp, err, True, lift_ok and mouth_ok, q_mouth, hold,
                  offset, False, tried, worlds=worlds)

@@ -24,6 +24,7 @@ class Part:
 
     scene: str
     poses: list[np.ndarray]
+    curve: str = "linear"  # optimised: "linear" (PCHIP through the poses) or "spline"
 
 
 @dataclass

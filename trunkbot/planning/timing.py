@@ -16,7 +16,7 @@ import numpy as np
 import toppra
 import toppra.algorithm
 import toppra.constraint
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from trunkbot.errors import PlanError
 from trunkbot.motion.timing import JointLimits
@@ -60,22 +60,35 @@ def arc_parameter(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s / s[-1] if s[-1] > 0 else s, flat
 
 
-def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float
-               ) -> Trajectory:
-    """The path through ``poses`` (K, N, 2), timed at ``rate_hz``, from rest to rest."""
+class _Spline(_Pchip):
+    """A toppra path: the natural cubic spline through poses at uniform parameters (the curve
+    `trunkbot.planning.optimise.optimise_path` optimised and checked)."""
+
+    def __init__(self, q: np.ndarray) -> None:
+        self._f = CubicSpline(np.linspace(0.0, 1.0, q.shape[0]), q, axis=0, bc_type="natural")
+        self._d1 = self._f.derivative(1)
+        self._d2 = self._f.derivative(2)
+        self._dof = q.shape[1]
+
+
+def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float,
+               curve: str = "linear") -> Trajectory:
+    """The path through ``poses`` (K, N, 2), timed at ``rate_hz``, from rest to rest:
+    ``curve`` "linear" (PCHIP over arc length, no overshoot) or "spline"."""
     s, flat = arc_parameter(poses.reshape(poses.shape[0], -1))
     if flat.shape[0] < 2:  # nothing moves: hold the pose for the shortest scene
         k = max(2, int(np.ceil(MIN_SCENE_S * rate_hz)))
         t = np.linspace(0.0, MIN_SCENE_S, k + 1)
         return Trajectory(t, np.repeat(poses[:1], t.size, axis=0), (Phase(name, 0.0, t[-1]),))
-    path = _Pchip(s, flat)
+    path = _Pchip(s, flat) if curve != "spline" else _Spline(poses.reshape(len(poses), -1))
     v = LIMIT_MARGIN * limits.velocity.ravel()
     a = LIMIT_MARGIN * limits.acceleration.ravel()
     cons = [toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
             toppra.constraint.JointAccelerationConstraint(
                 np.stack([-a, a], axis=1),
                 discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
-    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRID_POINTS), s]))
+    knots = s if curve != "spline" else np.linspace(0.0, 1.0, poses.shape[0])
+    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRID_POINTS), knots]))
     algo = toppra.algorithm.TOPPRA(cons, path, gridpoints=grid,
                                    parametrizer="ParametrizeConstAccel")
     traj = algo.compute_trajectory(0.0, 0.0)
