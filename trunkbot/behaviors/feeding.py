@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from trunkbot import ik
 from trunkbot.behaviors import grasp as g
@@ -48,7 +49,7 @@ from trunkbot.planning import checks, keyframe_route, phases
 from trunkbot.planning import timing as ptiming
 from trunkbot.planning.checks import velocity_reversals
 from trunkbot.planning.ik_poses import carried_positions, holding_frame
-from trunkbot.planning.route import SCENES, Request
+from trunkbot.planning.route import SCENES, Request, Route
 
 __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
            "velocity_reversals"]
@@ -251,6 +252,40 @@ def _others(scene: Scene, kind: str, position: np.ndarray, foods: FoodBook
     return out
 
 
+def _time_parts(route: Route, limits: timing.JointLimits, rate: float, opt: FeedOptions,
+                model: TrunkModel) -> list[Trajectory]:
+    """Each part of the route timed from rest to rest: the baseline's blends by its time
+    scaling, the optimised paths by TOPP-RA (`trunkbot.planning.timing`)."""
+    out = []
+    for part in route.parts:
+        poses = np.stack([model.clip(p) for p in part.poses])
+        if route.blended:
+            path = kf.BlendedPath(poses, method=opt.blend)
+            out.append(timing.time_scene(path, limits, part.scene, rate_hz=rate,
+                                         scaling=opt.scaling))
+        else:
+            out.append(ptiming.time_poses(poses, limits, part.scene, rate, part.curve))
+    return out
+
+
+def _baseline_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,
+                        position: np.ndarray, scene: Scene, food_m: np.ndarray,
+                        grasp_t: float, eaten_t: float, opt: FeedOptions) -> float:
+    """The keyframes planner's check: no flesh in the table or through the food."""
+    try:
+        return checks.check_clearance(model, traj, food, grasp, position, scene.table, food_m,
+                                      grasp_t, eaten_t)
+    except PlanError as exc:
+        if opt.mouth == "keyframes" and "rest->food" not in str(exc):
+            raise PlanError(f"{exc}: the keyframes pass too low for this table; "
+                            f"try --mouth ik", reason="no_path") from None
+        if "rest->food" in str(exc):
+            raise PlanError(f"{exc}: no clear way from rest to the food found; try it lower "
+                            f"or farther out ('--scene table' places foods where the thesis "
+                            f"trunk reaches them)", reason="no_path") from None
+        raise
+
+
 def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
               scene: Scene | None = None, options: FeedOptions | None = None,
               foods: FoodBook | None = None, keys: kf.KeyframeSet | None = None) -> FeedPlan:
@@ -325,15 +360,8 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     # -- timing --------------------------------------------------------------------------------
     limits = timing.joint_limits(model.config)
     rate = opt.rate_hz or model.config.bus.rate_hz
-    parts = []
-    for part in route.parts:
-        poses = np.stack([model.clip(p) for p in part.poses])
-        if route.blended:
-            path = kf.BlendedPath(poses, method=opt.blend)
-            parts.append(timing.time_scene(path, limits, part.scene, rate_hz=rate,
-                                           scaling=opt.scaling))
-        else:
-            parts.append(ptiming.time_poses(poses, limits, part.scene, rate, part.curve))
+    with threadpool_limits(1):
+        parts = _time_parts(route, limits, rate, opt, model)
     traj = Trajectory.concatenate(parts)
     traj = Trajectory(traj.times, np.clip(traj.angles, model.lower(), model.upper()),
                       checks.merge_phases(traj.phases))
@@ -353,22 +381,14 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     # -- checks on every sample ------------------------------------------------------------------
     food_m = checks.food_track(model, traj, position, route.hold, route.offset, grasp_t,
                                eaten_t)
-    try:
-        min_clear = checks.check_clearance(model, traj, food, grasp, position, scene.table,
-                                           food_m, grasp_t, eaten_t)
-    except PlanError as exc:
-        if opt.mouth == "keyframes" and "rest->food" not in str(exc):
-            raise PlanError(f"{exc}: the keyframes pass too low for this table; "
-                            f"try --mouth ik", reason="no_path") from None
-        if "rest->food" in str(exc):
-            raise PlanError(f"{exc}: no clear way from rest to the food found; try it lower "
-                            f"or farther out ('--scene table' places foods where the thesis "
-                            f"trunk reaches them)", reason="no_path") from None
-        raise
     if route.worlds is not None:
+        # every sample against the table, the food, the items, the head and the trunk itself
         times = {k.name: k.t_s for k in named}
         min_clear = checks.check_worlds(route.worlds, traj, times["above the food"], grasp_t,
                                         times["lift"], eaten_t)
+    else:
+        min_clear = _baseline_clearance(model, traj, food, grasp, position, scene, food_m,
+                                        grasp_t, eaten_t, opt)
     warnings: list[str] = []
     speed = timing.velocity_margin(traj, limits)
     if speed > 1.0 + 1e-6:

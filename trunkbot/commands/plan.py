@@ -18,6 +18,7 @@ from trunkbot import ik
 from trunkbot.behaviors.feeding import (
     LOAD_CHECKS,
     MOUTH_MODES,
+    PLANNERS,
     FeedOptions,
     FeedPlan,
     plan_feed,
@@ -55,6 +56,9 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="quaternion blend between key poses (default nlerp, docs/THESIS.md (3.9))")
     p.add_argument("--method", choices=ik.METHODS, default=ik.DEFAULT_METHOD,
                    help=f"IK solver (default {ik.DEFAULT_METHOD})")
+    p.add_argument("--planner", choices=PLANNERS, default="optimise",
+                   help="optimise (default: every phase planned in the scene, docs/planning.md) "
+                        "or keyframes (the thesis baseline: fixed keyframes, local repairs)")
     p.add_argument("--load-check", choices=LOAD_CHECKS, default=None,
                    help="servo load above mass.max_load_fraction: refuse, warn or off "
                         "(default: refuse; warn in a --dry-run)")
@@ -82,7 +86,8 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
     trunk = load(args.config)
     options = FeedOptions(grasp=args.grasp, mouth=args.mouth, scaling=args.scaling,
                           blend=args.blend, method=args.method,
-                          load_check=args.load_check or default_load_check(args))
+                          load_check=args.load_check or default_load_check(args),
+                          planner=args.planner)
     plan = plan_feed(trunk.model, args.food, position, scene, options, foods=foods)
     for w in plan.warnings:
         print(f"trunkbot {args.command}: warning: {w}", file=sys.stderr)

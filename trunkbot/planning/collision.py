@@ -227,34 +227,29 @@ class World:
         bodies = self._bodies(c)[0]  # (B, 3)
         nb = bodies.shape[0]
         nm = len(self.balls)
+        segs = np.arange(-1, self.model.n)  # P_k moves with joints 0 … k−1
+        if self.held is not None:
+            segs = np.append(segs, self.held.hold - 1)
+        jb = kin.point_jacobians(c, bodies, segs)  # (B, 3, 2N)
         _, gt = table_distance(self.table, bodies)  # (B, 3)
         r = np.asarray(rows, dtype=int)
-        g = np.zeros((r.size, nb, 3))
+        out = np.zeros((r.size, jb.shape[2]))
         t = r < nb
-        g[np.flatnonzero(t), r[t]] = gt[r[t]]
+        out[t] = np.einsum("rj,rjd->rd", gt[r[t]], jb[r[t]])
         b = (r >= nb) & (r < nb + nb * nm)
         if b.any():
             bi, oi = np.divmod(r[b] - nb, nm)
             diff = bodies[bi] - self.centres_o[oi]
-            g[np.flatnonzero(b), bi] = diff / np.maximum(
-                np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+            u = diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+            out[b] = np.einsum("rj,rjd->rd", u, jb[bi])
         p = r >= nb + nb * nm
         if p.any():
             pk = r[p] - nb - nb * nm
             pi, pj = self.pairs[pk, 0], self.pairs[pk, 1]
             d = c.points[0, pi] - c.points[0, pj]
             u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
-            g[np.flatnonzero(p), pi] += u
-            g[np.flatnonzero(p), pj] -= u
-        many = kin.Chain(np.broadcast_to(c.points, (r.size, *c.points.shape[1:])),
-                         c.frames, np.broadcast_to(c.axes, (r.size, *c.axes.shape[1:])))
-        n1 = self.model.n + 1
-        extra = (None, None)
-        if self.held is not None:
-            extra = (np.broadcast_to(bodies[-1], (r.size, 3)), g[:, -1])
-        jac = kin.backprop(many, g[:, :n1], *extra,
-                           extra_segment=(self.held.hold - 1) if self.held else 0)
-        return jac.reshape(r.size, -1)
+            out[p] = np.einsum("rj,rjd->rd", u, jb[pi] - jb[pj])
+        return out
 
     # -- reports ----------------------------------------------------------------------------
 

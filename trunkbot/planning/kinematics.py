@@ -79,3 +79,14 @@ def attached(c: Chain, segment: int, offset: np.ndarray) -> np.ndarray:
     """A point at ``offset`` (3,) in the frame of ``segment``, fixed at its end P_(segment+1):
     (K, 3) m."""
     return c.points[:, segment + 1] + np.einsum("kij,j->ki", c.frames[:, segment], offset)
+
+
+def point_jacobians(c: Chain, points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """d point / dq (G, 3, 2N) of one pose's (``c`` of K = 1) ``points`` (G, 3), each fixed to
+    segment ``segments[g]`` (moved by joints 0 … segments[g]; −1: by none, like P0)."""
+    axes = c.axes[0]  # (N, 2, 3)
+    n = axes.shape[0]
+    lever = points[:, None, :] - c.points[0, :-1][None]  # (G, N, 3): p − P_i
+    lever = lever * (np.arange(n)[None, :] <= segments[:, None])[:, :, None]
+    cols = np.cross(axes[None], lever[:, :, None, :])  # (G, N, 2, 3)
+    return cols.reshape(points.shape[0], 2 * n, 3).transpose(0, 2, 1)

@@ -30,8 +30,10 @@ BUFFER_M = 0.004  # optimise to this much beyond the requirement; the check need
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
 PENALTIES = (1e4, 1e5, 1e6, 1e7)
-SUBSAMPLES = 4  # obstacle cost points per knot interval of an optimised spline
-ACTIVE_M = 0.08  # clear_pose constrains the pairs within this of contact at the seed
+MAX_ITERATIONS = 120
+CHECK_EVERY = 10  # iterations between checks of the dense path (stop once it is clear)
+SUBSAMPLES = 3  # obstacle cost points per knot interval of an optimised spline
+ACTIVE_M = 0.04  # clear_pose constrains the pairs within this of contact at the seed
 
 
 def densify(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
@@ -111,12 +113,24 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         g += mu * (inner_basis.T @ pg.reshape(pg.shape[0], -1)).reshape(shape)
         return smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv, g.ravel()
 
+    def knots(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
+
+    calls = [0]
+
+    def stop_when_clear(xk: np.ndarray) -> None:
+        # a clear path is what is needed: the rest of the iterations only polish it
+        calls[0] += 1
+        if calls[0] % CHECK_EVERY == 0 and world.worst(spline_samples(knots(xk))).min() >= 0:
+            raise StopIteration
+
     x = seed[1:-1].ravel().copy()
     rounds, margin, poses = 0, -np.inf, seed
     for mu in PENALTIES:
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(lo, hi, strict=True)), options={"maxiter": 150})
+                       bounds=list(zip(lo, hi, strict=True)), callback=stop_when_clear,
+                       options={"maxiter": MAX_ITERATIONS})
         x = res.x
         poses = np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
         margin = float(world.worst(spline_samples(poses)).min())
@@ -154,10 +168,19 @@ def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray
     bounds = list(zip(model.lower().ravel(), model.upper().ravel(), strict=True))
     x = q0.ravel().copy()
     best = PoseResult(q0, float(world.worst(q0[None])[0]), _goal_error(model, q0, goals))
+    memo: dict[bytes, np.ndarray] = {}
+
+    def rows_of(v: np.ndarray) -> np.ndarray:
+        key = v.tobytes()
+        if key not in memo:
+            memo.clear()
+            memo[key] = world.margin_rows(v.reshape(model.n, 2))
+        return memo[key]
+
     for _ in range(rounds):
         rows = np.flatnonzero(world.margin_rows(x.reshape(model.n, 2)) < ACTIVE_M)
         cons = [{"type": "ineq",
-                 "fun": lambda v, r=rows: world.margin_rows(v.reshape(model.n, 2))[r] - buffer,
+                 "fun": lambda v, r=rows: rows_of(v)[r] - buffer,
                  "jac": lambda v, r=rows: world.margin_jacobian(v.reshape(model.n, 2), r)}]
         if ks.size:
             def eq(v: np.ndarray) -> np.ndarray:
@@ -169,7 +192,7 @@ def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray
             cons.append({"type": "eq", "fun": eq, "jac": eq_jac})
         res = minimize(lambda v: (float(np.sum((v - q0.ravel()) ** 2)), 2 * (v - q0.ravel())),
                        x, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
-                       options={"maxiter": 100, "ftol": 1e-9})
+                       options={"maxiter": 60, "ftol": 1e-9})
         x = np.clip(res.x, model.lower().ravel(), model.upper().ravel())
         q = x.reshape(model.n, 2)
         out = PoseResult(q, float(world.worst(q[None])[0]), _goal_error(model, q, goals))

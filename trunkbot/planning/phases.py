@@ -28,6 +28,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from trunkbot import ik
 from trunkbot.behaviors import grasp as g
@@ -189,6 +190,13 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
 
 
 def build_route(req: Request) -> Route:
+    """The route of `Request` (see the module docstring). One BLAS thread: the planner's
+    matrices are small, and on a busy machine BLAS threads cost far more than they give."""
+    with threadpool_limits(1):
+        return _build_route(req)
+
+
+def _build_route(req: Request) -> Route:
     m, food, pos, dist = req.model, req.food, req.position, req.distances
     worlds = make_worlds(req)
     tried: list[str] = []

@@ -18,7 +18,7 @@ import toppra.algorithm
 import toppra.constraint
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
-from trunkbot.errors import PlanError
+from trunkbot.motion import timing
 from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
 
@@ -71,6 +71,26 @@ class _Spline(_Pchip):
         self._dof = q.shape[1]
 
 
+_CONSTRAINTS: dict[tuple[bytes, bytes], list[object]] = {}
+
+
+def _constraints(limits: JointLimits) -> list[object]:
+    """TOPP-RA's joint velocity and acceleration constraints (built once per set of limits:
+    building them costs more than timing a short path)."""
+    key = (limits.velocity.tobytes(), limits.acceleration.tobytes())
+    if key not in _CONSTRAINTS:
+        if len(_CONSTRAINTS) > 16:
+            _CONSTRAINTS.clear()
+        v = LIMIT_MARGIN * limits.velocity.ravel()
+        a = LIMIT_MARGIN * limits.acceleration.ravel()
+        _CONSTRAINTS[key] = [
+            toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+            toppra.constraint.JointAccelerationConstraint(
+                np.stack([-a, a], axis=1),
+                discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
+    return _CONSTRAINTS[key]
+
+
 def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float,
                curve: str = "linear") -> Trajectory:
     """The path through ``poses`` (K, N, 2), timed at ``rate_hz``, from rest to rest:
@@ -81,20 +101,16 @@ def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float
         t = np.linspace(0.0, MIN_SCENE_S, k + 1)
         return Trajectory(t, np.repeat(poses[:1], t.size, axis=0), (Phase(name, 0.0, t[-1]),))
     path = _Pchip(s, flat) if curve != "spline" else _Spline(poses.reshape(len(poses), -1))
-    v = LIMIT_MARGIN * limits.velocity.ravel()
-    a = LIMIT_MARGIN * limits.acceleration.ravel()
-    cons = [toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
-            toppra.constraint.JointAccelerationConstraint(
-                np.stack([-a, a], axis=1),
-                discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)]
+    cons = _constraints(limits)
     knots = s if curve != "spline" else np.linspace(0.0, 1.0, poses.shape[0])
     grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRID_POINTS), knots]))
     algo = toppra.algorithm.TOPPRA(cons, path, gridpoints=grid,
                                    parametrizer="ParametrizeConstAccel")
     traj = algo.compute_trajectory(0.0, 0.0)
-    if traj is None:
-        raise PlanError(f"the {name} path could not be timed within the servos' limits",
-                        reason="no_path")
+    if traj is None:  # TOPP-RA found no feasible profile (numerics): min-jerk along the path
+        log.debug("toppra failed on %s; min-jerk timing instead", name)
+        return timing.time_scene(lambda u: path(np.asarray(u)).reshape(-1, *poses.shape[1:]),
+                                 limits, name, rate_hz=rate_hz)
     natural = float(traj.duration)
     duration = max(natural, MIN_SCENE_S)
     out = _sample(traj, natural, duration, poses, name, rate_hz)

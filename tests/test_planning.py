@@ -1,0 +1,252 @@
+"""The planner's parts (trunkbot/planning): kinematics and gradients against finite
+differences and `TrunkModel`, distances against geometry written here, the optimisers and
+the timing against the limits, checked by hand."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import trunkbot
+from trunkbot.behaviors.foods import Table
+from trunkbot.config import parse_config
+from trunkbot.errors import ConfigError
+from trunkbot.model import TrunkModel
+from trunkbot.motion.timing import joint_limits
+from trunkbot.planning import kinematics as kin
+from trunkbot.planning import optimise, sampling
+from trunkbot.planning import timing as ptiming
+from trunkbot.planning.collision import Ball, Held, World, table_distance
+
+THESIS = trunkbot.load().model
+PROTO = trunkbot.load("config/prototype8.yaml").model
+
+
+def random_poses(model, k, seed, spread=0.6):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-spread, spread, (k, model.n, 2))
+
+
+def box_distance(p, top, edge):
+    """Signed distance from a point to the block {x >= edge, z <= top}, by hand."""
+    x, z = p[0], p[2]
+    if x >= edge and z <= top:
+        return -min(x - edge, top - z)
+    return math.hypot(max(edge - x, 0.0), max(z - top, 0.0))
+
+
+@pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
+def test_batched_kinematics_is_the_model_s(model):
+    q = random_poses(model, 5, 1)
+    c = kin.chain(model, q)
+    for k in range(5):
+        assert np.allclose(c.points[k], model.fk(q[k]), atol=1e-12)
+        # a point fixed in the tip segment's frame is where the model's frames put it
+        off = np.array([0.01, -0.02, 0.03])
+        pose = model.pose(q[k])
+        assert np.allclose(kin.attached(c, model.n - 1, off)[k],
+                           pose.points[-1] + pose.frames[-1] @ off, atol=1e-12)
+
+
+@pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
+def test_penalty_gradient_matches_finite_differences(model):
+    q = random_poses(model, 2, 2)
+    balls = [Ball("a", np.array([0.25, 0.1, -0.4]), 0.1),
+             Ball("b", np.array([0.05, -0.1, -0.5]), 0.12)]
+    w = World(model, Table(-0.45, 0.1), balls, 0.01,
+              held=Held(model.n, np.array([0.0, 0.0, 0.04]), 0.03))
+    value, grad = w.penalty(q, 0.2)
+    assert value > 0
+    num = np.zeros_like(q)
+    eps = 1e-6
+    for idx in np.ndindex(q.shape):
+        up, dn = q.copy(), q.copy()
+        up[idx] += eps
+        dn[idx] -= eps
+        num[idx] = (w.penalty(up, 0.2)[0] - w.penalty(dn, 0.2)[0]) / (2 * eps)
+    assert np.allclose(grad, num, atol=1e-5 * max(1.0, np.abs(num).max()))
+
+
+def test_margin_jacobian_matches_finite_differences():
+    q = random_poses(THESIS, 1, 3)[0]
+    w = World(THESIS, Table(-0.5, 0.15), [Ball("a", np.array([0.2, 0.0, -0.5]), 0.08)], 0.01)
+    rows = np.flatnonzero(np.isfinite(w.margin_rows(q)))
+    jac = w.margin_jacobian(q, rows)
+    eps = 1e-6
+    for i in range(0, q.size, 7):
+        up, dn = q.ravel().copy(), q.ravel().copy()
+        up[i] += eps
+        dn[i] -= eps
+        num = (w.margin_rows(up.reshape(q.shape))[rows]
+               - w.margin_rows(dn.reshape(q.shape))[rows]) / (2 * eps)
+        assert np.allclose(jac[:, i], num, atol=1e-6)
+
+
+@given(st.floats(-1, 1), st.floats(-1, 0.2))
+def test_table_distance_is_the_box_distance(x, z):
+    top, edge = -0.4, 0.2
+    d, grad = table_distance(Table(top, edge), np.array([[x, 0.3, z]]))
+    assert d[0] == pytest.approx(box_distance((x, 0.3, z), top, edge), abs=1e-12)
+    assert np.linalg.norm(grad[0]) == pytest.approx(1.0)
+
+
+def test_the_margins_are_distances_less_the_clearance():
+    q = THESIS.straight()
+    ball = Ball("a", np.array([0.5, 0.0, -0.2]), 0.05)
+    w = World(THESIS, Table(-0.7, 0.3), [ball], 0.01)
+    m = w.margins(q[None])
+    pts = THESIS.fk(q)
+    for k in range(1, THESIS.n + 1):  # P0 is fixed to the head: not checked
+        r = THESIS.radii[k]
+        assert m.table[0, k] == pytest.approx(box_distance(pts[k], -0.7, 0.3) - r - 0.01)
+        d = np.linalg.norm(pts[k] - ball.centre) - r - ball.radius
+        assert m.balls[0, k, 0] == pytest.approx(d - 0.01)
+
+
+@pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
+def test_self_collision_sees_a_trunk_curled_onto_itself(model):
+    w = World(model, Table(-5.0), [], 0.01)
+    assert w.worst(model.straight()[None])[0] > 0  # straight: nothing near anything
+    curled = np.zeros((model.n, 2))
+    curled[:, 0] = model.upper()[:, 0]  # every head joint at its limit: a full curl or more
+    m = w.margins(curled[None])
+    assert m.self_.min() < 0
+    # and the distance is the spheres' by hand
+    p = int(np.argmin(m.self_[0]))
+    i, j = w.pairs[p]
+    pts = model.fk(curled)
+    d = np.linalg.norm(pts[i] - pts[j]) - model.radii[i] - model.radii[j]
+    assert m.self_[0, p] == pytest.approx(d - 0.01)
+
+
+def test_the_shipped_heads_leave_the_rest_pose_and_the_mouth_free():
+    from trunkbot.motion.keyframes import load_keyframes
+
+    keys = load_keyframes()
+    for model in (THESIS, PROTO):
+        assert len(model.config.head) >= 1
+        pts = model.fk(keys.rest_pose(model))
+        for h in model.config.head:
+            gap = np.linalg.norm(pts[1:] - h.center_m, axis=1) - model.radii[1:] - h.radius_m
+            assert gap.min() > model.config.planning.clearance_m
+            # the biggest food (cabbage, 6 cm) fits in the mouth with the clearance to spare
+            assert np.linalg.norm(model.mouth - h.center_m) - h.radius_m > 0.06 + 0.01
+
+
+def test_planning_and_head_config_keys():
+    raw = {"geometry": {"segments": [{"length_m": 0.2, "radius_m": 0.05}] * 3,
+                        "tip_radius_m": 0.04}}
+    cfg = parse_config(raw, "t.yaml")
+    assert cfg.planning.clearance_m == 0.010 and cfg.head == ()
+    cfg = parse_config({**raw, "planning": {"clearance_m": 0.02},
+                        "head": {"spheres": [{"center_m": [-0.3, 0, 0], "radius_m": 0.1}]}},
+                       "t.yaml")
+    assert cfg.planning.clearance_m == 0.02
+    assert np.allclose(cfg.head[0].center_m, [-0.3, 0, 0]) and cfg.head[0].radius_m == 0.1
+    with pytest.raises(ConfigError, match=r"t\.yaml: head\.spheres\[0\]\.radius_m"):
+        parse_config({**raw, "head": {"spheres": [{"center_m": [0, 0, 0], "radius_m": -1}]}},
+                     "t.yaml")
+    with pytest.raises(ConfigError, match=r"t\.yaml: planning\.clearance: unknown key"):
+        parse_config({**raw, "planning": {"clearance": 0.01}}, "t.yaml")
+
+
+def test_clear_pose_moves_a_pose_out_of_an_obstacle_and_keeps_its_goal():
+    model = PROTO
+    q0 = np.zeros((model.n, 2))
+    q0[:, 0] = 0.15
+    pts = model.fk(q0)
+    k = 4
+    ball = Ball("in the way", pts[k] + np.array([0.03, 0.0, 0.0]), 0.03)
+    w = World(model, Table(-5.0), [ball], 0.01)
+    assert w.worst(q0[None])[0] < 0
+    res = optimise.clear_pose(w, q0, [(model.n, pts[-1])])
+    q = res.angles
+    got = model.fk(q)
+    assert np.linalg.norm(got[-1] - pts[-1]) < 1e-4
+    gaps = np.linalg.norm(got - ball.centre, axis=1) - model.radii - ball.radius
+    assert gaps[1:].min() >= 0.01 - 1e-4
+    assert model.within_limits(q)
+
+
+def test_optimise_path_clears_a_blocked_straight_line():
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[:, 1] = 0.25
+    b = -a
+    mid = model.fk(np.zeros((model.n, 2)))
+    ball = Ball("post", mid[6] + np.array([0.0, 0.0, 0.0]), 0.015)
+    w = World(model, Table(-5.0), [ball], 0.01)
+    seed = np.linspace(a, b, 8)
+    assert optimise.path_margin(w, seed) < 0
+    res = optimise.optimise_path(w, seed)
+    assert res.clear
+    assert np.allclose(res.poses[0], a) and np.allclose(res.poses[-1], b)
+    # the spline the result describes, sampled densely and checked by hand
+    path = optimise.spline_samples(res.poses, 0.005)
+    for q in path[::3]:
+        pts = model.fk(q)
+        gap = np.linalg.norm(pts - ball.centre, axis=1) - model.radii - ball.radius
+        assert gap[1:].min() >= 0.01 - 2e-4
+
+
+@pytest.mark.parametrize("curve", ["linear", "spline"])
+def test_toppra_timing_is_within_the_limits_and_rests_at_the_ends(curve):
+    model = THESIS
+    limits = joint_limits(model.config)
+    poses = np.stack([random_poses(model, 1, s, 0.3)[0] for s in range(5)])
+    traj = ptiming.time_poses(poses, limits, "x", 100.0, curve)
+    assert np.allclose(traj.angles[0], poses[0]) and np.allclose(traj.angles[-1], poses[-1])
+    dt = np.diff(traj.times)
+    v = np.diff(traj.angles, axis=0) / dt[:, None, None]
+    a = np.diff(v, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None, None]
+    assert np.all(np.abs(v) <= limits.velocity[None] + 1e-9)
+    assert np.all(np.abs(a) <= limits.acceleration[None] + 1e-9)
+    assert np.abs(v[0]).max() < 0.03 * limits.velocity.min()
+    assert np.abs(v[-1]).max() < 0.03 * limits.velocity.min()
+
+
+def test_the_sampling_planner_imports_and_finds_a_way_around():
+    assert sampling.available()
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[:, 1] = 0.25
+    b = -a
+    ball = Ball("post", model.fk(np.zeros((model.n, 2)))[6], 0.015)
+    w = World(model, Table(-5.0), [ball], 0.01)
+    path = sampling.plan(w, a, b)
+    assert path is not None
+    assert np.allclose(path[0], a) and np.allclose(path[-1], b)
+    assert optimise.path_margin(w, path) >= -1e-4
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000))
+def test_backprop_of_a_held_point_matches_finite_differences(seed):
+    model = PROTO
+    q = random_poses(model, 1, seed)
+    off = np.array([0.0, 0.01, 0.03])
+    target = np.array([0.1, 0.2, -0.3])
+
+    def loss(qq):
+        c = kin.chain(model, qq)
+        p = kin.attached(c, model.n - 1, off)
+        return float(np.sum((p - target) ** 2)), c, p
+
+    _, c, p = loss(q)
+    grad = kin.backprop(c, np.zeros_like(c.points), p, 2 * (p - target), model.n - 1)
+    eps = 1e-6
+    for idx in list(np.ndindex(q.shape))[::3]:
+        up, dn = q.copy(), q.copy()
+        up[idx] += eps
+        dn[idx] -= eps
+        assert grad[idx] == pytest.approx((loss(up)[0] - loss(dn)[0]) / (2 * eps), abs=1e-6)
+
+
+def test_a_trunk_model_built_here_has_no_self_pairs_between_neighbours():
+    raw = {"geometry": {"segments": [{"length_m": 0.05, "radius_m": 0.04}] * 6,
+                        "tip_radius_m": 0.03}}
+    m = TrunkModel(parse_config(raw, "t.yaml"))
+    w = World(m, Table(-5.0), [], 0.0)
+    assert all(j - i >= 2 for i, j in w.pairs)
