@@ -64,9 +64,9 @@ def check_hold(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,
                 "pinch" if food.radius_m < float(model.radii[hold.points].min())
                 else "move the food closer to the trunk's root, or try --grasp pinch")
         raise PlanError(f"the wrap would not hold the {food.kind} at {where}: at the wrapped "
-                        f"pose {hold.describe()}; {hint}")
+                        f"pose {hold.describe()}; {hint}", reason="no_hold")
     raise PlanError(f"the pinch would not hold the {food.kind} at {where}: at the grasp "
-                    f"{hold.describe()}; move the food or try --grasp wrap")
+                    f"{hold.describe()}; move the food or try --grasp wrap", reason="no_hold")
 
 
 def check_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,

@@ -153,7 +153,7 @@ class World:
 
     # -- evaluation -------------------------------------------------------------------------
 
-    def _bodies(self, c: kin.Chain) -> np.ndarray:
+    def bodies(self, c: kin.Chain) -> np.ndarray:
         if self.held is None:
             return c.points
         food = kin.attached(c, self.held.hold - 1, self.held.offset)
@@ -172,7 +172,7 @@ class World:
         _, parts = self._evaluate(c, grads=True, buffer=buffer)
         value, g_bodies = parts
         n1 = self.model.n + 1
-        extra = None if self.held is None else (self._bodies(c)[:, -1], g_bodies[:, -1])
+        extra = None if self.held is None else (self.bodies(c)[:, -1], g_bodies[:, -1])
         grad = kin.backprop(c, g_bodies[:, :n1],
                             *(extra if extra else (None, None)),
                             extra_segment=(self.held.hold - 1) if self.held else 0)
@@ -180,7 +180,7 @@ class World:
 
     def _evaluate(self, c: kin.Chain, grads: bool, buffer: float = 0.0
                   ) -> tuple[Margins, tuple[float, np.ndarray]]:
-        bodies = self._bodies(c)  # (K, B, 3)
+        bodies = self.bodies(c)  # (K, B, 3)
         r = self.radii
         dt, gt = table_distance(self.table, bodies)
         mt = dt - r - self.req_t
@@ -224,7 +224,7 @@ class World:
     def margin_jacobian(self, angle: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """d margin / dq (R, 2N) of the ``rows`` of `margin_rows` (infinite rows: zero)."""
         c = kin.chain(self.model, angle[None])
-        bodies = self._bodies(c)[0]  # (B, 3)
+        bodies = self.bodies(c)[0]  # (B, 3)
         nb = bodies.shape[0]
         nm = len(self.balls)
         segs = np.arange(-1, self.model.n)  # P_k moves with joints 0 … k−1

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize
 
+from trunkbot.planning import kinematics as kin
 from trunkbot.planning.collision import CHECK_TOL_M, World
 
 log = logging.getLogger(__name__)
@@ -150,24 +151,39 @@ class PoseResult:
         return self.margin_m >= -CHECK_TOL_M and self.goal_error_m <= tol
 
 
-def _goal_error(model, q: np.ndarray, goals: list[tuple[int, np.ndarray]]) -> float:
+def _goal_points(world: World, q: np.ndarray, ks: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (G, 3) and Jacobian (3G, 2N) of bodies ``ks`` of one pose: P_k for k <= N,
+    the held food for k = N + 1."""
+    model = world.model
+    c = kin.chain(model, q[None])
+    bodies = world.bodies(c)[0]
+    segs = np.arange(-1, model.n)
+    if world.held is not None:
+        segs = np.append(segs, world.held.hold - 1)
+    jac = kin.point_jacobians(c, bodies[ks], segs[ks])  # (G, 3, 2N)
+    return bodies[ks], jac.reshape(-1, jac.shape[2])
+
+
+def _goal_error(world: World, q: np.ndarray, goals: list[tuple[int, np.ndarray]]) -> float:
     if not goals:
         return 0.0
-    pts = model.fk(q)
-    return float(max(np.linalg.norm(pts[k] - t) for k, t in goals))
+    pts, _ = _goal_points(world, q, np.array([k for k, _ in goals]))
+    return float(max(np.linalg.norm(p - t) for p, (_, t) in zip(pts, goals, strict=True)))
 
 
 def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray]],
                buffer: float = BUFFER_M, rounds: int = 3) -> PoseResult:
-    """The pose nearest ``seed`` (N, 2) that meets ``goals`` [(point, target (3,))] and keeps
-    ``buffer`` beyond every requirement (SLSQP)."""
+    """The pose nearest ``seed`` (N, 2) that meets ``goals`` [(body, target (3,))] and keeps
+    ``buffer`` beyond every requirement (SLSQP). A body is a point P_k (0 … N) or, as N + 1,
+    the food the world's trunk holds."""
     model = world.model
     q0 = np.asarray(seed, dtype=float)
     ks = np.array([k for k, _ in goals], dtype=int)
     targets = np.array([t for _, t in goals]).reshape(-1)
     bounds = list(zip(model.lower().ravel(), model.upper().ravel(), strict=True))
     x = q0.ravel().copy()
-    best = PoseResult(q0, float(world.worst(q0[None])[0]), _goal_error(model, q0, goals))
+    best = PoseResult(q0, float(world.worst(q0[None])[0]), _goal_error(world, q0, goals))
     memo: dict[bytes, np.ndarray] = {}
 
     def rows_of(v: np.ndarray) -> np.ndarray:
@@ -184,10 +200,10 @@ def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray
                  "jac": lambda v, r=rows: world.margin_jacobian(v.reshape(model.n, 2), r)}]
         if ks.size:
             def eq(v: np.ndarray) -> np.ndarray:
-                return model.fk(v.reshape(model.n, 2))[ks].ravel() - targets
+                return _goal_points(world, v.reshape(model.n, 2), ks)[0].ravel() - targets
 
             def eq_jac(v: np.ndarray) -> np.ndarray:
-                return model.kinematics(v.reshape(model.n, 2), ks)[1].T
+                return _goal_points(world, v.reshape(model.n, 2), ks)[1]
 
             cons.append({"type": "eq", "fun": eq, "jac": eq_jac})
         res = minimize(lambda v: (float(np.sum((v - q0.ravel()) ** 2)), 2 * (v - q0.ravel())),
@@ -195,7 +211,7 @@ def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray
                        options={"maxiter": 60, "ftol": 1e-9})
         x = np.clip(res.x, model.lower().ravel(), model.upper().ravel())
         q = x.reshape(model.n, 2)
-        out = PoseResult(q, float(world.worst(q[None])[0]), _goal_error(model, q, goals))
+        out = PoseResult(q, float(world.worst(q[None])[0]), _goal_error(world, q, goals))
         if out.margin_m >= -CHECK_TOL_M:
             return out
         if out.goal_error_m <= 1e-3 and out.margin_m > best.margin_m:

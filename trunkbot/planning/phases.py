@@ -155,7 +155,8 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
 
 def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
     """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
-    gives clear poses meeting their goals."""
+    gives clear poses meeting their goals and holding the food; else a clear one that does not
+    hold (ok: the plan's hold check refuses it, saying why), else the first (not ok)."""
     m, food, pos, dist = req.model, req.food, req.position, req.distances
     starts = [("rest", req.rest)]
     if req.keys.ready is not None:
@@ -178,13 +179,14 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         q_grasp = descent[-1]
         err = float(max(ik.goal_errors(m, q_grasp, goals)))
         hold = g.hold_check(m, q_grasp, req.grasp, pos, food.radius_m, g.PLAN_HOLD_MARGIN_M)
-        ok = ok_a and ok_d and hold.holds
-        got = (q_above, descent, q_grasp, goals, err, ok)
-        if ok:
+        got = (q_above, descent, q_grasp, goals, err, ok_a and ok_d)
+        if ok_a and ok_d and hold.holds:
             return got
         tried.append(f"grasp from {name}: " + ("above-the-food pose not clear" if not ok_a
                                                else "descent not clear" if not ok_d
                                                else f"would not hold ({hold.describe()})"))
+        if ok_a and ok_d and (best is None or not best[-1]):
+            best = got  # reached, but does not hold: the hold check refuses it (no_hold)
         best = best or got
     return best
 
@@ -249,6 +251,11 @@ def _build_route(req: Request) -> Route:
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
+        # IK may curl the tip against the trunk's own root: the food at the mouth, the rest
+        # of the trunk clear
+        q_mouth, clear_ok = _clear(worlds.carry, q_mouth, [ik.Goal(m.n + 1, req.mouth)],
+                                   solver.tol)
+        mouth_ok = mouth_ok and clear_ok
         names, kposes = ["below the mouth", "in the mouth"], [q_near, q_mouth]
         back_names, back_poses = ["below the mouth", "rest"], [q_near, req.rest]
         if not mouth_ok:
@@ -256,6 +263,10 @@ def _build_route(req: Request) -> Route:
     key_poses += [(n, 1, p) for n, p in zip(names, kposes, strict=True)]
     key_poses += [(n, 2, p) for n, p in zip(back_names, back_poses, strict=True)]
 
+    # Straight down in joint space when that is clear (every joint moves one way: no
+    # back-and-forth at the food); else through the IK poses along the line.
+    if opt.path_margin(worlds.touch, np.stack([q_above, q_grasp])) >= 0.0:
+        descent = [q_grasp]
     parts = [approach, Part(SCENES[0], [q_above, *descent]),
              Part(SCENES[1], [q_grasp, *lift_poses])]
     for a, b, n in zip([q_lift, *kposes[:-1]], kposes, names, strict=True):
