@@ -165,18 +165,34 @@ def test_at_still_builds_its_own_table(capsys):
     assert json.loads(out)["ok"] is True
 
 
-def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys):
-    # high up, the implicit table is above where the trunk hangs at rest
+def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys, tmp_path):
+    # High up: the implicit table is 21 cm below the root. The keyframes planner refuses it
+    # (its fixed keyframes pass through that table); the default planner finds a way over it.
     import warnings
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         code, _out, err = run(capsys, "plan", "nut", "--at", "0.3", "0", "-0.2",
-                             "--load-check", "off")
+                             "--load-check", "off", "--planner", "keyframes")
     assert code == 3
     assert len(err.strip().splitlines()) == 1
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]  # no 1/0 in IK
     assert "inside the table" in err and "try it lower or farther out" in err
+    code, _out, err = run(capsys, "plan", "nut", "--at", "0.3", "0", "-0.2", "--load-check",
+                          "off")
+    assert code == 0, err
+    # With 5 cm of clearance asked for, there is no clear grasp: one line, a reason, what
+    # was tried, and a next step.
+    text = (Path("config") / "trunk.yaml").read_text()
+    assert "  clearance_m: 0.010" in text
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(text.replace("  clearance_m: 0.010", "  clearance_m: 0.050"))
+    code, out, err = run(capsys, "plan", "nut", "--at", "0.3", "0", "-0.2", "--load-check",
+                         "off", "--config", str(wide), "--json")
+    assert code == 3 and len(err.strip().splitlines()) == 1
+    d = json.loads(out)
+    assert d["ok"] is False and d["reason"] == "out_of_reach" and d["tried"]
+    assert "50 mm" in err and "reachable: grasp points within" in err
 
 
 def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(capsys,

@@ -230,7 +230,7 @@ def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Sc
 class FeedOptions:
     grasp: str | None = None  # None: the food's own grasp
     mouth: str = "keyframes"
-    scaling: str = timing.DEFAULT_SCALING  # the keyframes planner's time scaling
+    scaling: str | None = None  # None: toppra (optimise), min-jerk (keyframes); or SCALINGS
     blend: str = "nlerp"
     method: str = ik.DEFAULT_METHOD
     load_check: str = "refuse"
@@ -257,15 +257,29 @@ def _time_parts(route: Route, limits: timing.JointLimits, rate: float, opt: Feed
     """Each part of the route timed from rest to rest: the baseline's blends by its time
     scaling, the optimised paths by TOPP-RA (`trunkbot.planning.timing`)."""
     out = []
+    scaling = scaling_of(route, opt)
     for part in route.parts:
         poses = np.stack([model.clip(p) for p in part.poses])
         if route.blended:
             path = kf.BlendedPath(poses, method=opt.blend)
-            out.append(timing.time_scene(path, limits, part.scene, rate_hz=rate,
-                                         scaling=opt.scaling))
-        else:
+            if scaling == "toppra":  # the blend, densely sampled, timed by TOPP-RA
+                out.append(ptiming.time_poses(path(np.linspace(0.0, 1.0, 121)), limits,
+                                              part.scene, rate))
+            else:
+                out.append(timing.time_scene(path, limits, part.scene, rate_hz=rate,
+                                             scaling=scaling))
+        elif scaling == "toppra":
             out.append(ptiming.time_poses(poses, limits, part.scene, rate, part.curve))
+        else:
+            out.append(timing.time_scene(ptiming.curve_of(poses, part.curve), limits,
+                                         part.scene, rate_hz=rate, scaling=scaling))
     return out
+
+
+def scaling_of(route: Route, opt: FeedOptions) -> str:
+    if opt.scaling is not None:
+        return opt.scaling
+    return timing.DEFAULT_SCALING if route.blended else "toppra"
 
 
 def _baseline_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: str,
@@ -301,6 +315,8 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         raise UsageError(f"--mouth must be one of {', '.join(MOUTH_MODES)}, got {opt.mouth!r}")
     if opt.load_check not in LOAD_CHECKS:
         raise UsageError(f"load check must be one of {', '.join(LOAD_CHECKS)}")
+    if opt.scaling is not None and opt.scaling not in (*timing.SCALINGS, "toppra"):
+        raise UsageError(f"--scaling must be one of {', '.join(timing.SCALINGS)}, toppra")
     if opt.planner not in PLANNERS:
         raise UsageError(f"--planner must be one of {', '.join(PLANNERS)}, got {opt.planner!r}")
     grasp = opt.grasp or food.grasp
@@ -336,19 +352,23 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     where = np.round(position, 3).tolist()
     if not route.reach_ok:
         if route.reason == "rest_blocked":
-            raise PlanError(f"the resting trunk is not clear: {'; '.join(route.tried)}",
+            raise PlanError(f"the resting trunk is not clear: {'; '.join(route.tried)}; move "
+                            f"the table and the items away from it, or check head.spheres and "
+                            f"planning.clearance_m in {model.config.source}",
                             reason="rest_blocked", tried=route.tried)
         if route.reason == "no_path":
             raise PlanError(f"no clear path for the {food.kind} at {where} "
                             f"({model.config.planning.clearance_m * 1000:.0f} mm clearance): "
-                            f"{'; '.join(route.tried[-3:])}", reason="no_path",
+                            f"{'; '.join(route.tried[-2:])}; try it lower or farther out, "
+                            f"or a smaller planning.clearance_m", reason="no_path",
                             tried=route.tried)
         # with another solver than dls, dls is what to try; with dls, where the trunk reaches
         hint = (f"try --method {ik.DEFAULT_METHOD} (this used --method {opt.method})"
                 if opt.method != ik.DEFAULT_METHOD else reachable_range(model, grasp))
+        last = f" (last: {route.tried[-1]})" if route.tried else ""
         raise PlanError(f"cannot grasp the {food.kind} at {where}: no grasp pose clear of "
-                        f"everything found (the best {route.grasp_error_m * 1000:.1f} mm "
-                        f"off); {hint}", reason="out_of_reach", tried=route.tried)
+                        f"everything by {model.config.planning.clearance_m * 1000:.0f} mm "
+                        f"found{last}; {hint}", reason="out_of_reach", tried=route.tried)
     q_mouth = route.q_mouth
     food_in_mouth = carried_positions(model, q_mouth[None], route.hold, route.offset)[0]
     mouth_error = float(np.linalg.norm(food_in_mouth - mouth))
@@ -417,7 +437,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         scenes=scene_reports, key_poses=named, grasp_error_m=float(route.grasp_error_m),
         mouth_error_m=mouth_error, min_clearance_m=min_clear, load=load, load_ok=load_ok,
         food_start_m=position, mouth_m=mouth, table=scene.table, food_m=food_m,
-        eaten_s=eaten_t, scaling=opt.scaling if route.blended else "toppra",
+        eaten_s=eaten_t, scaling=scaling_of(route, opt),
         warnings=warnings, planner=opt.planner,
     )
 

@@ -50,8 +50,9 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grasp", choices=GRASPS, help="override the food's grasp")
     p.add_argument("--mouth", choices=MOUTH_MODES, default="keyframes",
                    help="to the mouth by keyframes (the thesis) or by IK (default keyframes)")
-    p.add_argument("--scaling", choices=timing.SCALINGS, default=timing.DEFAULT_SCALING,
-                   help=f"time scaling of each scene (default {timing.DEFAULT_SCALING})")
+    p.add_argument("--scaling", choices=(*timing.SCALINGS, "toppra"), default=None,
+                   help="time scaling of each scene (default: toppra, the fastest within the "
+                        f"servos' limits; {timing.DEFAULT_SCALING} with --planner keyframes)")
     p.add_argument("--blend", choices=tuple(quat.BLENDS), default="nlerp",
                    help="quaternion blend between key poses (default nlerp, docs/THESIS.md (3.9))")
     p.add_argument("--method", choices=ik.METHODS, default=ik.DEFAULT_METHOD,

@@ -253,6 +253,20 @@ class World:
 
     # -- reports ----------------------------------------------------------------------------
 
+    def explain(self, angle: np.ndarray) -> str:
+        """The worst pair of one pose in words: 'P12 12 mm inside the table' or 'P3 4.0 mm
+        from P20 (the trunk itself; 10 mm needed)'."""
+        margin, what = self.describe_worst(angle)
+        a, _, b = what.partition(" and ")
+        gap = margin + self.clearance
+        if gap < 0:
+            return f"{a} {-gap * 1000:.0f} mm inside {b}"
+        return f"{a} {gap * 1000:.1f} mm from {b} ({self.clearance * 1000:.0f} mm needed)"
+
+    def explain_path(self, angles: np.ndarray) -> str:
+        """`explain` of the worst pose of a path (K, N, 2)."""
+        return self.explain(angles[int(np.argmin(self.worst(angles)))])
+
     def describe_worst(self, angle: np.ndarray) -> tuple[float, str]:
         """(margin, what) of the worst pair of one pose (N, 2): e.g. 'P7 and the table'."""
         m = self.margins(angle[None])

@@ -141,7 +141,8 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
         res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
         if res.clear:
             return Part(scene, list(res.poses), res.curve)
-        tried.append(f"{what}: optimised {name} ({-res.margin_m * 1000:.1f} mm short)")
+        tried.append(f"{what}: optimised {name} "
+                     f"({world.explain_path(opt.spline_samples(res.poses))})")
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
@@ -151,6 +152,45 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
             return Part(scene, list(res.poses), res.curve)
     tried.append(f"{what}: {sampling.describe()}")
     return None
+
+
+def _through(req: Request, world: World, start: np.ndarray,
+             stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str]
+             ) -> list[tuple[tuple[str, np.ndarray], Part]] | None:
+    """Legs from ``start`` through the key poses ``stops`` (name, pose) to the last: a key
+    pose that no clear leg reaches is left out (the leg goes on to the next one); None when
+    the last cannot be reached."""
+    out = []
+    a = start
+    k = 0
+    while k < len(stops):
+        name, b = stops[k]
+        leg = _leg(req, world, a, b, scene, tried, f"to {name}")
+        if leg is not None:
+            out.append(((name, b), leg))
+            a = b
+        elif k == len(stops) - 1:
+            return None
+        else:
+            tried.append(f"left out the keyframe {name} (no clear way to it)")
+        k += 1
+    return out
+
+
+def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: list[str],
+               keep_last: bool = True) -> tuple[list[str], list[np.ndarray]]:
+    """The thesis's keyframes (the style), each moved clear when it is not; one that cannot
+    be is left out (the way goes from its neighbour to the next) — except the last with
+    ``keep_last`` (in the mouth), which the next step then refuses if it is not clear."""
+    out_names, out_poses = [], []
+    for k, name in enumerate(names):
+        q, ok = _clear(world, req.keys.pose(req.model, name, req.side), [], tol)
+        if ok or (keep_last and k == len(names) - 1):
+            out_names.append(name)
+            out_poses.append(q)
+        else:
+            tried.append(f"left out the keyframe {name} ({world.explain(q)})")
+    return out_names, out_poses
 
 
 def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
@@ -182,9 +222,11 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         got = (q_above, descent, q_grasp, goals, err, ok_a and ok_d)
         if ok_a and ok_d and hold.holds:
             return got
-        tried.append(f"grasp from {name}: " + ("above-the-food pose not clear" if not ok_a
-                                               else "descent not clear" if not ok_d
-                                               else f"would not hold ({hold.describe()})"))
+        why = (f"the pose above the food not clear ({worlds.approach.explain(q_above)})"
+               if not ok_a else
+               f"the way down not clear ({worlds.touch.explain_path(np.stack(descent))})"
+               if not ok_d else f"would not hold ({hold.describe()})")
+        tried.append(f"grasp from {name}: {why}")
         if ok_a and ok_d and (best is None or not best[-1]):
             best = got  # reached, but does not hold: the hold check refuses it (no_hold)
         best = best or got
@@ -202,11 +244,10 @@ def _build_route(req: Request) -> Route:
     m, food, pos, dist = req.model, req.food, req.position, req.distances
     worlds = make_worlds(req)
     tried: list[str] = []
-    rest_margin, what = worlds.approach.describe_worst(req.rest)
+    rest_margin = float(worlds.approach.worst(req.rest[None])[0])
     if rest_margin < 0.0:
         return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3), False,
-                     [f"at rest {what} are {-rest_margin * 1000:.0f} mm closer than the "
-                      f"clearance"], "rest_blocked")
+                     [f"at rest {worlds.approach.explain(req.rest)}"], "rest_blocked")
     touching = tuple(int(k) for k in g.contact_points(m, req.grasp)) \
         if req.grasp == "pinch" else ()
     # IK seeds are pushed out of the table and the food the old way; the worlds decide.
@@ -241,43 +282,47 @@ def _build_route(req: Request) -> Route:
     key_poses.append(("lift", 1, q_lift))
     mouth_ok = True
     if req.mouth_mode == "keyframes":
-        names = list(req.seq.to_mouth)
-        kposes = [_clear(worlds.carry, req.keys.pose(m, n, req.side), [], solver.tol)[0]
-                  for n in names]
+        names, kposes = _keyframes(worlds.carry, req, list(req.seq.to_mouth), solver.tol,
+                                   tried)
+        # the last keyframe (in the mouth) moved the least that puts the food at the mouth
+        q_fit, fit_ok = _clear(worlds.carry, kposes[-1], [ik.Goal(m.n + 1, req.mouth)],
+                               solver.tol, converged=False)
+        if fit_ok:
+            kposes[-1] = q_fit
+        else:
+            tried.append("the in-mouth keyframe left as it is (no clear pose near it puts the "
+                         "food at the mouth)")
         q_mouth = kposes[-1]
-        back_names = list(req.seq.to_rest)
-        back_poses = [_clear(worlds.back, req.keys.pose(m, n, req.side), [], solver.tol)[0]
-                      for n in back_names[:-1]] + [req.rest]
+        back_names, back_poses = _keyframes(worlds.back, req, list(req.seq.to_rest[:-1]),
+                                            solver.tol, tried, keep_last=False)
+        back_names.append(req.seq.to_rest[-1])
+        back_poses.append(req.rest)
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
         # IK may curl the tip against the trunk's own root: the food at the mouth, the rest
         # of the trunk clear
-        q_mouth, clear_ok = _clear(worlds.carry, q_mouth, [ik.Goal(m.n + 1, req.mouth)],
-                                   solver.tol)
-        mouth_ok = mouth_ok and clear_ok
+        q_mouth, mouth_ok = _clear(worlds.carry, q_mouth, [ik.Goal(m.n + 1, req.mouth)],
+                                   solver.tol, mouth_ok)
         names, kposes = ["below the mouth", "in the mouth"], [q_near, q_mouth]
         back_names, back_poses = ["below the mouth", "rest"], [q_near, req.rest]
         if not mouth_ok:
             tried.append("the food to the mouth by IK")
-    key_poses += [(n, 1, p) for n, p in zip(names, kposes, strict=True)]
-    key_poses += [(n, 2, p) for n, p in zip(back_names, back_poses, strict=True)]
-
     # Straight down in joint space when that is clear (every joint moves one way: no
     # back-and-forth at the food); else through the IK poses along the line.
     if opt.path_margin(worlds.touch, np.stack([q_above, q_grasp])) >= 0.0:
         descent = [q_grasp]
     parts = [approach, Part(SCENES[0], [q_above, *descent]),
              Part(SCENES[1], [q_grasp, *lift_poses])]
-    for a, b, n in zip([q_lift, *kposes[:-1]], kposes, names, strict=True):
-        leg = _leg(req, worlds.carry, a, b, SCENES[1], tried, f"to {n}")
-        if leg is None:
+    to_mouth = list(zip(names, kposes, strict=True))
+    to_rest = list(zip(back_names, back_poses, strict=True))
+    for scene, world, start, stops in ((1, worlds.carry, q_lift, to_mouth),
+                                       (2, worlds.back, q_mouth, to_rest)):
+        legs = _through(req, world, start, stops, SCENES[scene], tried)
+        if legs is None:
             return refuse("no_path")
-        parts.append(leg)
-    for a, b, n in zip([q_mouth, *back_poses[:-1]], back_poses, back_names, strict=True):
-        leg = _leg(req, worlds.back, a, b, SCENES[2], tried, f"back to {n}")
-        if leg is None:
-            return refuse("no_path")
-        parts.append(leg)
+        for (name, pose), leg in legs:
+            key_poses.append((name, scene, pose))
+            parts.append(leg)
     return Route(parts, key_poses, q_grasp, err, True, lift_ok and mouth_ok, q_mouth, hold,
                  offset, False, tried, worlds=worlds)

@@ -71,6 +71,20 @@ class _Spline(_Pchip):
         self._dof = q.shape[1]
 
 
+def curve_of(poses: np.ndarray, curve: str = "linear") -> timing.Path:
+    """The geometric path through ``poses`` (K, N, 2) as `time_poses` times it: s (S,) in
+    [0, 1] -> (S, N, 2)."""
+    flat = poses.reshape(poses.shape[0], -1)
+    if curve == "spline":
+        path: _Pchip = _Spline(flat)
+    else:
+        s, flat = arc_parameter(flat)
+        if flat.shape[0] < 2:
+            return lambda u: np.repeat(poses[:1], np.size(u), axis=0)
+        path = _Pchip(s, flat)
+    return lambda u: path(np.asarray(u, dtype=float)).reshape(-1, *poses.shape[1:])
+
+
 _CONSTRAINTS: dict[tuple[bytes, bytes], list[object]] = {}
 
 
