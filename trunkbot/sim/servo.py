@@ -5,7 +5,7 @@ What the e-manual says and this model does (where it is not obvious):
 - Writes are checked, all-or-nothing, in this order: address inside the table and on
   defined registers (else Access Error 0x07), whole registers only (a 2-byte write to a
   4-byte item is a Data Length Error 0x05), read-only items (Access Error), EEPROM items
-  (address < 64) while Torque Enable is 1 (Access Error: the "EEPROM lock"), a goal while the
+  (the EEPROM area) while Torque Enable is 1 (Access Error: the "EEPROM lock"), a goal while the
   Bus Watchdog has expired (Data Range Error, the e-manual's "Range Error"), the fixed range
   of the item (Data Range Error 0x04) and, for goals, the limits in other registers such as
   Min/Max Position Limit or Velocity Limit (Data Limit Error 0x06).
@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from trunkbot.hardware.control_table import (
     ACCELERATION_UNIT_RPM2,
@@ -59,6 +60,7 @@ from trunkbot.hardware.control_table import (
     value_to_baud,
 )
 from trunkbot.sim.clock import Clock, VirtualClock
+from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.protocol import ErrorCode
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
@@ -77,6 +79,31 @@ OVERLOAD_AFTER_S = 1.0
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
 
 
+@dataclass(frozen=True)
+class _Addresses:
+    """The 1-byte registers the firmware logic reads on every packet, by address (looked up
+    once per model in the control table, the addresses' one source)."""
+
+    id: int
+    baud_rate: int
+    return_delay: int
+    drive_mode: int
+    operating_mode: int
+    torque_enable: int
+    status_return_level: int
+    hardware_error: int
+
+    @classmethod
+    def of(cls, spec: ModelSpec) -> _Addresses:
+        names = {"id": "ID", "baud_rate": "Baud Rate", "return_delay": "Return Delay Time",
+                 "drive_mode": "Drive Mode", "operating_mode": "Operating Mode",
+                 "torque_enable": "Torque Enable", "status_return_level": "Status Return Level",
+                 "hardware_error": "Hardware Error Status"}
+        regs = {field: spec.register(name) for field, name in names.items()}
+        assert all(r.size == 1 for r in regs.values())  # read as one byte below
+        return cls(**{field: r.address for field, r in regs.items()})
+
+
 class EmulatedServo:
     """A servo of model ``spec``; time comes from ``clock`` (virtual or real)."""
 
@@ -87,6 +114,7 @@ class EmulatedServo:
         self.clock: Clock = clock if clock is not None else VirtualClock()
         self.firmware = spec.firmware_default if firmware is None else firmware
         self.memory = bytearray(spec.table_size)
+        self._at = _Addresses.of(spec)
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -142,27 +170,27 @@ class EmulatedServo:
 
     @property
     def id(self) -> int:
-        return self.memory[7]
+        return self.memory[self._at.id]
 
     @property
     def baud(self) -> int:
-        return value_to_baud(self.memory[8])
+        return value_to_baud(self.memory[self._at.baud_rate])
 
     @property
     def return_delay_s(self) -> float:
-        return self.memory[9] * RETURN_DELAY_UNIT_S
+        return self.memory[self._at.return_delay] * RETURN_DELAY_UNIT_S
 
     @property
     def status_return_level(self) -> int:
-        return self.memory[68]
+        return self.memory[self._at.status_return_level]
 
     @property
     def torque_on(self) -> bool:
-        return self.memory[64] == 1
+        return self.memory[self._at.torque_enable] == 1
 
     @property
     def hardware_error_status(self) -> int:
-        return self.memory[70]
+        return self.memory[self._at.hardware_error]
 
     @property
     def position(self) -> float:
@@ -178,16 +206,17 @@ class EmulatedServo:
 
     # ------------------------------------------------------------------ defaults
     def _factory_reset_eeprom(self, keep_id: bool, keep_baud: bool) -> None:
-        kept = {7: self.memory[7], 8: self.memory[8]}
+        kept = {self._at.id: self.memory[self._at.id],
+                self._at.baud_rate: self.memory[self._at.baud_rate]}
         for reg in self.spec.registers:
             if reg.area == "EEPROM" and reg.default is not None:
                 self.memory[reg.address: reg.end] = reg.encode(reg.default)
         self.set("Model Number", self.spec.model_number)
         self.set("Firmware Version", self.firmware)
         if keep_id:
-            self.memory[7] = kept[7]
+            self.memory[self._at.id] = kept[self._at.id]
         if keep_baud:
-            self.memory[8] = kept[8]
+            self.memory[self._at.baud_rate] = kept[self._at.baud_rate]
 
     def _reset_ram(self) -> None:
         """Power-on state of the RAM area (also what REBOOT leaves)."""
@@ -254,7 +283,7 @@ class EmulatedServo:
         if error:
             return error
         before_torque = self.torque_on
-        before_mode = self.memory[11]
+        before_mode = self.memory[self._at.operating_mode]
         before_offset = self._raw("Homing Offset")
         self.memory[address: address + len(data)] = data
         if self._indirect:
@@ -356,7 +385,7 @@ class EmulatedServo:
             return ErrorCode.DATA_RANGE
         if reg.name == "Torque Enable" and value == 1 and self.hardware_error_status:
             return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
-        mode = new.get("Operating Mode", self.memory[11])
+        mode = new.get("Operating Mode", self.memory[self._at.operating_mode])
         if reg.name == "Goal Position":
             if not -EXTENDED_POSITION_RANGE <= value <= EXTENDED_POSITION_RANGE:
                 return ErrorCode.DATA_RANGE
@@ -400,13 +429,13 @@ class EmulatedServo:
             self._last_instruction_t = self.clock.now()
         elif not self.torque_on and before_torque:
             self._torque_off()
-        if self.memory[11] != before_mode:
+        if self.memory[self._at.operating_mode] != before_mode:
             self.set("Goal Position", round(self._pos))
             self._planned_goal = None
         self._refresh_present()
 
     def _torque_off(self) -> None:
-        self.memory[64] = 0
+        self.memory[self._at.torque_enable] = 0
         self._vel = 0.0
         self._acc = 0.0
         self._planned_goal = None
@@ -433,7 +462,7 @@ class EmulatedServo:
         if self.torque_on and abs(self.external_torque_nm) > self.spec.stall_torque_nm:
             self._overloaded_s += dt
             if self._overloaded_s >= OVERLOAD_AFTER_S:
-                self.memory[70] |= HardwareError.OVERLOAD
+                self.memory[self._at.hardware_error] |= HardwareError.OVERLOAD
                 if self._raw("Shutdown") & HardwareError.OVERLOAD:
                     self._torque_off()
         else:
@@ -460,33 +489,20 @@ class EmulatedServo:
         vel_limit = self._raw("Velocity Limit") * PULSES_PER_S_PER_VELOCITY_UNIT
         profile_v = self._raw("Profile Velocity")
         profile_a = self._raw("Profile Acceleration")
-        if self.memory[10] & 0x04:  # time-based profile
+        if self.memory[self._at.drive_mode] & 0x04:  # time-based profile
             if target != self._planned_goal or self._time_based is None:
-                self._time_based = self._plan_time_based(target, profile_v, profile_a,
-                                                         vel_limit)
+                self._time_based = time_based_limits(abs(target - self._pos), profile_v,
+                                                     profile_a, vel_limit)
             return self._time_based
         vmax = vel_limit if profile_v == 0 else min(
             profile_v * PULSES_PER_S_PER_VELOCITY_UNIT, vel_limit)
         accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
         return vmax, accel
 
-    def _plan_time_based(self, target: int, total_ms: int, accel_ms: int,
-                         vel_limit: float) -> tuple[float, float]:
-        distance = abs(target - self._pos)
-        if total_ms == 0:
-            return vel_limit, math.inf
-        t_total = total_ms / 1000.0
-        t_acc = min(accel_ms, total_ms // 2) / 1000.0
-        if distance == 0:
-            return vel_limit, math.inf
-        v = distance / (t_total - t_acc)
-        a = math.inf if t_acc == 0 else v / t_acc
-        return min(v, vel_limit), a
-
     def _integrate(self, dt: float) -> None:
         if dt <= 0:
             return
-        mode = self.memory[11]
+        mode = self.memory[self._at.operating_mode]
         if not self.torque_on:
             self._vel = 0.0
             self._acc = 0.0
@@ -497,12 +513,14 @@ class EmulatedServo:
             if target != self._planned_goal:
                 self._profile_type = self._classify_profile(target, vmax, accel)
                 self._planned_goal = target
-            self._advance_to_position(float(target), vmax, accel, dt)
+            self._pos, self._vel, self._acc = advance_to_position(
+                self._pos, self._vel, float(target), vmax, accel, dt)
         elif mode == OperatingMode.VELOCITY:
             goal_v = self._raw("Goal Velocity") * PULSES_PER_S_PER_VELOCITY_UNIT
             profile_a = self._raw("Profile Acceleration")
             accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
-            self._advance_velocity(goal_v, accel, dt)
+            self._pos, self._vel, self._acc = advance_velocity(
+                self._pos, self._vel, goal_v, accel, dt)
         else:  # current / PWM control are not modelled: the horn holds still
             self._vel = 0.0
             self._acc = 0.0
@@ -515,82 +533,10 @@ class EmulatedServo:
         reaches_vmax = vmax * vmax / accel <= distance
         return 0b11 if reaches_vmax else 0b10  # trapezoid / triangle
 
-    def _advance_velocity(self, goal_v: float, accel: float, dt: float) -> None:
-        dv = goal_v - self._vel
-        if math.isinf(accel) or abs(dv) <= accel * dt:
-            t_ramp = 0.0 if math.isinf(accel) else abs(dv) / accel
-            a = 0.0 if t_ramp == 0 else math.copysign(accel, dv)
-            self._pos += self._vel * t_ramp + 0.5 * a * t_ramp * t_ramp
-            self._vel = goal_v
-            self._pos += goal_v * (dt - t_ramp)
-            self._acc = a if t_ramp >= dt else 0.0
-        else:
-            a = math.copysign(accel, dv)
-            self._pos += self._vel * dt + 0.5 * a * dt * dt
-            self._vel += a * dt
-            self._acc = a
-
-    def _advance_to_position(self, target: float, vmax: float, accel: float, dt: float) -> None:
-        """Time-optimal motion to ``target`` under ``vmax``/``accel``, closed form per phase."""
-        p, v, t = self._pos, self._vel, dt
-        last_a = 0.0
-        for _ in range(32):
-            if t <= 0:
-                break
-            d = target - p
-            if abs(d) < 1e-9 and abs(v) < 1e-9:
-                p, v, last_a = target, 0.0, 0.0  # at rest on the goal
-                break
-            s = math.copysign(1.0, d) if d != 0 else -math.copysign(1.0, v)
-            x, u = abs(d), v * s  # distance left, velocity toward the target
-            if math.isinf(accel):
-                if vmax <= 0:
-                    v = 0.0
-                    break
-                t_go = x / vmax
-                if t_go <= t:
-                    p, v = target, 0.0
-                    t -= t_go
-                    break
-                p += s * vmax * t
-                v = s * vmax
-                break
-            if u < 0:  # moving away: brake, then come back
-                phase, a = -u / accel, s * accel
-            elif u > vmax * (1 + 1e-9):  # faster than allowed (profile lowered): brake to it
-                phase, a = (u - vmax) / accel, -s * accel
-            elif u * u / (2 * accel) >= x * (1 - 1e-9):  # braking point reached
-                if x <= 1e-9:
-                    p, v = target, 0.0
-                    continue
-                need = u * u / (2 * x)  # the deceleration that stops exactly on the goal
-                phase = 2 * x / u
-                if phase <= t:
-                    p, v = target, 0.0
-                    last_a = -s * need
-                    t -= phase
-                    continue
-                a = -s * need
-                phase = t
-            elif u < vmax * (1 - 1e-9):  # accelerate, up to vmax or to the triangle's peak
-                peak = math.sqrt(accel * x + u * u / 2)
-                phase, a = (min(peak, vmax) - u) / accel, s * accel
-            else:  # cruise at vmax until the braking point
-                phase, a = (x - u * u / (2 * accel)) / vmax, 0.0
-            step = min(t, max(phase, 0.0))
-            p += v * step + 0.5 * a * step * step
-            v += a * step
-            last_a = a
-            t -= step
-            if step == 0.0 and phase <= 0:
-                # numerical corner: snap the velocity onto the phase boundary and go on
-                v = s * min(max(u, 0.0), vmax)
-        self._pos, self._vel, self._acc = p, v, last_a
-
     def _moving(self) -> bool:
         if not self.torque_on:
             return False
-        if self.memory[11] in _POSITION_MODES:
+        if self.memory[self._at.operating_mode] in _POSITION_MODES:
             return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
         return abs(self._vel) > 1e-6
 
@@ -608,7 +554,8 @@ class EmulatedServo:
         threshold = self._raw("Moving Threshold")
         self.set("Moving", 1 if moving or abs(vel_units) > threshold else 0)
         status = 0
-        settled = self.torque_on and not moving and self.memory[11] in _POSITION_MODES
+        settled = (self.torque_on and not moving
+                   and self.memory[self._at.operating_mode] in _POSITION_MODES)
         if settled and abs(self._raw("Goal Position") - self._pos) <= _IN_POSITION_WINDOW:
             status |= 0x01
         if moving:
