@@ -166,8 +166,8 @@ def test_at_still_builds_its_own_table(capsys):
 
 
 def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys, tmp_path):
-    # High up: the implicit table is 21 cm below the root. The keyframes planner refuses it
-    # (its fixed keyframes pass through that table); the default planner finds a way over it.
+    # High up: the implicit table is 21 cm below the root; the keyframes planner refuses it
+    # (its fixed keyframes pass through that table).
     import warnings
 
     with warnings.catch_warnings(record=True) as caught:
@@ -178,12 +178,17 @@ def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys, tmp
     assert len(err.strip().splitlines()) == 1
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]  # no 1/0 in IK
     assert "inside the table" in err and "try it lower or farther out" in err
-    code, _out, err = run(capsys, "plan", "nut", "--at", "0.3", "0", "-0.2", "--load-check",
-                          "off")
+    # The example (#9): the keyframes needed --mouth ik to plan it; the default
+    # planner plans it as it is.
+    code, _out, err = run(capsys, "plan", "nut", "--at", "0.30", "0.05", "-0.55",
+                          "--load-check", "off", "--planner", "keyframes")
+    assert code == 3
+    code, _out, err = run(capsys, "plan", "nut", "--at", "0.30", "0.05", "-0.55",
+                          "--load-check", "off")
     assert code == 0, err
     # With 5 cm of clearance asked for, there is no clear grasp: one line, a reason, what
     # was tried, and a next step.
-    text = (Path("config") / "trunk.yaml").read_text()
+    text = (Path("trunkbot") / "data" / "trunk.yaml").read_text()
     assert "  clearance_m: 0.010" in text
     wide = tmp_path / "wide.yaml"
     wide.write_text(text.replace("  clearance_m: 0.010", "  clearance_m: 0.050"))

@@ -21,7 +21,7 @@ from trunkbot.planning import timing as ptiming
 from trunkbot.planning.collision import Ball, Held, World, table_distance
 
 THESIS = trunkbot.load().model
-PROTO = trunkbot.load("config/prototype8.yaml").model
+PROTO = trunkbot.load("prototype8").model
 
 
 def random_poses(model, k, seed, spread=0.6):

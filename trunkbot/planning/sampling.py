@@ -3,13 +3,14 @@ space, then OMPL's path simplifier (shortcutting and smoothing).
 
 The state space is the 2N joint angles within their limits; a state is valid when every
 margin of the leg's `collision.World` is >= 0 at it, and OMPL checks motions between states
-at ``RESOLUTION`` of the space's extent. Bounded: ``TIME_S`` of planning per leg, seeded
-(`ompl.util.RNG.setSeed`) so that the same request gives the same path.
+at ``RESOLUTION`` of the space's extent. Bounded: ``CHECKS`` state checks per leg (and
+``TIME_S``), with OMPL's random numbers seeded once per process.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 
@@ -17,7 +18,8 @@ from trunkbot.planning.collision import World
 
 log = logging.getLogger(__name__)
 
-TIME_S = 0.5
+CHECKS = 20_000  # validity checks per leg: the budget (a count, not a time: a busy machine
+TIME_S = 3.0  # gets the same answer); and a wall-clock cap on top
 SIMPLIFY_S = 0.2
 RESOLUTION = 0.005  # of the state space's extent, between checked states of a motion
 SEED = 9
@@ -33,8 +35,19 @@ def available() -> bool:
 
 
 def describe() -> str:
-    return (f"OMPL RRT-Connect ({TIME_S:.1f} s) found no clear path" if available()
+    return (f"OMPL RRT-Connect ({CHECKS} state checks) found no clear path" if available()
             else "no sampling planner (the ompl package is not installed)")
+
+
+_seeded = [False]
+
+
+def _seed_once(ou: object) -> None:
+    """OMPL's random numbers from a fixed seed (it takes one seed per process, before its
+    first random number): one process plans the same legs the same way."""
+    if not _seeded[0]:
+        ou.RNG.setSeed(SEED)  # type: ignore[attr-defined]
+        _seeded[0] = True
 
 
 def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -46,7 +59,7 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
-    ou.RNG.setSeed(SEED) if hasattr(ou, "RNG") and hasattr(ou.RNG, "setSeed") else None
+    _seed_once(ou)
     m = world.model
     lo, hi = m.lower().ravel(), m.upper().ravel()
     d = lo.size
@@ -60,7 +73,10 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
 
+    checks = [0]
+
     def valid(state: object) -> bool:
+        checks[0] += 1
         q = np.fromiter((state[i] for i in range(d)), float, d)  # type: ignore[index]
         return bool(world.worst(q.reshape(1, m.n, 2))[0] >= 0.0)
 
@@ -72,7 +88,9 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         start[i], goal[i] = float(x), float(y)
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(og.RRTConnect(si))
-    solved = ss.solve(TIME_S)
+    deadline = time.monotonic() + TIME_S
+    solved = ss.solve(ob.PlannerTerminationCondition(
+        lambda: checks[0] > CHECKS or time.monotonic() > deadline))
     if not solved or not ss.haveExactSolutionPath():
         log.debug("sampling: no path in %.1f s", TIME_S)
         return None
