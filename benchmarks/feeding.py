@@ -1,220 +1,338 @@
-"""Feeding benchmark: does every grasp converge, and is the end of each reach free of
-back-and-forth? Ours against the thesis's method, on the same grid of food positions.
+"""Feeding benchmark (issue #9): where does the planner feed, how well, how fast — measured
+against an independent grasp-pose solver and collision checker (tests/oracle/).
 
-    .venv/bin/python benchmarks/feeding.py          # writes benchmarks/results/feeding.md
+    .venv/bin/python benchmarks/feeding.py                  # this tree's planner
+    .venv/bin/python benchmarks/feeding.py --planners current,main   # and main's, same run
+    .venv/bin/python benchmarks/feeding.py --quick          # a smoke test (seconds)
 
-Grid: food in front of the trunk — left, centre, right (y = 0.14, 0, -0.14 m); near and far;
-low and high (table tops just under the food). The wrap needs its first wrap point (P14) beyond
-the food, so its grid is closer in (x = 0.18, 0.24 m; z = -0.64, -0.60 m) than the pinch's
-(x = 0.18, 0.30 m; z = -0.72, -0.60 m). Tables higher than about z = -0.58 m are refused with
-the keyframes (they pass too low) on this fat trunk; see the README.
-Every food kind is planned at every point of its grasp's grid.
+Writes benchmarks/results/feeding.md (and, per planner, the raw rows as
+benchmarks/results/feeding-LABEL.json, so a later run can `--reuse` them).
 
-- **ours**: `plan_feed` (dls IK, our wrap goals, table/food clearance, min-jerk timing; the
-  load check off: the default trunk's servos are too weak for any pose, see the README). The
-  *last part of the reach* is the straight way down from the point above the food (pinch: the
-  tip 10 cm above its grasp point; wrap: the wrap goals 10 cm up) to the grasp.
-- **thesis**: the thesis's fixed-step sign-rule IK (`trunkbot.ik.thesis`, literal), whose
-  iterations *are* its motion (THESIS.md §4), from the same rest pose, to the same pinch grasp
-  point, or to the literal wrap goals Q1–Q3 (§5). Its last part: from the first iteration with
-  the tip within 10 cm of its target to the end (at most 5000 iterations); when the tip never
-  gets that close (the literal wrap goals), its last 1000 iterations.
-- **dls on the thesis's goals**: our solver on the literal Q1–Q3, to tell the goals' fault
-  from the solver's.
+Placements, per trunk (config/trunk.yaml, config/prototype8.yaml; L = the trunk's length):
+- the grid: every food of foods.yaml at x = 0.2 … 0.6 L (5), y = -0.25, 0, 0.25 L, food centre
+  z = -0.45, -0.6, -0.75, -0.9 L: 60 per food, each on a table at its bottom (`--at`);
+- 200 random placements (seed 9), uniform in the half ball in front of the root (x >= 0.1 L,
+  z <= 0, within L of P0), the foods in turn.
+Plans use `--load-check off`. "A grasp pose exists" = tests/oracle/grasp_pose finds one
+(cached in benchmarks/results/feeding-grasp-poses.json; `--fresh` recomputes).
 
-Back-and-forth: for each of the 2N servos, the number of sign changes of its velocity (finite
-differences; samples slower than 2 % of that servo's peak in the window are ignored).
+Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule flesh vs the
+table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
+acceleration limits), and measured: velocity reversals near each scene's goal (the last 25 % of
+every scene), the largest step per control cycle, and, on the y = 0 row of the grid, path
+stability: the food moved 5 mm (seeded horizontal direction), planned again, the largest
+joint-space distance between the two paths (2-norm over all servos, phase by phase).
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
-import sys
-import time
-from dataclasses import dataclass
-from pathlib import Path
+import os
 
-import numpy as np
-from machine import describe
+# The grasp-pose solver's SVDs are small: one BLAS thread per process (2-core machine).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-import trunkbot
-from trunkbot import ik
-from trunkbot.behaviors import grasp as g
-from trunkbot.behaviors.feeding import FeedOptions, plan_feed, velocity_reversals
-from trunkbot.behaviors.foods import load_foods
-from trunkbot.errors import TrunkbotError
-from trunkbot.ik import thesis
-from trunkbot.motion.keyframes import load_keyframes
-from trunkbot.motion.trajectory import Trajectory
+import argparse  # noqa: E402
+import datetime as dt  # noqa: E402
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import multiprocessing as mp  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-SIDES_Y = (0.14, 0.0, -0.14)
-HEIGHTS_Z = {"pinch": {"low": -0.72, "high": -0.60}, "wrap": {"low": -0.64, "high": -0.60}}
-NEAR_FAR_X = {"pinch": {"near": 0.18, "far": 0.30}, "wrap": {"near": 0.18, "far": 0.24}}
-APPROACH_M = 0.10
-THESIS_ITERATIONS = 5000
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the independent oracle
+sys.path.insert(0, str(HERE))
+
+from feeding_report import key_of, report  # noqa: E402
+from machine import describe  # noqa: E402
+
+TRUNKS = {"thesis": None, "prototype8": "config/prototype8.yaml"}
+FOODS = ("nut", "banana", "carrot", "apple", "cabbage")
+GRID_X = (0.2, 0.3, 0.4, 0.5, 0.6)
+GRID_Y = (-0.25, 0.0, 0.25)
+GRID_Z = (-0.45, -0.6, -0.75, -0.9)
+RANDOM_N = 200
+RANDOM_SEED = 9
+DISPLACE_M = 0.005
+TABLE_EDGE_MARGIN_M = 0.03  # the --at table's near edge, in front of the food (foods.py)
+WORKERS = 2
+RESULTS = HERE / "results"
+CACHE = RESULTS / "feeding-grasp-poses.json"
 
 
-def grid(grasp: str) -> list[tuple[str, np.ndarray]]:
+# ---------------------------------------------------------------------------------------------
+# Placements
+
+
+def placements(trunk: str, length: float, quick: bool) -> list[dict]:
     out = []
-    for zn, z in HEIGHTS_Z[grasp].items():
-        for xn, x in NEAR_FAR_X[grasp].items():
-            for y in SIDES_Y:
-                side = "centre" if y == 0 else ("left" if y > 0 else "right")
-                out.append((f"{side} {xn} {zn}", np.array([x, y, z])))
+    if quick:
+        for food, (x, y, z) in (("nut", (0.35, 0.05, -0.7)), ("apple", (0.3, 0.1, -0.7)),
+                                ("nut", (0.9, 0.0, -0.2))):
+            out.append({"trunk": trunk, "food": food, "set": "grid", "stable": food == "nut",
+                        "pos": [round(v * length, 6) for v in (x, y, z)]})
+        return out
+    for food in FOODS:
+        for x in GRID_X:
+            for y in GRID_Y:
+                for z in GRID_Z:
+                    out.append({"trunk": trunk, "food": food, "set": "grid", "stable": y == 0.0,
+                                "pos": [round(v * length, 6) for v in (x, y, z)]})
+    rng = np.random.default_rng(RANDOM_SEED)
+    k = 0
+    while k < RANDOM_N:
+        p = rng.uniform([0.1, -1.0, -1.0], [1.0, 1.0, 0.0]) * length
+        if np.linalg.norm(p) > length:
+            continue
+        out.append({"trunk": trunk, "food": FOODS[k % len(FOODS)], "set": "random",
+                    "stable": False, "pos": [round(float(v), 6) for v in p]})
+        k += 1
     return out
 
 
-@dataclass
-class Row:
-    planned: int = 0
-    converged: int = 0
-    points: int = 0
-    reversals: int = 0  # summed over servos and points
-    worst_servo: int = 0  # the most sign changes of one servo at one point
-    points_with_reversal: int = 0
-    error_mm: float = 0.0  # the worst final grasp error over converged points
-    seconds: float = 0.0
-    refused: list[str] | None = None
-
-    def add(self, converged: bool, rev: np.ndarray | None, err_m: float) -> None:
-        self.points += 1
-        if converged:
-            self.converged += 1
-            self.error_mm = max(self.error_mm, err_m * 1000)
-        if rev is not None:
-            self.reversals += int(rev.sum())
-            self.worst_servo = max(self.worst_servo, int(rev.max()))
-            self.points_with_reversal += int(rev.sum() > 0)
+# ---------------------------------------------------------------------------------------------
+# The oracle: does a grasp pose exist?
 
 
-def thesis_trace(model, goals: list[ik.Goal], start: np.ndarray, tol: float = 1e-3
-                 ) -> tuple[np.ndarray, bool, float]:
-    """The thesis's iterates (K, N, 2) from ``start`` until every goal is within ``tol``."""
-    plan = thesis.plan(model, goals)
-    q = model.clip(start)
-    trace = [q]
-    err = np.inf
-    for _ in range(THESIS_ITERATIONS):
-        pts = model.fk(q)
-        err = float(max(np.linalg.norm(pts[gl.point] - gl.position) for gl in goals))
-        if err < tol:
-            break
-        q = thesis.step(model, q, plan, pts)
-        trace.append(q)
-    return np.array(trace), err < tol, err
+def oracle_version() -> str:
+    h = hashlib.sha256()
+    for f in sorted((ROOT / "tests" / "oracle").glob("*.py")):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:12]
 
 
-def last_part_reversals(traj: Trajectory, start_s: float, end_s: float) -> np.ndarray:
-    return velocity_reversals(traj, start_s, end_s, min_fraction=0.02, min_speed=1e-12)
+def _scene(food_pos: np.ndarray, radius: float, others=()):
+    from oracle.collision import Scene
+    return Scene(float(food_pos[2] - radius), float(food_pos[0] - radius - TABLE_EDGE_MARGIN_M),
+                 food_pos, radius, tuple(others))
 
 
-def run(out: Path) -> str:
-    trunk = trunkbot.load()
-    model = trunk.model
+_SPECS: dict = {}
+
+
+def _spec(trunk: str):
+    if trunk not in _SPECS:
+        from oracle.spec import load_spec
+        _SPECS[trunk] = load_spec(None if TRUNKS[trunk] is None else str(ROOT / TRUNKS[trunk]))
+    return _SPECS[trunk]
+
+
+def _oracle_group(group: list[dict]) -> list[dict]:
+    """Solve one (trunk, food, set) group in order, warm-starting from the last solutions."""
+    from oracle.grasp_pose import solve
+
+    from trunkbot.behaviors.foods import load_foods
     foods = load_foods()
-    keys = load_keyframes()
-    rest = keys.rest_pose(model)
-    results: dict[tuple[str, str], Row] = {}
-    for kind, food in foods.foods.items():
-        ours, base, dls_thesis = Row(refused=[]), Row(), Row()
-        for name, pos in grid(food.grasp):
-            # -- ours
-            t0 = time.perf_counter()
-            try:
-                plan = plan_feed(model, kind, pos, options=FeedOptions(load_check="off"))
-                ours.planned += 1
-                above = next(k.t_s for k in plan.key_poses if k.name == "above the food")
-                grasp_t = plan.trajectory.phases[0].end_s
-                rev = last_part_reversals(plan.trajectory, above, grasp_t)
-                ours.add(plan.scenes[0].converged, rev, plan.grasp_error_m)
-            except TrunkbotError as e:
-                ours.add(False, None, np.inf)
-                assert ours.refused is not None
-                ours.refused.append(f"{name}: {str(e)[:90]}")
-            ours.seconds += time.perf_counter() - t0
-            # -- the thesis's method on the same food
-            if food.grasp == "pinch":
-                _, grip = g.pinch_goals(model, pos, food.radius_m, APPROACH_M)
-                goals = [ik.Goal(model.n, grip)]
-            else:
-                goals = g.thesis_wrap_goals(model, pos, food.radius_m, g.side_of(pos))
-            t0 = time.perf_counter()
-            trace, ok, err = thesis_trace(model, goals, rest)
-            base.seconds += time.perf_counter() - t0
-            tip_goal = goals[-1].position
-            tips = np.array([model.fk(q)[-1] for q in trace])
-            near = np.flatnonzero(np.linalg.norm(tips - tip_goal, axis=1) <= APPROACH_M)
-            # never within 10 cm (the wrap's literal goals): its last 1000 iterations
-            first = int(near[0]) if near.size else max(0, len(trace) - 1000)
-            tr = Trajectory(np.arange(len(trace), dtype=float), trace)
-            base.add(ok, last_part_reversals(tr, float(first), float(len(trace) - 1)), err)
-            if food.grasp == "wrap":
-                res = ik.solve(model, goals, start=rest)
-                dls_thesis.add(res.converged, None, res.error_m)
-        results[(kind, "ours")] = ours
-        results[(kind, "thesis")] = base
-        if food.grasp == "wrap":
-            results[(kind, "dls, thesis goals")] = dls_thesis
-    text = report(results, foods)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    return text
+    out, warm = [], []
+    for p in group:
+        food = foods.foods[p["food"]]
+        spec = _spec(p["trunk"])
+        t0 = time.perf_counter()
+        res = solve(spec, _scene(np.array(p["pos"]), food.radius_m), food.grasp,
+                    warm=warm[-2:])
+        if res.found:
+            warm.append(res.angles)
+        out.append({"key": key_of(p), "exists": bool(res.found), "why": res.why,
+                    "seconds": time.perf_counter() - t0})
+    return out
 
 
-def report(results: dict[tuple[str, str], Row], foods) -> str:
-    lines = [
-        "# Feeding benchmark: grasps over a grid, back-and-forth at the end of each reach",
-        "",
-        f"Run {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC with "
-        "`.venv/bin/python benchmarks/feeding.py` on: " + describe() + ".",
-        "",
-        "Grid: 12 points per food (left/centre/right × near/far × low/high; y = ±0.14, 0 m; "
-        "pinch x = 0.18 / 0.30 m, z = −0.72 / −0.60 m; wrap x = 0.18 / 0.24 m, z = −0.64 / "
-        "−0.60 m), the thesis "
-        "trunk (config/trunk.yaml). *Reversals*: sign changes of a servo's velocity in the last "
-        "part of the reach, summed over the 40 servos and the grid; *worst servo*: the most "
-        "for one servo at one point. The thesis's *converged* means every goal within 1 mm in "
-        "5000 iterations. *Planned*: ours refuses a point out of its grasp's reach before any "
-        "IK (listed below); its other columns count the planned points.",
-        "",
-        "| food | grasp | method | planned | grasp converged | points with back-and-forth "
-        "| reversals | worst servo | worst grasp error (mm) | time per point (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for (kind, method), r in results.items():
-        planned = f"{r.planned}/{r.points}" if method == "ours" else "–"
-        rev = "–" if method == "dls, thesis goals" else str(r.reversals)
-        worst = "–" if method == "dls, thesis goals" else str(r.worst_servo)
-        seen = r.planned if method == "ours" else r.points
-        pts = "–" if method == "dls, thesis goals" else f"{r.points_with_reversal}/{seen}"
-        err = f"{r.error_mm:.2f}" if r.converged else "–"
-        per = f"{r.seconds / max(r.points, 1):.2f}" if method != "dls, thesis goals" else "–"
-        tried = r.planned if method == "ours" else r.points  # ours refuses out-of-reach first
-        lines.append(f"| {kind} | {foods.foods[kind].grasp} | {method} | {planned} | "
-                     f"{r.converged}/{tried} | {pts} | {rev} | {worst} | {err} | {per} |")
-    refused = [(k, s) for (k, m), r in results.items() if m == "ours" for s in r.refused or []]
-    if refused:
-        lines += ["", "Points ours refused (with the planner's reason):", ""]
-        lines += [f"- {k} {s}" for k, s in refused]
-    lines += [
-        "",
-        "How to read it: the thesis's fixed step never shrinks, so near the goal every joint "
-        "keeps stepping ±θ_i — its last part is nothing but back-and-forth, and the wrap's "
-        "literal goals cannot all be met by a trunk of this shape (P14→P17 is 7 cm of trunk, "
-        "Q1→Q2 five food radii), so neither solver converges on them. Ours stops above the "
-        "food and comes down in one blend, so each servo moves one way.",
-        "",
-    ]
-    return "\n".join(lines)
+def grasp_poses(todo: list[dict], fresh: bool, workers: int) -> dict[str, dict]:
+    version = oracle_version()
+    cache: dict = {}
+    if CACHE.exists() and not fresh:
+        raw = json.loads(CACHE.read_text())
+        if raw.get("oracle") == version:
+            cache = raw["rows"]
+    missing = [p for p in todo if key_of(p) not in cache]
+    groups: dict[tuple, list[dict]] = {}
+    for p in missing:
+        groups.setdefault((p["trunk"], p["food"], p["set"]), []).append(p)
+    # split big groups so two workers share the load; each part warm-starts on its own
+    parts = [g[i:i + 20] for g in groups.values() for i in range(0, len(g), 20)]
+    if parts:
+        print(f"grasp-pose solver: {len(missing)} placements ...", file=sys.stderr)
+        for rows in _map(_oracle_group, parts, workers, None):
+            for r in rows:
+                cache[r.pop("key")] = r
+        CACHE.parent.mkdir(parents=True, exist_ok=True)
+        CACHE.write_text(json.dumps({"oracle": version, "rows": cache}, indent=0))
+    return cache
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner under test (imported from its own tree in worker processes)
+
+
+def _use_tree(tree: str | None) -> None:
+    if tree:
+        sys.path.insert(0, tree)
+
+
+_MODELS: dict = {}
+
+
+def _model(trunk: str):
+    if trunk not in _MODELS:
+        import trunkbot
+        _MODELS[trunk] = trunkbot.load(None if TRUNKS[trunk] is None else
+                                       str(ROOT / TRUNKS[trunk])).model
+    return _MODELS[trunk]
+
+
+def _plan(trunk: str, food: str, pos: np.ndarray):
+    """(plan | None, reason, message, seconds)."""
+    from trunkbot.behaviors.feeding import FeedOptions, plan_feed
+    from trunkbot.errors import PlanError, TrunkbotError
+    model = _model(trunk)
+    t0 = time.perf_counter()
+    try:
+        plan = plan_feed(model, food, pos, options=FeedOptions(load_check="off"))
+        return plan, "planned", "", time.perf_counter() - t0
+    except PlanError as exc:
+        reason = getattr(exc, "reason", None) or "unlabelled"
+        return None, str(reason), str(exc)[:160], time.perf_counter() - t0
+    except TrunkbotError as exc:
+        return None, f"error:{type(exc).__name__}", str(exc)[:160], time.perf_counter() - t0
+    except Exception as exc:  # a crash is a finding, not a reason to stop the benchmark
+        return None, f"crash:{type(exc).__name__}", str(exc)[:160], time.perf_counter() - t0
+
+
+def _phases(plan) -> list[tuple[str, float, float]]:
+    return [(p.name, float(p.start_s), float(p.end_s)) for p in plan.trajectory.phases]
+
+
+def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
+    from oracle import motion
+    spec = _spec(trunk)
+    traj = plan.trajectory
+    phases = _phases(plan)
+    grasp_t = phases[0][2] if phases else float(traj.times[-1])
+    scene = _scene(pos, float(plan.food.radius_m))
+    chk = motion.check(spec, traj.times, traj.angles, scene, plan.grasp, grasp_t, phases)
+    rev = 0
+    for _, a, b in phases:
+        rev += motion.reversals(traj.times, traj.angles, b - 0.2 * (b - a), b)
+    step_limit = float((spec.velocity / spec.rate_hz).min())
+    return {"faults": chk.faults, "clearance": chk.clearance_m, "where": chk.where,
+            "press": chk.contact_press_m, "vel": chk.velocity_fraction,
+            "acc": chk.acceleration_fraction, "step_deg": float(np.degrees(chk.max_step_rad)),
+            "step_fraction": chk.max_step_rad / step_limit, "reversals": rev,
+            "duration_s": float(traj.duration_s), "side": plan.side}
+
+
+def _plan_group(args: tuple[str | None, dict, list[dict]]) -> list[dict]:
+    _, specs, group = args  # the tree is on sys.path already (the pool initializer)
+    _SPECS.update(specs)  # this tree's specs: the same checks whichever planner is measured
+    out = []
+    for p in group:
+        pos = np.array(p["pos"], dtype=float)
+        plan, reason, msg, secs = _plan(p["trunk"], p["food"], pos)
+        row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs}
+        if plan is not None:
+            row.update(_measure(p["trunk"], p["food"], pos, plan))
+            if p["stable"]:
+                seed = int(hashlib.sha256(key_of(p).encode()).hexdigest()[:8], 16)
+                rng = np.random.default_rng(seed)
+                a = rng.uniform(0, 2 * np.pi)
+                moved = pos + DISPLACE_M * np.array([np.cos(a), np.sin(a), 0.0])
+                plan2, reason2, _, _ = _plan(p["trunk"], p["food"], moved)
+                if plan2 is not None:
+                    from oracle.motion import phase_distance
+                    d = phase_distance((plan.trajectory.times, plan.trajectory.angles,
+                                        _phases(plan)),
+                                       (plan2.trajectory.times, plan2.trajectory.angles,
+                                        _phases(plan2)))
+                    row["stability_deg"] = float(np.degrees(d))
+                else:
+                    row["stability_refused"] = reason2
+        out.append(row)
+    return out
+
+
+def _map(fn, items: list, workers: int, tree: str | None) -> list:
+    if workers <= 1:
+        _use_tree(tree)
+        return [fn(x) for x in items]
+    ctx = mp.get_context("spawn")  # a fresh interpreter: it imports the tree's own trunkbot
+    with ctx.Pool(workers, initializer=_use_tree, initargs=(tree,)) as pool:
+        return pool.map(fn, items, chunksize=1)
+
+
+def run_planner(label: str, tree: str | None, todo: list[dict], workers: int) -> dict:
+    specs = {t: _spec(t) for t in dict.fromkeys(p["trunk"] for p in todo)}
+    parts = [(tree, specs, todo[i:i + 10]) for i in range(0, len(todo), 10)]
+    print(f"planner {label}: {len(todo)} placements ...", file=sys.stderr)
+    t0 = time.perf_counter()
+    rows = [r for rows in _map(_plan_group, parts, workers, tree) for r in rows]
+    wall = time.perf_counter() - t0
+    return {"label": label, "when": f"{dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC",
+            "commit": _commit(tree), "wall_s": wall, "machine": describe("scipy"),
+            "rows": {r.pop("key"): r for r in rows}}
+
+
+def _commit(tree: str | None) -> str:
+    if tree:
+        stamp = Path(tree) / ".commit"
+        return stamp.read_text().strip() if stamp.exists() else tree
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+
+
+def export_ref(ref: str) -> str:
+    """`git archive REF` into a temporary directory: that planner, untouched by this tree."""
+    out = Path(tempfile.mkdtemp(prefix=f"trunkbot-{ref.replace('/', '_')}-"))
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", ref],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "trunkbot"],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    (out / ".commit").write_text(f"{ref} {sha}\n")
+    return str(out)
+
+
+# ---------------------------------------------------------------------------------------------
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=HERE / "results" / "feeding.md")
+    ap.add_argument("--quick", action="store_true", help="3 placements, the default trunk")
+    ap.add_argument("--planners", default="current",
+                    help="comma-separated: 'current' (this tree) and/or git refs (e.g. main)")
+    ap.add_argument("--reuse", default="", help="comma-separated labels whose saved rows "
+                    "(results/feeding-LABEL.json) join the report without re-running")
+    ap.add_argument("--workers", type=int, default=WORKERS, help="processes (at most 2)")
+    ap.add_argument("--fresh", action="store_true", help="recompute the grasp-pose cache")
+    ap.add_argument("--out", type=Path, default=RESULTS / "feeding.md")
     args = ap.parse_args(argv)
-    print(run(args.out))
+    workers = max(1, min(WORKERS, args.workers))
+    trunks = ["thesis"] if args.quick else list(TRUNKS)
+    todo = [p for t in trunks for p in placements(t, _spec(t).length, args.quick)]
+    oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
+        {r.pop("key"): r for r in _oracle_group(todo)}
+    runs = []
+    for label in [s for s in args.planners.split(",") if s]:
+        tree = None if label == "current" else export_ref(label)
+        run = run_planner(label, tree, todo, workers)
+        runs.append(run)
+        if not args.quick:
+            (RESULTS / f"feeding-{label}.json").write_text(json.dumps(run))
+    for label in [s for s in args.reuse.split(",") if s]:
+        runs.append(json.loads((RESULTS / f"feeding-{label}.json").read_text()))
+    text = report(todo, oracle, runs, quick=args.quick, machine=describe("scipy"))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text)
     return 0
 
 

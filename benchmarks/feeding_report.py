@@ -1,0 +1,232 @@
+"""benchmarks/results/feeding.md from the rows of benchmarks/feeding.py (one module, one idea:
+the figures and their tables)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections import Counter
+
+import numpy as np
+
+CLEARANCE_KINDS = ("table", "items", "head", "self", "food")
+
+
+def key_of(p: dict) -> str:
+    """A placement's key in the cached and saved rows: trunk|food|x,y,z."""
+    return f"{p['trunk']}|{p['food']}|{','.join(f'{v:.6f}' for v in p['pos'])}"
+
+
+def _pct(a: int, b: int) -> str:
+    return f"{a}/{b} ({100.0 * a / b:.0f} %)" if b else "0/0"
+
+
+def _q(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
+    out = []
+    for p in todo:
+        k = key_of(p)
+        row = run["rows"].get(k)
+        if row is None:
+            continue
+        out.append({**p, **row, "exists": bool(oracle.get(k, {}).get("exists", False))})
+    return out
+
+
+def summary(rows: list[dict]) -> dict:
+    ex = [r for r in rows if r["exists"]]
+    planned = [r for r in rows if r["reason"] == "planned"]
+    checked_ok = [r for r in planned if not r.get("faults")]
+    t_all = [r["seconds"] for r in rows]
+    t_plan = [r["seconds"] for r in planned]
+    stab = [r["stability_deg"] for r in planned if "stability_deg" in r]
+    return {
+        "n": len(rows), "exists": len(ex),
+        "planned_where_exists": sum(r["reason"] == "planned" for r in ex),
+        "planned": len(planned), "clean": len(checked_ok),
+        "t_med": _q(t_all, 50), "t_p95": _q(t_all, 95),
+        "tp_med": _q(t_plan, 50), "tp_p95": _q(t_plan, 95),
+        "stab_med": _q(stab, 50), "stab_p95": _q(stab, 95),
+        "stab_max": max(stab) if stab else float("nan"), "stab_n": len(stab),
+    }
+
+
+def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machine: str
+           ) -> str:
+    now = f"{dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC"
+    cmd = "benchmarks/feeding.py" + (" --quick" if quick else "")
+    lines = [
+        "# Feeding benchmark: coverage, refusals, collisions, motion quality, planning time",
+        "",
+        f"Report written {now} by `.venv/bin/python {cmd}` (see its docstring for the "
+        "placements and the measures). Machine: " + machine + ".",
+        "",
+        "Each planner's rows were measured in the run named in its section (its time, commit "
+        "and load average). The grasp-pose solver and the collision checker are tests/oracle/ "
+        "(independent of trunkbot's IK and planner; flesh = tapered capsules). *Coverage* = "
+        "plans / placements where the solver finds a valid grasp pose (target >= 95 %). "
+        "*Clean* = plans the checker finds no fault in: no flesh closer than the trunk's "
+        "`planning.clearance_m` (10 mm when absent) to the table, other items, the head, "
+        "itself or (before the grasp, except the grasping flesh) the food; within joint, "
+        "velocity and acceleration limits at every 100 Hz control cycle.",
+        "",
+    ]
+    trunks = list(dict.fromkeys(p["trunk"] for p in todo))
+    # -- headline --------------------------------------------------------------------------
+    lines += ["## Summary", "",
+              "| planner | trunk | placements | grasp pose exists | coverage | planned | clean "
+              "plans | time per feed median / p95 (s) | planned feeds median / p95 (s) | "
+              "stability median / p95 / max (°) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for run in runs:
+        for trunk in trunks:
+            rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
+            if not rows:
+                continue
+            s = summary(rows)
+            lines.append(
+                f"| {run['label']} | {trunk} | {s['n']} | {s['exists']} | "
+                f"{_pct(s['planned_where_exists'], s['exists'])} | {s['planned']} | "
+                f"{_pct(s['clean'], s['planned'])} | {s['t_med']:.2f} / {s['t_p95']:.2f} | "
+                f"{s['tp_med']:.2f} / {s['tp_p95']:.2f} | {s['stab_med']:.1f} / "
+                f"{s['stab_p95']:.1f} / {s['stab_max']:.1f} (n={s['stab_n']}) |")
+    if len(runs) >= 2:
+        lines += ["", _ratios(todo, oracle, runs)]
+    for run in runs:
+        lines += _run_section(todo, oracle, run, trunks)
+    lines += _oracle_section(todo, oracle, trunks)
+    return "\n".join(lines) + "\n"
+
+
+def _ratios(todo: list[dict], oracle: dict, runs: list[dict]) -> str:
+    base, new = runs[-1], runs[0]
+    a = summary(_joined(todo, oracle, base))
+    b = summary(_joined(todo, oracle, new))
+    return (f"Ratios, {new['label']} / {base['label']} over both trunks: median time per feed "
+            f"{b['t_med'] / a['t_med']:.2f}×, p95 {b['t_p95'] / a['t_p95']:.2f}×; coverage "
+            f"{b['planned_where_exists']} vs {a['planned_where_exists']} of {a['exists']} "
+            f"placements with a grasp pose.")
+
+
+def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -> list[str]:
+    lines = ["", f"## Planner `{run['label']}` ({run['commit']}), run {run['when']}, "
+             f"{run['wall_s']:.0f} s wall", "", f"Machine at that run: {run['machine']}."]
+    for trunk in trunks:
+        rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
+        if not rows:
+            continue
+        lines += ["", f"### {run['label']} on {trunk}", "",
+                  "| food / set | placements | grasp pose exists | planned | coverage | "
+                  "planned, no pose found by the solver |", "|---|---|---|---|---|---|"]
+        groups = [(f"{f} grid", [r for r in rows if r["food"] == f and r["set"] == "grid"])
+                  for f in dict.fromkeys(r["food"] for r in rows)]
+        groups += [("random", [r for r in rows if r["set"] == "random"]), ("all", rows)]
+        for name, g in groups:
+            if not g:
+                continue
+            ex = [r for r in g if r["exists"]]
+            pl = [r for r in g if r["reason"] == "planned"]
+            lines.append(f"| {name} | {len(g)} | {len(ex)} | {len(pl)} | "
+                         f"{_pct(sum(r['reason'] == 'planned' for r in ex), len(ex))} | "
+                         f"{sum(not r['exists'] for r in pl)} |")
+        reasons = Counter(r["reason"] for r in rows if r["reason"] != "planned")
+        lines += ["", "Refusals by reason (all placements): " +
+                  (", ".join(f"`{k}` {v}" for k, v in reasons.most_common()) or "none") + "."]
+        lines += _confusion(rows)
+        examples = {}
+        for r in rows:
+            if r["reason"] != "planned" and r["reason"] not in examples:
+                examples[r["reason"]] = f"{r['food']} at {r['pos']}: {r['message']}"
+        if examples:
+            lines += ["", "One message per reason:", ""]
+            lines += [f"- `{k}`: {v}" for k, v in examples.items()]
+        lines += _quality(rows)
+    return lines
+
+
+def _confusion(rows: list[dict]) -> list[str]:
+    def outcome(r: dict) -> str:
+        if r["reason"] == "planned":
+            return "planned"
+        return "refused: out_of_reach" if r["reason"] == "out_of_reach" else "refused: other"
+
+    c = Counter((outcome(r), r["exists"]) for r in rows)
+    lines = ["", "Agreement of the planner with the independent solver:", "",
+             "| planner \\ solver | grasp pose exists | no grasp pose found |", "|---|---|---|"]
+    for o in ("planned", "refused: out_of_reach", "refused: other"):
+        lines.append(f"| {o} | {c[(o, True)]} | {c[(o, False)]} |")
+    oor = [r for r in rows if r["reason"] == "out_of_reach"]
+    agree = sum(not r["exists"] for r in oor)
+    lines += ["", f"`out_of_reach` refusals the solver agrees with: {_pct(agree, len(oor))}; "
+              f"placements without a grasp pose that the planner calls `out_of_reach`: "
+              f"{_pct(agree, sum(not r['exists'] for r in rows))}."]
+    return lines
+
+
+def _quality(rows: list[dict]) -> list[str]:
+    planned = [r for r in rows if r["reason"] == "planned"]
+    if not planned:
+        return ["", "No plans, so no motion-quality figures."]
+    kinds = Counter()
+    for r in planned:
+        for f in r["faults"]:
+            kinds[f.split(" ")[0]] += 1
+    lines = ["", f"Motion quality over the {len(planned)} plans:", "",
+             "| measure | value |", "|---|---|",
+             "| plans with a checker fault | "
+             f"{_pct(sum(bool(r['faults']) for r in planned), len(planned))} |",
+             "| faults by kind (plans) | " +
+             (", ".join(f"{k} {v}" for k, v in kinds.most_common()) or "none") + " |"]
+    for kind in CLEARANCE_KINDS:
+        vals = [r["clearance"][kind] for r in planned if kind in r["clearance"]]
+        if not vals:
+            continue
+        k = int(np.argmin(vals))
+        worst = [r for r in planned if kind in r["clearance"]][k]
+        lines.append(f"| min clearance to {kind} (mm): worst plan / median plan | "
+                     f"{min(vals) * 1000:.1f} ({worst['food']} at {worst['pos']}, "
+                     f"{worst['where'][kind]}) / {np.median(vals) * 1000:.1f} |")
+    press = [r["press"] for r in planned if np.isfinite(r["press"])]
+    if press:
+        lines.append(f"| grasping flesh into the food before the grasp (mm, worst) | "
+                     f"{-min(press) * 1000:.1f} |")
+    lines += [
+        f"| max velocity / limit (worst plan) | {max(r['vel'] for r in planned):.2f} |",
+        f"| max acceleration / limit (worst plan) | {max(r['acc'] for r in planned):.2f} |",
+        f"| max step per control cycle (°), worst plan; as a fraction of the slowest servo's "
+        f"limit | {max(r['step_deg'] for r in planned):.2f}; "
+        f"{max(r['step_fraction'] for r in planned):.2f} |",
+        f"| velocity reversals near goals (last 20 % of each scene): plans with any; median; "
+        f"max per plan | {_pct(sum(r['reversals'] > 0 for r in planned), len(planned))}; "
+        f"{np.median([r['reversals'] for r in planned]):.0f}; "
+        f"{max(r['reversals'] for r in planned)} |",
+        f"| feed duration (s): median / max | "
+        f"{np.median([r['duration_s'] for r in planned]):.1f} / "
+        f"{max(r['duration_s'] for r in planned):.1f} |",
+    ]
+    stab = [r["stability_deg"] for r in planned if "stability_deg" in r]
+    refused = Counter(r["stability_refused"] for r in planned if "stability_refused" in r)
+    if stab or refused:
+        lines.append(f"| path stability, food moved 5 mm: max joint-space distance (°) "
+                     f"median / p95 / max (n) | {_q(stab, 50):.1f} / {_q(stab, 95):.1f} / "
+                     f"{max(stab) if stab else float('nan'):.1f} ({len(stab)}); the moved food "
+                     f"refused: {sum(refused.values())} "
+                     f"{dict(refused) if refused else ''} |")
+    return lines
+
+
+def _oracle_section(todo: list[dict], oracle: dict, trunks: list[str]) -> list[str]:
+    lines = ["", "## The grasp-pose solver", "",
+             "| trunk | placements | pose found | seconds per placement median / max | "
+             "why not (the best try's failed test) |", "|---|---|---|---|---|"]
+    for trunk in trunks:
+        rs = [oracle[key_of(p)] for p in todo if p["trunk"] == trunk and key_of(p) in oracle]
+        why = Counter(r["why"].split(" ")[0] + " " + r["why"].split(" ")[1]
+                      for r in rs if not r["exists"] and " " in r["why"])
+        secs = [r["seconds"] for r in rs]
+        lines.append(f"| {trunk} | {len(rs)} | {sum(r['exists'] for r in rs)} | "
+                     f"{_q(secs, 50):.2f} / {max(secs) if secs else 0:.2f} | "
+                     f"{', '.join(f'{k} {v}' for k, v in why.most_common(6))} |")
+    return lines

@@ -1,0 +1,157 @@
+"""A timed plan checked the way the controller plays it: at the control rate.
+
+`check` samples the trajectory at every control cycle (``spec.rate_hz``, from its start; the
+controller interpolates linearly between the plan's samples) and at the plan's own samples,
+and measures every limit and clearance the issue asks for. It reports numbers; `Check.faults`
+turns them into the list of broken rules (empty: the plan is acceptable).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import collision as co
+from .kinematics import points
+from .spec import TrunkSpec
+
+VEL_TOL = 1.01  # finite differences of a correctly timed motion stay within the limit
+ACC_TOL = 1.05  # second differences average the acceleration over two cycles
+LIMIT_TOL_RAD = 1e-6
+
+
+@dataclass
+class Check:
+    """Worst values over a plan (m, rad, fractions of a limit)."""
+
+    samples: int
+    limit_excess_rad: float  # how far past a joint limit (<= 0: within)
+    velocity_fraction: float  # max |Δq/Δt| / limit over servos and cycles
+    acceleration_fraction: float
+    max_step_rad: float  # the largest change of one servo between two control cycles
+    clearance_m: dict[str, float]  # table, items, head, self, food (non-grasping flesh)
+    where: dict[str, str]  # the time and phase of each worst clearance
+    contact_press_m: float  # how far the grasping flesh presses into the food (< 0: into)
+    clearance_needed_m: float
+    faults: list[str] = field(default_factory=list)
+
+
+def control_times(times: np.ndarray, rate_hz: float) -> np.ndarray:
+    t0, t1 = float(times[0]), float(times[-1])
+    n = int(np.floor((t1 - t0) * rate_hz + 1e-9))
+    return np.append(t0 + np.arange(n + 1) / rate_hz, t1) if t0 + n / rate_hz < t1 - 1e-9 \
+        else t0 + np.arange(n + 1) / rate_hz
+
+
+def sample(times: np.ndarray, angles: np.ndarray, ts: np.ndarray) -> np.ndarray:
+    """Linear interpolation of angles (T, N, 2) at ts (K,), held outside the span."""
+    flat = angles.reshape(angles.shape[0], -1)
+    out = np.stack([np.interp(ts, times, flat[:, j]) for j in range(flat.shape[1])], -1)
+    return out.reshape(ts.size, *angles.shape[1:])
+
+
+def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scene, grasp: str,
+          grasp_t: float, phases: list[tuple[str, float, float]] | None = None) -> Check:
+    times = np.asarray(times, dtype=float)
+    angles = np.asarray(angles, dtype=float)
+    tc = control_times(times, spec.rate_hz)
+    qc = sample(times, angles, tc)
+    dt = np.diff(tc)
+    v = np.diff(qc, axis=0) / dt[:, None, None]
+    vel_frac = float((np.abs(v) / spec.velocity).max()) if v.size else 0.0
+    # accelerations only between full cycles (the last, shorter interval ends the motion)
+    full = np.abs(dt - 1.0 / spec.rate_hz) < 1e-9
+    a = np.diff(v, axis=0) / (1.0 / spec.rate_hz)
+    a = a[full[1:] & full[:-1]]
+    acc_frac = float((np.abs(a) / spec.acceleration).max()) if a.size else 0.0
+    lo, hi = spec.limits[:, :, 0], spec.limits[:, :, 1]
+    excess = float(max((angles - hi).max(), (lo - angles).max()))
+    max_step = float(np.abs(np.diff(qc, axis=0)).max()) if qc.shape[0] > 1 else 0.0
+
+    # clearances: at the control cycles and the plan's own samples
+    ts = np.union1d(tc, times)
+    q = sample(times, angles, ts)
+    fl = co.flesh(spec)
+    worst: dict[str, float] = {}
+    where: dict[str, str] = {}
+    press = np.inf
+    c0 = fl.first_sample_of_point(co.contact_from(spec.n, grasp))
+    free = np.arange(fl.seg.size) <= c0
+
+    def note(name: str, values: np.ndarray, t: np.ndarray) -> None:
+        if values.size == 0:
+            return
+        k = int(np.argmin(values))
+        if values[k] < worst.get(name, np.inf):
+            worst[name] = float(values[k])
+            where[name] = f"t={t[k]:.2f} s ({_phase_at(phases, float(t[k]))})"
+
+    for s in range(0, ts.size, 400):  # chunks: bounded memory for long plans
+        tt = ts[s:s + 400]
+        c = fl.centres(points(spec, q[s:s + 400]))
+        for name, gap in co.env_gap(spec, fl, scene, c).items():
+            note(name, gap.min(axis=1), tt)
+        note("self", co.self_gap(fl, c), tt)
+        before = tt < grasp_t - 1e-9
+        if before.any():
+            fg = co.sphere_gap(c[before], fl.radius, scene.food, scene.food_radius)
+            note("food", fg[:, free].min(axis=1), tt[before])
+            press = min(press, float(fg[:, ~free].min()))
+    need = spec.clearance_m
+    out = Check(int(tc.size), excess, vel_frac, acc_frac, max_step, worst, where, press, need)
+    if excess > LIMIT_TOL_RAD:
+        out.faults.append(f"a joint {np.degrees(excess):.2f}° past its limit")
+    if vel_frac > VEL_TOL:
+        out.faults.append(f"velocity {vel_frac:.0%} of its limit")
+    if acc_frac > ACC_TOL:
+        out.faults.append(f"acceleration {acc_frac:.0%} of its limit")
+    for name, gap in worst.items():
+        if gap < need - 1e-6:
+            out.faults.append(f"{name} clearance {gap * 1000:.1f} mm < {need * 1000:.0f} mm "
+                              f"at {where[name]}")
+    return out
+
+
+def _phase_at(phases: list[tuple[str, float, float]] | None, t: float) -> str:
+    for name, a, b in phases or []:
+        if a - 1e-9 <= t <= b + 1e-9:
+            return name
+    return "?"
+
+
+def reversals(times: np.ndarray, angles: np.ndarray, start_s: float, end_s: float,
+              min_fraction: float = 0.02) -> int:
+    """Sign changes of each servo's velocity between ``start_s`` and ``end_s``, summed over
+    servos; samples slower than ``min_fraction`` of that servo's peak there are ignored."""
+    v = np.diff(angles, axis=0) / np.diff(times)[:, None, None]
+    mid = (times[1:] + times[:-1]) / 2
+    w = v[(mid >= start_s) & (mid <= end_s)].reshape(-1, angles.shape[1] * 2)
+    if w.shape[0] < 2:
+        return 0
+    peak = np.abs(w).max(axis=0)
+    total = 0
+    for j in range(w.shape[1]):
+        x = w[:, j]
+        s = np.sign(x[np.abs(x) > max(1e-6, min_fraction * peak[j])])
+        total += int(np.count_nonzero(s[1:] != s[:-1]))
+    return total
+
+
+def phase_distance(a: tuple[np.ndarray, np.ndarray, list], b: tuple[np.ndarray, np.ndarray, list],
+                   samples: int = 200) -> float:
+    """The largest joint-space distance (rad, the 2-norm over all servos) between two plans,
+    phase by phase at the same fraction of each phase's duration. Plans whose phases differ
+    in name are compared over their whole duration."""
+    (ta, qa, pa), (tb, qb, pb) = a, b
+    names_a, names_b = [p[0] for p in pa], [p[0] for p in pb]
+    spans = list(zip(pa, pb, strict=True)) if names_a == names_b and pa else \
+        [(("all", ta[0], ta[-1]), ("all", tb[0], tb[-1]))]
+    worst = 0.0
+    u = np.linspace(0.0, 1.0, samples)
+    for (_, a0, a1), (_, b0, b1) in spans:
+        xa = sample(ta, qa, a0 + u * (a1 - a0))
+        xb = sample(tb, qb, b0 + u * (b1 - b0))
+        d = np.linalg.norm((xa - xb).reshape(samples, -1), axis=1)
+        worst = max(worst, float(d.max()))
+    return worst

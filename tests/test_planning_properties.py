@@ -1,0 +1,155 @@
+"""Property tests of the feeding planner (issue #9) over random placements and random scenes,
+on the default trunk and prototype8, measured by the independent checker in tests/oracle/:
+
+- every plan returned keeps every flesh sample (tapered capsules, checked at every control
+  cycle) `planning.clearance_m` (10 mm when absent) clear of the table, the other items, the
+  head spheres and itself, and — before the grasp, except the grasping flesh — the food;
+  stays within the joint limits; is timed within the velocity and acceleration limits; takes
+  the food from the side the thesis says (left for y >= 0);
+- every refusal is a PlanError carrying a non-empty machine-readable ``reason``.
+
+Example counts are small (each example plans a whole feed): the whole file runs in well under
+two minutes on the 2-core CI machine. Shrinking is off for the same reason: a failure prints the
+example that failed as drawn.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+from oracle import collision as co
+from oracle import motion
+from oracle.spec import load_spec
+
+import trunkbot
+from trunkbot.behaviors.feeding import FeedOptions, plan_feed
+from trunkbot.behaviors.foods import Item, Scene, Table, load_foods
+from trunkbot.errors import PlanError
+
+TRUNKS = {"thesis": None, "prototype8": "config/prototype8.yaml"}
+FOODS = load_foods()
+KINDS = tuple(FOODS.foods)
+OLD_PLANNER = importlib.util.find_spec("trunkbot.planning") is None
+old_planner_fails = pytest.mark.xfail(
+    OLD_PLANNER, strict=False,
+    reason="the keyframe planner on main (no trunkbot.planning yet) passes the table closer "
+    "than planning.clearance_m, ignores other items and refuses without a reason (issue #9)")
+
+PROPERTY = settings(max_examples=6, deadline=None, derandomize=True,
+                    phases=(Phase.explicit, Phase.reuse, Phase.generate),
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+_cache: dict = {}
+
+
+def _trunk(name: str):
+    if name not in _cache:
+        _cache[name] = (trunkbot.load(TRUNKS[name]).model, load_spec(TRUNKS[name]))
+    return _cache[name]
+
+
+def _check_plan(spec, plan, food_at: np.ndarray, radius: float, table: Table,
+                others: tuple = ()) -> None:
+    traj = plan.trajectory
+    phases = [(p.name, p.start_s, p.end_s) for p in traj.phases]
+    scene = co.Scene(table.top_z_m, table.edge_x_m, food_at, radius, others)
+    res = motion.check(spec, traj.times, traj.angles, scene, plan.grasp, phases[0][2], phases)
+    assert res.faults == [], res.faults
+    assert plan.side == ("left" if food_at[1] >= 0 else "right")
+
+
+def _refusal_has_reason(exc: PlanError) -> None:
+    reason = getattr(exc, "reason", None)
+    assert isinstance(reason, str) and reason.strip(), f"no reason on: {exc}"
+
+
+placement = st.tuples(st.sampled_from(tuple(TRUNKS)), st.sampled_from(KINDS),
+                      st.floats(0.2, 0.6), st.floats(-0.25, 0.25), st.floats(-0.9, -0.45))
+
+
+def _plan_at(trunk: str, kind: str, x: float, y: float, z: float):
+    model, spec = _trunk(trunk)
+    pos = np.array([x, y, z]) * spec.length
+    return spec, pos, plan_feed(model, kind, pos, options=FeedOptions(load_check="off"))
+
+
+@pytest.mark.timeout(150)
+@old_planner_fails
+@PROPERTY
+@given(placement)
+def test_every_plan_at_a_placement_is_clear_and_within_limits(p) -> None:
+    trunk, kind, x, y, z = p
+    try:
+        spec, pos, plan = _plan_at(trunk, kind, x, y, z)
+    except PlanError:
+        return  # refusals: the next test
+    r = FOODS.foods[kind].radius_m
+    _check_plan(spec, plan, pos, r, plan.table)
+
+
+@pytest.mark.timeout(150)
+@old_planner_fails
+@PROPERTY
+@given(placement)
+def test_every_refusal_at_a_placement_carries_a_reason(p) -> None:
+    try:
+        _plan_at(*p)
+    except PlanError as exc:
+        _refusal_has_reason(exc)
+
+
+@st.composite
+def scenes(draw):
+    """A table at a random height with 2-4 items on it, anywhere (some out of reach)."""
+    trunk = draw(st.sampled_from(tuple(TRUNKS)))
+    length = _trunk(trunk)[1].length
+    top = draw(st.floats(-0.9, -0.45)) * length
+    edge = draw(st.floats(0.1, 0.35)) * length
+    items: list[Item] = []
+    for _ in range(draw(st.integers(2, 4))):
+        kind = draw(st.sampled_from(KINDS))
+        r = FOODS.foods[kind].radius_m
+        x = edge + r + draw(st.floats(0.0, 0.9)) * length
+        y = draw(st.floats(-0.6, 0.6)) * length
+        pos = np.array([x, y, top + r])
+        if all(np.linalg.norm(pos - it.position_m) > r + FOODS.foods[it.kind].radius_m + 0.03
+               for it in items):
+            items.append(Item(kind, pos))
+    return trunk, Scene("random", "hypothesis", Table(top, edge), tuple(items))
+
+
+def _plan_scene(trunk: str, scene: Scene):
+    model, spec = _trunk(trunk)
+    target = scene.items[0]
+    plan = plan_feed(model, target.kind, scene=scene, options=FeedOptions(load_check="off"))
+    return spec, target, plan
+
+
+@pytest.mark.timeout(150)
+@old_planner_fails
+@PROPERTY
+@given(scenes())
+def test_every_plan_in_a_scene_keeps_clear_of_the_other_items(s) -> None:
+    trunk, scene = s
+    try:
+        spec, target, plan = _plan_scene(trunk, scene)
+    except PlanError:
+        return
+    others = tuple((it.position_m, FOODS.foods[it.kind].radius_m) for it in scene.items[1:])
+    _check_plan(spec, plan, target.position_m, FOODS.foods[target.kind].radius_m, scene.table,
+                others)
+
+
+@pytest.mark.timeout(150)
+@old_planner_fails
+@PROPERTY
+@given(scenes())
+def test_every_refusal_in_a_scene_carries_a_reason(s) -> None:
+    try:
+        _plan_scene(*s)
+    except PlanError as exc:
+        _refusal_has_reason(exc)
