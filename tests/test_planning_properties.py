@@ -110,7 +110,10 @@ def scenes(draw):
     top = draw(st.floats(-0.9, -0.45)) * length
     edge = draw(st.floats(0.1, 0.35)) * length
     items: list[Item] = []
-    for _ in range(draw(st.integers(2, 4))):
+    want = draw(st.integers(2, 4))
+    for _ in range(3 * want):  # an item drawn onto another is skipped
+        if len(items) == want:
+            break
         kind = draw(st.sampled_from(KINDS))
         r = FOODS.foods[kind].radius_m
         x = edge + r + draw(st.floats(0.0, 0.9)) * length
