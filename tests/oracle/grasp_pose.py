@@ -31,7 +31,7 @@ from scipy.optimize import least_squares
 from threadpoolctl import threadpool_limits
 
 from . import collision as co
-from .kinematics import frames_points
+from .kinematics import base_frame, frames_points
 from .spec import TrunkSpec
 
 TIP_TOL_M = 0.002
@@ -42,7 +42,7 @@ WRAP_GAP_MAX_M = 0.020  # the simulator's hold rule (25 mm) less the planner's 5
 WRAP_MIDDLE_DEG = 45.0
 WRAP_STEP_DEG = 15.0
 SPARE_M = 0.002
-SEEDS = 8
+SEEDS = 6
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,7 @@ class _Problem:
         self.tip_goal = f + np.array([0.0, 0.0, r + spec.radii[-1]])
         self.wp = co.wrap_points(self.n)
         self.sign = _side_sign(f)
+        self.base = base_frame(spec.tilt_rad)
 
     # -- geometry shared by the residuals and the acceptance test --------------------------
 
@@ -97,34 +98,121 @@ class _Problem:
         # rotate by +90°: the food's right (-y) goes to 0
         return np.arctan2(x, -y)
 
-    def residuals(self, q: np.ndarray) -> np.ndarray:
-        m = self.measures(q)
-        want = self.spec.clearance_m + SPARE_M
-        parts = [np.maximum(0.0, want - m[k]) for k in ("table", "items", "head") if k in m]
-        parts.append(np.maximum(0.0, want - m["food_gap"][:, self.free]))
-        parts.append(np.maximum(0.0, -m["food_gap"][:, ~self.free]))
+    def residuals_jac(self, x: np.ndarray, jac: bool = True
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The residuals (M,) of pose x (2N,) and, with ``jac``, their Jacobian (M, 2N).
+
+        Analytic: joint i turns everything beyond P_i about its axis through P_i, so
+        dP_k/dq = axis × (P_k − P_i) for i < k, and a segment direction d_j turns as axis × d_j
+        for i <= j. Every residual is a distance (or angle) of a few points, so its row is that
+        distance's gradient (a unit vector) times those points' Jacobians.
+        """
+        spec, fl, n = self.spec, self.fl, self.n
+        frames, pts = frames_points(spec, x.reshape(1, n, 2))
+        frames, pts = frames[0], pts[0]
+        c = fl.centres(pts)
+        r = fl.radius
+        want = spec.clearance_m + SPARE_M
+        rows: list[np.ndarray] = []  # residual values, each (m,)
+        grads: list[np.ndarray] = []  # each (m, 2N)
+        if jac:
+            parents = np.concatenate([self.base[None], frames[:-1]])
+            axes = np.stack([parents[:, :, 1], frames[:, :, 0]], 1)  # (N, 2, 3) head, pitch
+            lever = pts[None, :, :] - pts[:-1, None, :]  # (N, N+1, 3): P_k − P_i
+            lever *= (np.arange(n)[:, None] < np.arange(n + 1)[None, :])[:, :, None]
+            jp = np.cross(axes[:, :, None, :], lever[:, None, :, :])  # (N, 2, N+1, 3)
+            jp = jp.transpose(2, 3, 0, 1).reshape(n + 1, 3, 2 * n)  # (N+1, 3, 2N)
+            i = np.minimum(fl.seg, n - 1)
+            t = np.where(fl.seg >= n, 1.0, fl.frac)[:, None, None]
+            jc = jp[i] * (1 - t) + jp[i + 1] * t  # (S, 3, 2N)
+
+        def add(value: np.ndarray, grad_c: np.ndarray | None, jrows: np.ndarray | None,
+                active: np.ndarray | None = None) -> None:
+            """value (m,); d value / d point = grad_c (m, 3) on Jacobians jrows (m, 3, 2N)."""
+            rows.append(value if active is None else np.where(active, value, 0.0))
+            if jac:
+                g = np.einsum("mj,mjk->mk", grad_c, jrows)
+                grads.append(g if active is None else g * active[:, None])
+
+        def hinge_gap(gap: np.ndarray, unit: np.ndarray, jrows, floor: float) -> None:
+            """Penalise gap < floor: residual floor − gap, gradient −unit."""
+            add(np.maximum(0.0, floor - gap), -unit, jrows, gap < floor)
+
+        # table
+        top, edge = self.scene.table_top, self.scene.table_edge
+        dist = co.table_distance(c, top, edge)
+        normal = np.zeros_like(c)
+        if edge is None:
+            normal[:, 2] = 1.0
+        else:
+            dx, dz = edge - c[:, 0], c[:, 2] - top
+            out = np.hypot(np.maximum(dx, 0), np.maximum(dz, 0))
+            inside = (dx <= 0) & (dz <= 0)
+            safe = np.maximum(out, 1e-12)
+            normal[:, 0] = np.where(inside, np.where(-dx < -dz, -1.0, 0.0),
+                                    -np.maximum(dx, 0) / safe)
+            normal[:, 2] = np.where(inside, np.where(-dx < -dz, 0.0, 1.0),
+                                    np.maximum(dz, 0) / safe)
+        hinge_gap(dist - r, normal, jc if jac else None, want)
+        # spheres: other items, the head, the food (free flesh), the food (grasping flesh)
+        spheres = [(np.asarray(p, float), rr, None, want) for p, rr in self.scene.others]
+        spheres += [(p, rr, None, want) for p, rr in
+                    zip(spec.head_centres, spec.head_radii, strict=True)]
+        spheres += [(self.scene.food, self.scene.food_radius, self.free, want),
+                    (self.scene.food, self.scene.food_radius, ~self.free, 0.0)]
+        for centre, radius, which, floor in spheres:
+            sel = slice(None) if which is None else which
+            d = c[sel] - centre
+            norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+            hinge_gap(norm - r[sel] - radius, d / norm[:, None], jc[sel] if jac else None,
+                      floor)
+        # itself
         if self.pairs.size:
             a, b = self.pairs[:, 0], self.pairs[:, 1]
-            c, r = m["c"], self.fl.radius
-            d = np.linalg.norm(c[:, a] - c[:, b], axis=-1) - r[a] - r[b]
-            parts.append(np.maximum(0.0, want - d))
-        pts, frames = m["pts"], m["frames"]
+            d = c[a] - c[b]
+            norm = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+            hinge_gap(norm - r[a] - r[b], d / norm[:, None],
+                      (jc[a] - jc[b]) if jac else None, want)
+        eye = np.eye(3)
         if self.grasp == "pinch":
-            parts.append(pts[:, -1, :] - self.tip_goal)
-            parts.append(0.05 * frames[:, -2:, :2, 2].reshape(q.shape[0], -1))
+            add(pts[-1] - self.tip_goal, eye, np.repeat(jp[-1:], 3, 0) if jac else None)
+            for j in (n - 2, n - 1):
+                dj = frames[j, :, 2]
+                jd = None
+                if jac:
+                    # d d_j / dq_(i,a) = axis_(i,a) × d_j for i <= j
+                    turn = np.cross(axes, dj)  # (N, 2, 3)
+                    turn[j + 1:] = 0.0
+                    jd = np.repeat(turn.transpose(2, 0, 1).reshape(1, 3, 2 * n), 2, 0)
+                add(0.05 * dj[:2], 0.05 * eye[:2], jd)
         else:
             ks = list(self.wp)
-            gap = (np.linalg.norm(pts[:, ks] - self.scene.food, axis=-1)
-                   - self.spec.radii[ks] - self.scene.food_radius)
-            parts.append(gap - WRAP_GAP_TARGET_M)
-            top = self.scene.food[2] + self.scene.food_radius
-            parts.append(np.maximum(0.0, pts[:, ks, 2] - top))
-            b = self._bearings(pts)
+            d = pts[ks] - self.scene.food
+            norm = np.linalg.norm(d, axis=1)
+            jk = jp[ks] if jac else None
+            add(norm - spec.radii[ks] - self.scene.food_radius - WRAP_GAP_TARGET_M,
+                d / norm[:, None], jk)
+            above = pts[ks, 2] - (self.scene.food[2] + self.scene.food_radius)
+            add(np.maximum(0.0, above), np.tile(eye[2], (3, 1)), jk, above > 0)
+            # bearings b = atan2(u, v), u = dx, v = −sign·dy (see _bearings)
+            u, v = d[:, 0], -self.sign * d[:, 1]
+            b = np.arctan2(u, v)
+            q2 = np.maximum(u * u + v * v, 1e-12)
+            gb = np.stack([v / q2, self.sign * u / q2, np.zeros(3)], 1)  # db/dP (3, 3)
             step = math.radians(WRAP_STEP_DEG) + 0.05
-            parts.append(0.03 * b[:, 1:2])
-            parts.append(0.05 * np.maximum(0.0, step - (b[:, 0] - b[:, 1]))[:, None])
-            parts.append(0.05 * np.maximum(0.0, step - (b[:, 1] - b[:, 2]))[:, None])
-        return np.concatenate([p.reshape(q.shape[0], -1) for p in parts], axis=1)
+            add(0.03 * b[1:2], 0.03 * gb[1:2], jk[1:2] if jac else None)
+            for hi_k, lo_k in ((0, 1), (1, 2)):
+                short = step - (b[hi_k] - b[lo_k])
+                active = np.array([short > 0])
+                if jac:
+                    g = 0.05 * (np.einsum("j,jk->k", gb[lo_k], jk[lo_k])
+                                - np.einsum("j,jk->k", gb[hi_k], jk[hi_k]))
+                    rows.append(np.array([max(0.0, 0.05 * short)]))
+                    grads.append(g[None] * active[:, None])
+                else:
+                    rows.append(np.array([max(0.0, 0.05 * short)]))
+        res = np.concatenate(rows)
+        return res, (np.concatenate(grads) if jac else None)
 
     def why_not(self, q: np.ndarray) -> str:
         """'' when ``q`` (N, 2) is a valid grasp pose, else the first failed test."""
@@ -167,17 +255,12 @@ class _Problem:
     # -- solving -----------------------------------------------------------------------------
 
     def fun(self, x: np.ndarray) -> np.ndarray:
-        return self.residuals(x.reshape(1, self.n, 2))[0]
+        return self.residuals_jac(x, jac=False)[0]
 
     def jac(self, x: np.ndarray) -> np.ndarray:
-        h = 1e-6
-        xs = np.repeat(x[None], x.size + 1, axis=0)
-        idx = np.arange(x.size)
-        # step inward at an upper bound so the probe stays within the limits
-        step = np.where(x + h > self.hi, -h, h)
-        xs[idx + 1, idx] += step
-        r = self.residuals(xs.reshape(-1, self.n, 2))
-        return ((r[1:] - r[0]) / step[:, None]).T
+        jm = self.residuals_jac(x)[1]
+        assert jm is not None
+        return jm
 
 
 def solve(spec: TrunkSpec, scene: co.Scene, grasp: str, seeds: int = SEEDS,
@@ -204,7 +287,7 @@ def _solve(spec: TrunkSpec, scene: co.Scene, grasp: str, seeds: int, rng_seed: i
     for k, x0 in enumerate(starts[:seeds]):
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         res = least_squares(prob.fun, x0, jac=prob.jac, bounds=(lo, hi), method="trf",
-                            max_nfev=100, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+                            max_nfev=80, xtol=1e-10, ftol=1e-10, gtol=1e-10)
         q = res.x.reshape(spec.n, 2)
         why = prob.why_not(q)
         if not why:
