@@ -186,18 +186,18 @@ def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys, tmp
     code, _out, err = run(capsys, "plan", "nut", "--at", "0.30", "0.05", "-0.55",
                           "--load-check", "off")
     assert code == 0, err
-    # With 5 cm of clearance asked for, there is no clear grasp: one line, a reason, what
+    # With 4 cm of clearance asked for, there is no clear grasp: one line, a reason, what
     # was tried, and a next step.
     text = (Path("trunkbot") / "data" / "trunk.yaml").read_text()
     assert "  clearance_m: 0.010" in text
     wide = tmp_path / "wide.yaml"
-    wide.write_text(text.replace("  clearance_m: 0.010", "  clearance_m: 0.050"))
+    wide.write_text(text.replace("  clearance_m: 0.010", "  clearance_m: 0.040"))
     code, out, err = run(capsys, "plan", "nut", "--at", "0.3", "0", "-0.2", "--load-check",
                          "off", "--config", str(wide), "--json")
     assert code == 3 and len(err.strip().splitlines()) == 1
     d = json.loads(out)
     assert d["ok"] is False and d["reason"] == "out_of_reach" and d["tried"]
-    assert "50 mm" in err and "reachable: grasp points within" in err
+    assert "40 mm" in err and "reachable: grasp points within" in err
 
 
 def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(capsys,

@@ -13,7 +13,6 @@ import trunkbot
 from trunkbot.behaviors.foods import Table
 from trunkbot.config import parse_config
 from trunkbot.errors import ConfigError
-from trunkbot.model import TrunkModel
 from trunkbot.motion.timing import joint_limits
 from trunkbot.planning import kinematics as kin
 from trunkbot.planning import optimise, sampling
@@ -93,16 +92,29 @@ def test_table_distance_is_the_box_distance(x, z):
 
 
 def test_the_margins_are_distances_less_the_clearance():
-    q = THESIS.straight()
+    q = random_poses(THESIS, 1, 5, 0.3)[0]
     ball = Ball("a", np.array([0.5, 0.0, -0.2]), 0.05)
     w = World(THESIS, Table(-0.7, 0.3), [ball], 0.01)
     m = w.margins(q[None])
     pts = THESIS.fk(q)
-    for k in range(1, THESIS.n + 1):  # P0 is fixed to the head: not checked
-        r = THESIS.radii[k]
-        assert m.table[0, k] == pytest.approx(box_distance(pts[k], -0.7, 0.3) - r - 0.01)
-        d = np.linalg.norm(pts[k] - ball.centre) - r - ball.radius
-        assert m.balls[0, k, 0] == pytest.approx(d - 0.01)
+    fl = w.flesh
+    for s in range(1, fl.seg.size):  # P0 is fixed to the head: not checked
+        # the flesh sample: a point of the tapered capsule, by hand
+        i, f = int(fl.seg[s]), float(fl.frac[s])
+        if i == THESIS.n:
+            centre, r = pts[-1], THESIS.radii[-1]
+        else:
+            centre = (1 - f) * pts[i] + f * pts[i + 1]
+            r = (1 - f) * THESIS.radii[i] + f * THESIS.radii[i + 1]
+        assert m.table[0, s] == pytest.approx(box_distance(centre, -0.7, 0.3) - r - 0.01)
+        d = np.linalg.norm(centre - ball.centre) - r - ball.radius
+        assert m.balls[0, s, 0] == pytest.approx(d - 0.01)
+    # every point P_k is a sample, and the samples along a segment are no farther apart
+    # than half the smaller radius (the sampled surface is the capsule's within ~1 %)
+    for k in range(THESIS.n + 1):
+        assert np.count_nonzero((fl.seg == k) & (fl.frac == 0.0)) == 1
+    gaps = np.diff(fl.arc)
+    assert np.all(gaps <= 0.5 * np.minimum(fl.radius[1:], fl.radius[:-1]) + 1e-12)
 
 
 @pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
@@ -113,12 +125,24 @@ def test_self_collision_sees_a_trunk_curled_onto_itself(model):
     curled[:, 0] = model.upper()[:, 0]  # every head joint at its limit: a full curl or more
     m = w.margins(curled[None])
     assert m.self_.min() < 0
-    # and the distance is the spheres' by hand
+    # and the distance is the flesh samples' by hand
     p = int(np.argmin(m.self_[0]))
-    i, j = w.pairs[p]
+    a, b = w.pairs[p]
     pts = model.fk(curled)
-    d = np.linalg.norm(pts[i] - pts[j]) - model.radii[i] - model.radii[j]
-    assert m.self_[0, p] == pytest.approx(d - 0.01)
+    fl = w.flesh
+
+    def sample(s):
+        i, f = int(fl.seg[s]), float(fl.frac[s])
+        if i == model.n:
+            return pts[-1], model.radii[-1]
+        return ((1 - f) * pts[i] + f * pts[i + 1],
+                (1 - f) * model.radii[i] + f * model.radii[i + 1])
+
+    (ca, ra), (cb, rb) = sample(a), sample(b)
+    assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01)
+    # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk)
+    assert np.all(fl.arc[w.pairs[:, 1]] - fl.arc[w.pairs[:, 0]]
+                  > 1.5 * (fl.radius[w.pairs[:, 0]] + fl.radius[w.pairs[:, 1]]))
 
 
 def test_the_shipped_heads_leave_the_rest_pose_and_the_mouth_free():
@@ -242,11 +266,3 @@ def test_backprop_of_a_held_point_matches_finite_differences(seed):
         up[idx] += eps
         dn[idx] -= eps
         assert grad[idx] == pytest.approx((loss(up)[0] - loss(dn)[0]) / (2 * eps), abs=1e-6)
-
-
-def test_a_trunk_model_built_here_has_no_self_pairs_between_neighbours():
-    raw = {"geometry": {"segments": [{"length_m": 0.05, "radius_m": 0.04}] * 6,
-                        "tip_radius_m": 0.03}}
-    m = TrunkModel(parse_config(raw, "t.yaml"))
-    w = World(m, Table(-5.0), [], 0.0)
-    assert all(j - i >= 2 for i, j in w.pairs)

@@ -1,13 +1,14 @@
 """The trunk's flesh against the world: signed distances and their gradients.
 
-The flesh is a sphere of radius w_i at every point P_i (the thesis's model, THESIS.md §3;
-neighbouring spheres overlap, so together they are the tapered trunk). Obstacles:
+The flesh is a tapered capsule along every segment P_i -> P_(i+1), its radius running from w_i
+to w_(i+1) (THESIS.md §3), sampled by spheres (`Flesh`): P_i itself and, between, as many as
+keep the sampled surface within about 1 % of the radius of the capsule's. Obstacles:
 
 - the table: the block ``x >= edge_x_m, z <= top_z_m`` (a floor: ``z <= top``);
 - spheres: the scene's other items, the food before it is grasped, the elephant's head/body
   (``head:`` in the trunk config);
-- the trunk itself: pairs of spheres far enough apart along the trunk (`self_pairs`) that
-  they only meet when the trunk curls back onto itself;
+- the trunk itself: pairs of samples far enough apart along the trunk (`Flesh.pairs`) that
+  they only meet when the trunk folds back onto itself;
 - a held food: a sphere fixed in the holding segment's frame, against the table, the items
   and the head.
 
@@ -19,7 +20,7 @@ a pose is clear when every margin is >= 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,7 +30,8 @@ from trunkbot.planning import kinematics as kin
 
 CONTACT_TOL_M = 0.003  # a grasping sphere may press this far into its food (soft flesh)
 TABLE_TOUCH_TOL_M = 0.001  # a grasping sphere beside the food may come this close to the top
-SELF_ARC = 2.0  # spheres this many (w_i + w_j) apart along the trunk are checked for contact
+SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk may not touch
+SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
 CHECK_TOL_M = 1e-4  # numerical slack of the final checks
 
 
@@ -51,15 +53,62 @@ class Held:
     radius: float
 
 
+@dataclass(frozen=True)
+class Flesh:
+    """Sample spheres of the trunk's flesh: ``seg`` (S,) the segment of each (N: the tip),
+    ``frac`` (S,) how far along it, ``radius`` (S,) m, ``arc`` (S,) m from P0, ``mix``
+    (S, N+1): sample centres = mix @ points; ``pairs`` (P, 2) samples that may not touch."""
+
+    seg: np.ndarray
+    frac: np.ndarray
+    radius: np.ndarray
+    arc: np.ndarray
+    mix: np.ndarray
+    pairs: np.ndarray
+
+    def first_of(self, point: int) -> int:
+        """The index of the sample at P_point."""
+        return int(np.flatnonzero((self.seg == point) & (self.frac == 0.0))[0])
+
+    def name(self, s: int) -> str:
+        i, f = int(self.seg[s]), float(self.frac[s])
+        return f"P{i}" if f == 0.0 else f"the flesh between P{i} and P{i + 1}"
+
+
+def flesh(model: TrunkModel) -> Flesh:
+    w, ll, n = model.radii, model.lengths, model.n
+    k = max(1, max(int(np.ceil(ll[i] / (SAMPLE_SPACING * min(w[i], w[i + 1]))))
+                   for i in range(n)))
+    seg = np.append(np.repeat(np.arange(n), k), n)
+    frac = np.append(np.tile(np.arange(k) / k, n), 0.0)
+    i = np.minimum(seg, n - 1)
+    f = np.where(seg >= n, 1.0, frac)
+    mix = np.zeros((seg.size, n + 1))
+    mix[np.arange(seg.size), i] = 1 - f
+    mix[np.arange(seg.size), i + 1] += f
+    radius = mix @ w
+    arc = mix @ np.concatenate([[0.0], np.cumsum(ll)])
+    a, b = np.triu_indices(seg.size, 1)
+    keep = (arc[b] - arc[a]) > SELF_ARC * (radius[a] + radius[b])
+    return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1))
+
+
+_FLESH: dict[int, Flesh] = {}
+
+
+def _flesh_of(model: TrunkModel) -> Flesh:
+    """`flesh` of a model, built once per model (it is a pure function of its geometry)."""
+    key = id(model)
+    if key not in _FLESH or _FLESH[key].mix.shape[1] != model.n + 1:
+        if len(_FLESH) > 32:
+            _FLESH.clear()
+        _FLESH[key] = flesh(model)
+    return _FLESH[key]
+
+
 def self_pairs(model: TrunkModel) -> np.ndarray:
-    """(P, 2) point index pairs (i < j) whose flesh may not meet: at least SELF_ARC·(w_i + w_j)
-    apart along the trunk (nearer spheres overlap by construction, or only meet when a joint
-    bends past what its servo can)."""
-    s = np.concatenate([[0.0], np.cumsum(model.lengths)])
-    w = model.radii
-    i, j = np.triu_indices(model.n + 1, k=2)
-    keep = (s[j] - s[i]) >= SELF_ARC * (w[i] + w[j])
-    return np.stack([i[keep], j[keep]], axis=1)
+    """(P, 2) flesh sample pairs that may not touch (see `flesh`)."""
+    return flesh(model).pairs
 
 
 def table_distance(table: Table, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,32 +154,35 @@ class Margins:
 class World:
     """What one stretch of the motion must keep clear of, with its requirements.
 
-    ``contact``: point indices that grasp; ``food``: the index in ``balls`` of the food they
-    grasp (they may touch it and the table beside it) or None; ``held``: the food carried.
+    ``contact_from``: the first segment whose flesh grasps (it may touch the food, and come
+    down to the table beside it; its own point P_contact_from may not); ``food``: the index in
+    ``balls`` of the food it grasps, or None; ``held``: the food carried.
     """
 
     model: TrunkModel
     table: Table
     balls: list[Ball]
     clearance: float
-    contact: tuple[int, ...] = ()
+    contact_from: int | None = None
     food: int | None = None
     held: Held | None = None
     held_on_table: bool = False  # the held food may still rest on the table (the lift)
-    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
 
     def __post_init__(self) -> None:
         m = self.model
-        if self.pairs.size == 0:
-            self.pairs = self_pairs(m)
-        b = m.n + 1 + (1 if self.held is not None else 0)
-        self.radii = np.concatenate([m.radii, [self.held.radius] if self.held else []])
+        fl = _flesh_of(m)
+        self.flesh = fl
+        self.pairs = fl.pairs
+        ns = fl.seg.size
+        b = ns + (1 if self.held is not None else 0)
+        self.radii = np.concatenate([fl.radius, [self.held.radius] if self.held else []])
         self.centres_o = (np.array([x.centre for x in self.balls]).reshape(-1, 3))
         self.radii_o = np.array([x.radius for x in self.balls])
         req_t = np.full(b, self.clearance)
         req_b = np.full((b, len(self.balls)), self.clearance)
-        contact = list(self.contact)
-        if contact:
+        if self.contact_from is not None:
+            cf = self.contact_from
+            contact = np.flatnonzero((fl.seg > cf) | ((fl.seg == cf) & (fl.frac > 0)))
             req_t[contact] = -TABLE_TOUCH_TOL_M
             if self.food is not None:
                 req_b[contact, self.food] = -CONTACT_TOL_M
@@ -140,24 +192,25 @@ class World:
         req_b[0] = -np.inf
         self.req_t, self.req_b = req_t, req_b
         self.req_p = np.full(self.pairs.shape[0], self.clearance)
-        # pair -> body incidence (+1 first, -1 second): the pairs' gradients in one product
-        self.incidence = np.zeros((b, self.pairs.shape[0]))
-        self.incidence[self.pairs[:, 0], np.arange(self.pairs.shape[0])] = 1.0
-        self.incidence[self.pairs[:, 1], np.arange(self.pairs.shape[0])] = -1.0
+        # the pairs' centre differences straight from the points: (P, N+1), one product
+        self.pair_mix = fl.mix[self.pairs[:, 0]] - fl.mix[self.pairs[:, 1]]
+        self.pair_radii = fl.radius[self.pairs[:, 0]] + fl.radius[self.pairs[:, 1]]
 
     def with_(self, **changes: object) -> World:
-        kw = {k: getattr(self, k) for k in ("model", "table", "balls", "clearance", "contact",
-                                            "food", "held", "held_on_table", "pairs")}
+        kw = {k: getattr(self, k) for k in ("model", "table", "balls", "clearance",
+                                            "contact_from", "food", "held", "held_on_table")}
         kw.update(changes)
         return World(**kw)  # type: ignore[arg-type]
 
     # -- evaluation -------------------------------------------------------------------------
 
     def bodies(self, c: kin.Chain) -> np.ndarray:
+        """Centres (K, B, 3): the flesh samples, then the held food if any."""
+        flesh_c = np.matmul(self.flesh.mix, c.points)
         if self.held is None:
-            return c.points
+            return flesh_c
         food = kin.attached(c, self.held.hold - 1, self.held.offset)
-        return np.concatenate([c.points, food[:, None]], axis=1)
+        return np.concatenate([flesh_c, food[:, None]], axis=1)
 
     def margins(self, angles: np.ndarray) -> Margins:
         """Margins of poses (K, N, 2)."""
@@ -170,16 +223,21 @@ class World:
         """Σ max(0, buffer − margin)² over every pose and pair, and its gradient (K, N, 2)."""
         c = kin.chain(self.model, angles)
         _, parts = self._evaluate(c, grads=True, buffer=buffer)
-        value, g_bodies = parts
-        n1 = self.model.n + 1
+        value, (g_bodies, g_pairs) = parts
+        ns = self.flesh.seg.size
         extra = None if self.held is None else (self.bodies(c)[:, -1], g_bodies[:, -1])
-        grad = kin.backprop(c, g_bodies[:, :n1],
+        g_points = np.matmul(self.flesh.mix.T, g_bodies[:, :ns])
+        if g_pairs is not None:
+            g_points += np.matmul(self.pair_mix.T, g_pairs)
+        grad = kin.backprop(c, g_points,
                             *(extra if extra else (None, None)),
                             extra_segment=(self.held.hold - 1) if self.held else 0)
         return value, grad
 
     def _evaluate(self, c: kin.Chain, grads: bool, buffer: float = 0.0
-                  ) -> tuple[Margins, tuple[float, np.ndarray]]:
+                  ) -> tuple[Margins, tuple[float, tuple[np.ndarray, np.ndarray | None]]]:
+        """Margins, and with ``grads`` the penalty and its gradient with respect to the bodies
+        (K, B, 3) and to the pairs' differences (K, P, 3)."""
         bodies = self.bodies(c)  # (K, B, 3)
         r = self.radii
         dt, gt = table_distance(self.table, bodies)
@@ -190,13 +248,12 @@ class World:
             mb = dist - r[None, :, None] - self.radii_o[None, None] - self.req_b
         else:
             mb = np.zeros((bodies.shape[0], bodies.shape[1], 0))
-        pi, pj = self.pairs[:, 0], self.pairs[:, 1]
-        dp = c.points[:, pi] - c.points[:, pj]
-        lp = np.linalg.norm(dp, axis=-1)
-        mp = lp - r[pi] - r[pj] - self.req_p
+        dp = np.matmul(self.pair_mix, c.points)  # (K, P, 3)
+        lp = np.sqrt(np.einsum("kpj,kpj->kp", dp, dp))
+        mp = lp - self.pair_radii - self.req_p
         margins = Margins(mt, mb, mp)
         if not grads:
-            return margins, (0.0, np.empty(0))
+            return margins, (0.0, (np.empty(0), None))
         g = np.zeros(bodies.shape)
         ht = np.maximum(buffer - mt, 0.0)  # hinges
         ht[~np.isfinite(ht)] = 0.0
@@ -208,13 +265,12 @@ class World:
             value += float(np.sum(hb * hb))
             unit = diff / np.maximum(dist, 1e-12)[..., None]
             g -= 2 * np.einsum("kbm,kbmj->kbj", hb, unit)
-        if pi.size:
+        gp = None
+        if self.pairs.size:
             hp = np.maximum(buffer - mp, 0.0)
             value += float(np.sum(hp * hp))
-            unit = dp / np.maximum(lp, 1e-12)[..., None]
-            gp = -2 * hp[..., None] * unit
-            g += np.einsum("bp,kpj->kbj", self.incidence, gp)
-        return margins, (value, g)
+            gp = (-2 * hp / np.maximum(lp, 1e-12))[..., None] * dp
+        return margins, (value, (g, gp))
 
     def margin_rows(self, angle: np.ndarray) -> np.ndarray:
         """Every margin of one pose (N, 2), flattened: table (B), balls (B·M), self (P)."""
@@ -228,9 +284,11 @@ class World:
         nb = bodies.shape[0]
         nm = len(self.balls)
         segs = np.arange(-1, self.model.n)  # P_k moves with joints 0 … k−1
+        jp = kin.point_jacobians(c, c.points[0], segs)  # (N+1, 3, 2N)
+        jb = np.einsum("sp,pjd->sjd", self.flesh.mix, jp)
         if self.held is not None:
-            segs = np.append(segs, self.held.hold - 1)
-        jb = kin.point_jacobians(c, bodies, segs)  # (B, 3, 2N)
+            jh = kin.point_jacobians(c, bodies[-1:], np.array([self.held.hold - 1]))
+            jb = np.concatenate([jb, jh])
         _, gt = table_distance(self.table, bodies)  # (B, 3)
         r = np.asarray(rows, dtype=int)
         out = np.zeros((r.size, jb.shape[2]))
@@ -246,7 +304,7 @@ class World:
         if p.any():
             pk = r[p] - nb - nb * nm
             pi, pj = self.pairs[pk, 0], self.pairs[pk, 1]
-            d = c.points[0, pi] - c.points[0, pj]
+            d = bodies[pi] - bodies[pj]
             u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
             out[p] = np.einsum("rj,rjd->rd", u, jb[pi] - jb[pj])
         return out
@@ -255,12 +313,11 @@ class World:
 
     def explain(self, angle: np.ndarray) -> str:
         """The worst pair of one pose in words: 'P12 12 mm inside the table' or 'P3 4.0 mm
-        from P20 (the trunk itself; 10 mm needed)'."""
-        margin, what = self.describe_worst(angle)
-        a, _, b = what.partition(" and ")
+        from P20 (the trunk itself) (10 mm needed)'."""
+        margin, a, b = self._worst_pair(angle)
         gap = margin + self.clearance
         if gap < 0:
-            return f"{a} {-gap * 1000:.0f} mm inside {b}"
+            return f"{a} {-gap * 1000:.0f} mm into {b}"
         return f"{a} {gap * 1000:.1f} mm from {b} ({self.clearance * 1000:.0f} mm needed)"
 
     def explain_path(self, angles: np.ndarray) -> str:
@@ -269,19 +326,22 @@ class World:
 
     def describe_worst(self, angle: np.ndarray) -> tuple[float, str]:
         """(margin, what) of the worst pair of one pose (N, 2): e.g. 'P7 and the table'."""
+        margin, a, b = self._worst_pair(angle)
+        return margin, f"{a} and {b}"
+
+    def _worst_pair(self, angle: np.ndarray) -> tuple[float, str, str]:
         m = self.margins(angle[None])
-        n = self.model.n
+        ns = self.flesh.seg.size
 
         def body(k: int) -> str:
-            return "the held food" if k > n else f"P{k}"
+            return "the held food" if k >= ns else self.flesh.name(k)
 
-        cands = [(float(m.table[0].min()), f"{body(int(np.argmin(m.table[0])))} and the "
-                                           f"table")]
+        cands = [(float(m.table[0].min()), body(int(np.argmin(m.table[0]))), "the table")]
         if m.balls.size:
             b, o = np.unravel_index(int(np.argmin(m.balls[0])), m.balls[0].shape)
-            cands.append((float(m.balls[0, b, o]), f"{body(int(b))} and {self.balls[o].name}"))
+            cands.append((float(m.balls[0, b, o]), body(int(b)), self.balls[o].name))
         if m.self_.size:
             p = int(np.argmin(m.self_[0]))
-            cands.append((float(m.self_[0, p]), f"P{self.pairs[p, 0]} and P{self.pairs[p, 1]} "
-                                                f"(the trunk itself)"))
+            a, b = (self.flesh.name(int(x)) for x in self.pairs[p])
+            cands.append((float(m.self_[0, p]), a, f"{b} (the trunk itself)"))
         return min(cands)

@@ -153,16 +153,21 @@ class PoseResult:
 
 def _goal_points(world: World, q: np.ndarray, ks: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (G, 3) and Jacobian (3G, 2N) of bodies ``ks`` of one pose: P_k for k <= N,
-    the held food for k = N + 1."""
+    """Positions (G, 3) and Jacobian (3G, 2N) of goal bodies ``ks`` of one pose: P_k for
+    k <= N, the held food for k = N + 1."""
     model = world.model
     c = kin.chain(model, q[None])
-    bodies = world.bodies(c)[0]
-    segs = np.arange(-1, model.n)
-    if world.held is not None:
-        segs = np.append(segs, world.held.hold - 1)
-    jac = kin.point_jacobians(c, bodies[ks], segs[ks])  # (G, 3, 2N)
-    return bodies[ks], jac.reshape(-1, jac.shape[2])
+    pts = np.empty((ks.size, 3))
+    segs = np.empty(ks.size, dtype=int)
+    held = ks > model.n
+    pts[~held] = c.points[0, ks[~held]]
+    segs[~held] = ks[~held] - 1  # P_k moves with joints 0 … k−1
+    if held.any():
+        assert world.held is not None, "a goal on the held food needs a world that holds one"
+        pts[held] = kin.attached(c, world.held.hold - 1, world.held.offset)[0]
+        segs[held] = world.held.hold - 1
+    jac = kin.point_jacobians(c, pts, segs)  # (G, 3, 2N)
+    return pts, jac.reshape(-1, jac.shape[2])
 
 
 def _goal_error(world: World, q: np.ndarray, goals: list[tuple[int, np.ndarray]]) -> float:

@@ -64,10 +64,10 @@ class Worlds:
     carry: World | None = None  # lift -> mouth: the food held
     back: World | None = None  # mouth -> rest: the food eaten
 
-    def holding(self, held: Held, contact: tuple[int, ...]) -> None:
+    def holding(self, held: Held, contact: int) -> None:
         base = self.approach
         balls = base.balls[1:]  # the food is held now, no longer an obstacle
-        self.lift = base.with_(balls=balls, held=held, contact=contact, food=None,
+        self.lift = base.with_(balls=balls, held=held, contact_from=contact, food=None,
                                held_on_table=True)
         self.carry = base.with_(balls=balls, held=held)
         self.back = base.with_(balls=balls)
@@ -83,8 +83,13 @@ def make_worlds(req: Request) -> Worlds:
     head = [Ball(f"the head (head.spheres[{i}])", np.asarray(h.center_m, float),
                  float(h.radius_m)) for i, h in enumerate(getattr(m.config, "head", ()))]
     approach = World(m, req.scene.table, [food, *items, *head], clearance)
-    contact = tuple(int(k) for k in g.contact_points(m, req.grasp))
-    return Worlds(approach, approach.with_(contact=contact, food=0))
+    return Worlds(approach, approach.with_(contact_from=contact_from(m.n, req.grasp), food=0))
+
+
+def contact_from(n: int, grasp: str) -> int:
+    """The first segment whose flesh grasps: a pinch's last (to the tip), a wrap's from the
+    segment that leads to the first wrapping point (P14 of 20) on."""
+    return n - 1 if grasp == "pinch" else g.wrap_points(n)[0] - 1
 
 
 def _goals(goals: list[ik.Goal]) -> list[tuple[int, np.ndarray]]:
@@ -272,7 +277,7 @@ def _build_route(req: Request) -> Route:
 
     # -- scene 2: lift and to the mouth, the food held --------------------------------------
     held = Held(hold, offset, food.radius_m)
-    worlds.holding(held, tuple(int(k) for k in g.contact_points(m, req.grasp)))
+    worlds.holding(held, contact_from(m.n, req.grasp))
     assert worlds.lift is not None and worlds.carry is not None and worlds.back is not None
     carry = Carry(hold, offset, food.radius_m)
     solver.table = req.scene.table
