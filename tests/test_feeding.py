@@ -260,15 +260,16 @@ def test_the_wrap_closes_around_the_apple_where_the_qa_report_saw_no_grasp():
     assert seen.grasped and seen.reached_mouth
 
 
-@pytest.mark.parametrize(("kind", "at"), [("nut", (0.26, 0.12, -0.628)),
-                                         ("banana", (0.24, -0.12, -0.622)),
-                                         ("carrot", (0.30, 0.10, -0.625))])
+@pytest.mark.parametrize(("kind", "at"), [("nut", (0.26, 0.12, -0.628))])
 def test_a_wrap_that_would_not_hold_the_food_is_refused(kind, at):
     """The trunk's wrapping end is 3-5 cm thick: around a nut lying on a table its spheres
     stay more than 2 cm from it, so the wrap would not hold: refused, saying why (exit 3).
 
-    (Each food alone on its table, where the table scene had them before its items were
-    spread out: there the neighbours, now obstacles, left no room for a wrap at all.)"""
+    (The nut alone on its table, where the table scene had it before its items were spread
+    out: there the neighbours, now obstacles, leave no room for a wrap at all. The banana and
+    the carrot, 15-18 mm thick, are no longer in this list: with the wrapping flesh kept
+    planning.clearance_m above the table, the wrap sits higher and comes within the
+    simulator's hold distance of them.)"""
     with pytest.raises(PlanError, match=rf"the wrap would not hold the {kind} at .*P14–P20 "
                                         r"within 20 mm .*try --grasp pinch") as refused:
         plan_feed(MODEL, kind, np.array(at), options=FeedOptions(grasp="wrap",

@@ -96,8 +96,10 @@ class WrapLayout:
 
 
 def wrap_layout(model: TrunkModel, position: np.ndarray, radius_m: float, side: str,
-                table: Table | None = None, gap_m: float = 0.004) -> WrapLayout:
-    """Feasible thesis-shaped wrap goals (see the module docstring)."""
+                table: Table | None = None, gap_m: float = 0.004,
+                table_gap_m: float | None = None) -> WrapLayout:
+    """Feasible thesis-shaped wrap goals (see the module docstring); ``table_gap_m`` (default
+    ``gap_m``): how far above the table top the wrapping flesh stays."""
     p = np.asarray(position, dtype=float)
     ks = wrap_points(model.n)
     w = model.radii
@@ -115,7 +117,8 @@ def wrap_layout(model: TrunkModel, position: np.ndarray, radius_m: float, side: 
         off = np.array([rr * math.cos(b), rr * math.sin(b), 0.0])
         g = p + _mirror_y(off, side)
         if table is not None and (table.edge_x_m is None or g[0] >= table.edge_x_m - w[k]):
-            g[2] = max(g[2], table.top_z_m + float(w[k]) + gap_m)  # the flesh stays on top
+            lift = gap_m if table_gap_m is None else table_gap_m
+            g[2] = max(g[2], table.top_z_m + float(w[k]) + lift)  # the flesh stays on top
         goals.append(Goal(k, g))
     sign = 1.0 if side == "left" else -1.0
     return WrapLayout(goals, (ring[0], ring[1], ring[2]),
@@ -123,8 +126,9 @@ def wrap_layout(model: TrunkModel, position: np.ndarray, radius_m: float, side: 
 
 
 def wrap_goals(model: TrunkModel, position: np.ndarray, radius_m: float, side: str,
-               table: Table | None = None, gap_m: float = 0.004) -> list[Goal]:
-    return wrap_layout(model, position, radius_m, side, table, gap_m).goals
+               table: Table | None = None, gap_m: float = 0.004,
+               table_gap_m: float | None = None) -> list[Goal]:
+    return wrap_layout(model, position, radius_m, side, table, gap_m, table_gap_m).goals
 
 
 def lifted(goals: list[Goal], lift_m: float) -> list[Goal]:

@@ -13,8 +13,9 @@ keep the sampled surface within about 1 % of the radius of the capsule's. Obstac
   and the head.
 
 Every distance is checked against a *requirement*: ``clearance_m`` for everything, except the
-grasp's own contact (the grasping spheres may touch, and press `CONTACT_TOL_M` into, the food
-they grasp, and come down to the table top beside it). ``margin = distance − requirement``;
+grasp's own contact (the grasping flesh may touch, and press `CONTACT_TOL_M` into, the food
+it grasps; the held food may still rest on the table while it is lifted).
+``margin = distance − requirement``;
 a pose is clear when every margin is >= 0.
 """
 
@@ -29,7 +30,7 @@ from trunkbot.model import TrunkModel
 from trunkbot.planning import kinematics as kin
 
 CONTACT_TOL_M = 0.003  # a grasping sphere may press this far into its food (soft flesh)
-TABLE_TOUCH_TOL_M = 0.001  # a grasping sphere beside the food may come this close to the top
+TABLE_TOUCH_TOL_M = 0.001  # the held food may sink this far into the table as it is lifted
 SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk may not touch
 SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
 CHECK_TOL_M = 1e-4  # numerical slack of the final checks
@@ -154,9 +155,9 @@ class Margins:
 class World:
     """What one stretch of the motion must keep clear of, with its requirements.
 
-    ``contact_from``: the first segment whose flesh grasps (it may touch the food, and come
-    down to the table beside it; its own point P_contact_from may not); ``food``: the index in
-    ``balls`` of the food it grasps, or None; ``held``: the food carried.
+    ``contact_from``: the first segment whose flesh grasps (it may touch the food; its own
+    point P_contact_from may not; the table it keeps clear of like all flesh); ``food``: the
+    index in ``balls`` of the food it grasps, or None; ``held``: the food carried.
     """
 
     model: TrunkModel
@@ -183,7 +184,6 @@ class World:
         if self.contact_from is not None:
             cf = self.contact_from
             contact = np.flatnonzero((fl.seg > cf) | ((fl.seg == cf) & (fl.frac > 0)))
-            req_t[contact] = -TABLE_TOUCH_TOL_M
             if self.food is not None:
                 req_b[contact, self.food] = -CONTACT_TOL_M
         if self.held is not None and self.held_on_table:

@@ -176,9 +176,10 @@ def push_clear(model: TrunkModel, solver: Solver, q: np.ndarray, table: Table | 
 
 
 def plan_wrap(model: TrunkModel, solver: Solver, food: Food, position: np.ndarray, side: str,
-               table: Table, rest: np.ndarray, dist: Any
+               table: Table, rest: np.ndarray, dist: Any, table_gap_m: float | None = None
                ) -> tuple[list[np.ndarray], list[ik.Goal], np.ndarray, float, bool]:
-    """Rest -> above the food -> down around it.
+    """Rest -> above the food -> down around it (the wrapping flesh ``table_gap_m`` above the
+    table top; default: the wrap's gap).
 
     The gap at the goals starts at ``wrap_gap_m`` and is widened step by step (WRAP_GAP_TRIES)
     while the solution does not converge or a sphere would cut into the food; the first that
@@ -191,7 +192,7 @@ def plan_wrap(model: TrunkModel, solver: Solver, food: Food, position: np.ndarra
     best_rank: tuple[int, int, float] | None = None
     for factor in WRAP_GAP_TRIES:
         goals = g.wrap_goals(model, position, food.radius_m, side, table,
-                             dist.wrap_gap_m * factor)
+                             dist.wrap_gap_m * factor, table_gap_m)
         high = g.lifted(goals, dist.approach_m)
         first = solver.solve_clear(high, rest)
         descent, last = solver.along(first.angles, high, goals, DESCENT_STEPS)

@@ -52,6 +52,8 @@ DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up wit
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
 MIN_KNOTS = 5  # grows with the number of variables)
+TABLE_GAP_M = 0.008  # the wrap's flesh this much beyond the clearance above the table (the
+# flesh between the wrapping points sags below them)
 
 
 @dataclass
@@ -217,7 +219,8 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                                    first.converged)
         else:
             reach, goals, _, _, conv = plan_wrap(m, solver, food, pos, req.side,
-                                                 req.scene.table, start, dist)
+                                                 req.scene.table, start, dist,
+                                                 worlds.approach.clearance + TABLE_GAP_M)
             high = g.lifted(goals, dist.approach_m)
             q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
         descent, ok_d = _line(worlds.touch, solver, q_above, high, goals)
