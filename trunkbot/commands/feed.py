@@ -3,6 +3,7 @@
 Plan (as `trunkbot plan`), then the controller plays it: ease in from the present pose, the
 three scenes, hold. The kinematic simulator follows what the servos did: the food is grasped,
 carried and brought to the mouth (or not), and ``--render`` shows that, not the plan.
+``feed all --scene FILE`` eats every item of the scene in turn (`trunkbot.behaviors.meal`).
 Exit codes: 0 eaten, 2 bad input, 3 cannot be planned, 4 bus error, 5 stopped by a fault,
 6 the motion ran but the food was not grasped or not brought to the mouth, 130 Ctrl-C
 (decelerated, holding).
@@ -26,9 +27,9 @@ from trunkbot.commands._motion_args import (
     target_from,
 )
 from trunkbot.commands._output import emit_json
-from trunkbot.commands.plan import add_plan_arguments, make_plan
+from trunkbot.commands.plan import add_plan_arguments, make_meal, make_plan
 from trunkbot.config import load_config
-from trunkbot.errors import ExitCode
+from trunkbot.errors import ExitCode, UsageError
 from trunkbot.execute import fault_plan, run_trajectory
 from trunkbot.sim.world import SceneSpec, simulate
 
@@ -46,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     check_motion_outputs(args)
     cfg = load_config(args.config)
     fault_plan(target.faults, (s.id for s in cfg.servos))  # a bad --fault is refused first
+    if args.food == "all":
+        return _run_meal(args, target)
     trunk, plan = make_plan(args)
     if target.dry_run and not plan.load_ok and args.load_check is None:
         print("trunkbot feed: note: on a --port this motion would be refused (the servo load "
@@ -54,11 +57,7 @@ def run(args: argparse.Namespace) -> int:
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
                         dry_run_start=plan.trajectory.angles[0])
-    scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
-                      food_length_m=plan.food.length_m,
-                      mouth=plan.mouth_m, table=plan.table, grasp=plan.grasp,
-                      grasp_points=tuple(int(k) for k in contact_points(trunk.model, plan.grasp)),
-                      carry_point=holding_frame(trunk.model, plan.grasp))
+    scene = _scene_of(trunk.model, plan)
     played = ex.executed()
     world = simulate(trunk.model, played.times, played.angles, scene)
     if args.render:
@@ -100,6 +99,61 @@ def run(args: argparse.Namespace) -> int:
               f"food {_mm(world.tip_to_food_min_m)}, food to mouth "
               f"{_mm(world.food_to_mouth_min_m)}); try another position or --mouth ik",
               file=sys.stderr)
+        return ExitCode.NOT_EATEN
+    return 0
+
+
+def _scene_of(model, plan) -> SceneSpec:
+    return SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
+                     food_length_m=plan.food.length_m, mouth=plan.mouth_m, table=plan.table,
+                     grasp=plan.grasp,
+                     grasp_points=tuple(int(k) for k in contact_points(model, plan.grasp)),
+                     carry_point=holding_frame(model, plan.grasp))
+
+
+def _run_meal(args: argparse.Namespace, target) -> int:
+    """`feed all --scene FILE`: the planned feeds as one motion; the simulator follows each
+    feed's part of what the servos did (its own food, grasped and brought to the mouth)."""
+    if args.render:
+        raise UsageError("--render shows one feed: feed the items one by one to see them")
+    trunk, meal = make_meal(args)
+    ex = run_trajectory(trunk.config, meal.trajectory, target, record=args.record,
+                        source="feed all", on_progress=progress_printer(args),
+                        dry_run_start=meal.trajectory.angles[0])
+    played = ex.executed()
+    results = []
+    for c in meal.planned:
+        end = c.start_s + c.plan.duration_s
+        sel = (played.times >= c.start_s - 1e-9) & (played.times <= end + 1e-9)
+        world = simulate(trunk.model, played.times[sel], played.angles[sel],
+                         _scene_of(trunk.model, c.plan)) if sel.sum() > 1 else None
+        results.append((c, world))
+    eaten = [c for c, w in results if w is not None and w.grasped and w.reached_mouth]
+    ok = ex.report.completed and len(eaten) == len(meal.courses)
+    if args.json:
+        out = meal.to_json()
+        for item, (c, w) in zip([i for i in out["items"] if i["ok"]], results, strict=True):
+            item["executed"] = w.as_dict() if w is not None else None
+            item["eaten"] = c in eaten
+        out.update({"target": target.describe(), "ok": ok, "eaten": len(eaten),
+                    "executed": execution_summary(ex, target.dry_run), "record": args.record})
+        emit_json(out)
+    else:
+        state = ("completed" if ex.report.completed
+                 else f"STOPPED: {stopped_text(ex, target.dry_run)}")
+        print(f"feed all ({target.describe()}): {state}; {len(eaten)} of "
+              f"{len(meal.courses)} items eaten")
+        for c in meal.courses:
+            w = next((w for cc, w in results if cc is c), None)
+            what = (f"NOT PLANNED ({c.reason})" if c.plan is None else
+                    "eaten" if c in eaten else
+                    "not grasped" if w is None or not w.grasped else "not brought to the mouth")
+            print(f"  items[{c.index}] {c.kind:<8} {what}")
+        print_outputs(args)
+    if not ex.report.completed:
+        print(f"trunkbot feed: stopped: {stopped_text(ex, target.dry_run)}", file=sys.stderr)
+        return exit_code(ex)
+    if len(eaten) < len(meal.planned):
         return ExitCode.NOT_EATEN
     return 0
 

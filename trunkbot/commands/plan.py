@@ -24,8 +24,10 @@ from trunkbot.behaviors.feeding import (
     plan_feed,
 )
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
+from trunkbot.behaviors.meal import Meal, plan_meal
 from trunkbot.commands._args import parse_metres
 from trunkbot.commands._output import emit_json
+from trunkbot.errors import PlanError, UsageError
 from trunkbot.files import check_output
 from trunkbot.motion import quat, timing
 from trunkbot.motion.motion_file import MotionMeta, write_motion
@@ -41,7 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     """What to eat, where, and how: shared by `plan` and `feed`."""
     p.add_argument("food", metavar="FOOD", help="what to eat: a kind from foods.yaml "
-                                                "(nut, banana, carrot, apple, cabbage)")
+                                                "(nut, banana, carrot, apple, cabbage), or "
+                                                "'all' with --scene: every item in turn")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--at", nargs=3, metavar=("X", "Y", "Z"),
                        help="the food's centre in metres (it rests on a table at its bottom)")
@@ -74,6 +77,62 @@ def default_load_check(args: argparse.Namespace) -> str:
     return "warn" if getattr(args, "dry_run", False) else "refuse"
 
 
+def feed_options(args: argparse.Namespace) -> FeedOptions:
+    return FeedOptions(grasp=args.grasp, mouth=args.mouth, scaling=args.scaling,
+                       blend=args.blend, method=args.method,
+                       load_check=args.load_check or default_load_check(args),
+                       planner=args.planner)
+
+
+def make_meal(args: argparse.Namespace) -> tuple[Trunk, Meal]:
+    """`FOOD all --scene FILE`: every item of the scene in turn (`trunkbot.behaviors.meal`);
+    the items that cannot be fed are named on stderr, each with its reason."""
+    if args.scene is None:
+        raise UsageError(f"'{args.command} all' eats every item of a scene: give --scene FILE "
+                         f"(e.g. --scene table), not --at")
+    foods = load_foods()
+    scene = load_scene(args.scene)
+    trunk = load(args.config)
+    meal = plan_meal(trunk.model, scene, feed_options(args), foods=foods)
+    for c in meal.courses:
+        if c.plan is None:
+            print(f"trunkbot {args.command}: warning: items[{c.index}] ({c.kind}) is not "
+                  f"eaten: {c.error}", file=sys.stderr)
+        else:
+            for w in c.plan.warnings:
+                print(f"trunkbot {args.command}: warning: items[{c.index}] ({c.kind}): {w}",
+                      file=sys.stderr)
+    if meal.trajectory is None:
+        raise PlanError(f"{scene.source}: none of its {len(scene.items)} items can be fed "
+                        f"(see the warnings above)", reason="none_planned")
+    return trunk, meal
+
+
+def run_meal(args: argparse.Namespace) -> int:
+    trunk, meal = make_meal(args)
+    if args.render:
+        raise UsageError("--render draws one feed: plan the items one by one to draw them")
+    if args.out:
+        meta = MotionMeta.for_trunk(
+            trunk.config, source="trunkbot plan " + shlex.join(sys.argv[2:] or ["all"]),
+            rate_hz=trunk.config.bus.rate_hz, food="all")
+        write_motion(args.out, meta, meal.trajectory)
+    if args.json:
+        out = meal.to_json()
+        out.update({"out": args.out})
+        emit_json(out)
+        return 0
+    print(f"{len(meal.planned)} of {len(meal.courses)} items planned; "
+          f"{meal.trajectory.duration_s:.2f} s in all")
+    for c in meal.courses:
+        state = (f"{c.plan.grasp} from the {c.plan.side}, {c.start_s:6.2f} s + "
+                 f"{c.plan.duration_s:.2f} s" if c.plan else f"NOT EATEN ({c.reason})")
+        print(f"  items[{c.index}] {c.kind:<8} {state}")
+    if args.out:
+        print(f"motion file: {args.out}")
+    return 0
+
+
 def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
     """The trunk and its feed plan from the `add_plan_arguments` flags (refusals raise)."""
     foods = load_foods()
@@ -85,11 +144,7 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
     else:
         scene = load_scene(args.scene)
     trunk = load(args.config)
-    options = FeedOptions(grasp=args.grasp, mouth=args.mouth, scaling=args.scaling,
-                          blend=args.blend, method=args.method,
-                          load_check=args.load_check or default_load_check(args),
-                          planner=args.planner)
-    plan = plan_feed(trunk.model, args.food, position, scene, options, foods=foods)
+    plan = plan_feed(trunk.model, args.food, position, scene, feed_options(args), foods=foods)
     for w in plan.warnings:
         print(f"trunkbot {args.command}: warning: {w}", file=sys.stderr)
     return trunk, plan
@@ -100,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.render, "picture (--render)", (".png",))
     if args.out is not None:
         check_output(args.out, "motion file (--out)", (".csv",))
+    if args.food == "all":
+        return run_meal(args)
     trunk, plan = make_plan(args)
     if args.out:
         meta = MotionMeta.for_trunk(
