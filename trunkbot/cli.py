@@ -1,4 +1,4 @@
-"""The ``trunkbot`` command line: shared flags, error handling and the table of subcommands.
+"""The `trunkbot` command line: shared flags, error handling and the table of subcommands.
 
 Each subcommand lives in ``trunkbot/commands/<name>.py`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. This module only dispatches and turns
@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import os
 import sys
 
 from trunkbot import __version__
 from trunkbot.commands import _output
 from trunkbot.errors import ExitCode, TrunkbotError
+
+DESCRIPTION = ("Control a robotic elephant trunk built from Dynamixel servos: plan a feed, "
+               "dry-run it on an emulated servo chain, run it on the real trunk, record and "
+               "replay motions.")
 
 # name -> (module, one-line help). Add a subcommand by adding a row and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -28,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "scan": ("trunkbot.commands.scan", "list Dynamixel adapters, or every servo on a port"),
     "assign-id": ("trunkbot.commands.assign_id", "give the one connected servo its id and baud"),
     "calibrate": ("trunkbot.commands.calibrate", "record servo offsets with the trunk straight"),
+    "export": ("trunkbot.commands.export", "write the trunk (and a scene) as MJCF or URDF"),
     "check": ("trunkbot.commands.check", "the configured chain against what answers on a port"),
 }
 
@@ -53,7 +57,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="trunkbot", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="trunkbot", description=DESCRIPTION,
+                     epilog="'trunkbot COMMAND --help' describes each command. Exit codes: 0 "
+                            "done, 1 something to fix (check, scan, calibrate), 2 bad input, "
+                            "3 cannot be planned, 4 bus error, 5 stopped by a fault (holding), "
+                            "6 fed nothing, 130 interrupted (holding).")
     parser.add_argument("--version", action="version", version=f"trunkbot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -71,7 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     _output.start("--json" in raw)
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = _output.configure_logging(args.debug)
+    with _output.library_logging(args.debug):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args._module.run(args))
     except TrunkbotError as exc:
@@ -93,8 +105,6 @@ def main(argv: list[str] | None = None) -> int:
             _output.failure_json("interrupted", ExitCode.INTERRUPTED)
         print(f"trunkbot {args.command}: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    finally:
-        logging.getLogger("trunkbot").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover
