@@ -35,12 +35,7 @@ CLI = ("trunkbot.cli", "trunkbot.commands", "trunkbot.__main__")
 
 # Known violations, each owned by work in progress elsewhere; remove an entry when it is fixed
 # (the test fails on an entry that no longer happens, so the list cannot go stale).
-KNOWN: dict[tuple[str, str], str] = {
-    # sim/world.py takes the hold rule from the feeding planner; the planner helper moves the
-    # physical rule into the simulator (issue: the checker must not share code with what it
-    # checks).
-    ("trunkbot.sim.world", "trunkbot.behaviors.grasp"): "plan helper",
-}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 def _module_name(path: Path) -> str:
@@ -161,7 +156,7 @@ def test_no_import_cycle() -> None:
 
 def test_no_module_is_a_god_module() -> None:
     # one module, one idea: a few hundred lines (the hard cap of the code standards)
-    exempt = {"trunkbot.behaviors.feeding"}  # plan helper: the feeding planner's split
+    exempt: set[str] = set()
     long = {name: len(path.read_text(encoding="utf-8").splitlines())
             for name, path in _modules().items() if name not in exempt}
     assert not {n: k for n, k in long.items() if k > 600}

@@ -126,3 +126,13 @@ def test_passing_through_food_is_reported():
     t, q = still(0.5, np.zeros((N, 2)))
     rep = simulate(MODEL, t, q, SceneSpec(food, r, MODEL.mouth))
     assert rep.through_food is not None and rep.through_food.startswith("P")
+
+
+def test_the_planner_and_the_simulator_hold_by_the_same_rule():
+    """Each keeps its own copy (the checker shares no code with what it checks)."""
+    from trunkbot.behaviors import grasp
+    from trunkbot.sim import world
+
+    assert grasp.PINCH_HOLD_TOL_M == world.PINCH_HOLD_TOL_M
+    assert grasp.WRAP_HOLD_TOL_M == world.WRAP_HOLD_TOL_M
+    assert grasp.WRAP_HOLD_CONTACTS == world.WRAP_HOLD_CONTACTS

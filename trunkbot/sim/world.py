@@ -25,8 +25,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from trunkbot.behaviors.foods import Table
-from trunkbot.behaviors.grasp import PINCH_HOLD_TOL_M, WRAP_HOLD_CONTACTS, WRAP_HOLD_TOL_M
 from trunkbot.model import TrunkModel
+
+# The simulator's own holding rule (the planner keeps its copy in trunkbot.behaviors.grasp,
+# and asks a margin more; tests/test_world.py checks the two agree): a pinch holds when the
+# tip's flesh is within PINCH_HOLD_TOL_M of the food's surface, a wrap when at least
+# WRAP_HOLD_CONTACTS of the wrapping points are within WRAP_HOLD_TOL_M of it.
+PINCH_HOLD_TOL_M = 0.01
+WRAP_HOLD_TOL_M = 0.025
+WRAP_HOLD_CONTACTS = 3
 
 LIFT_START_M = 1e-4  # the tip rising this much in one sample starts carrying the food
 
@@ -46,7 +53,7 @@ class SceneSpec:
     grasp_points: tuple[int, ...] | None = None  # wrap: the wrapping points (default: P_k,
     # k >= 2N/3)
     carry_point: int | None = None  # the point whose frame carries the food (default: tip)
-    contact_tol_m: float = PINCH_HOLD_TOL_M  # the planner's holding rule, so the two agree
+    contact_tol_m: float = PINCH_HOLD_TOL_M  # the same rule as the planner's, so they agree
     wrap_tol_m: float = WRAP_HOLD_TOL_M
     food_length_m: float = 0.0  # a long food's length along x (drawn only)
     wrap_contacts: int = WRAP_HOLD_CONTACTS
