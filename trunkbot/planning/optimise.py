@@ -1,8 +1,8 @@
 """Trajectory optimisation (CHOMP/TrajOpt-like) and constrained pose optimisation, by scipy.
 
-- `optimise_path`: the poses between two fixed ends. Cost: smoothness (Σ ||q_(k+1) − q_k||²,
-  the path's kinetic energy at uniform speed), style (Σ ||q_k − seed_k||², the thesis's blend
-  it was seeded from), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
+- `optimise_path`: the poses between two fixed ends. Cost: smoothness of the deformation
+  (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
+  replaced), style (Σ ||d_k||²), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
   midpoint); L-BFGS-B within the joint limits, analytic gradients (`collision.World.penalty`).
   The obstacle weight μ is raised until the densely sampled path is clear (TrajOpt's penalty
   loop), each round warm-started from the last.
@@ -30,9 +30,9 @@ log = logging.getLogger(__name__)
 BUFFER_M = 0.004  # optimise to this much beyond the requirement; the check needs 0
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
-PENALTIES = (1e4, 1e5, 1e6, 1e7)
-MAX_ITERATIONS = 120
-CHECK_EVERY = 10  # iterations between checks of the dense path (stop once it is clear)
+PENALTIES = (1e3, 1e4, 1e5, 1e6, 1e7)
+MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop once clear):
+# the result is then a smooth function of the scene, and close scenes give close paths
 SUBSAMPLES = 3  # obstacle cost points per knot interval of an optimised spline
 ACTIVE_M = 0.04  # clear_pose constrains the pairs within this of contact at the seed
 
@@ -103,11 +103,14 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
-        full = np.concatenate([seed[:1], inner, seed[-1:]])
+        dev = inner - style[1:-1]
+        # smoothness of the deformation (CHOMP's metric on x − style): the thesis's own path
+        # costs nothing, an obstacle bends it locally and smoothly, and a small change of the
+        # scene gives a small change of the path
+        full = np.concatenate([np.zeros((1, *shape[1:])), dev, np.zeros((1, *shape[1:]))])
         d = np.diff(full, axis=0)
         smooth = scale * float(np.sum(d * d))
         g = 2 * scale * (d[:-1] - d[1:])
-        dev = inner - style[1:-1]
         g += 2 * STYLE_WEIGHT * dev
         samples = (fixed + inner_basis @ x.reshape(k, -1)).reshape(-1, model.n, 2)
         pv, pg = world.penalty(samples, buffer)
@@ -117,23 +120,15 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
     def knots(x: np.ndarray) -> np.ndarray:
         return np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
 
-    calls = [0]
-
-    def stop_when_clear(xk: np.ndarray) -> None:
-        # a clear path is what is needed: the rest of the iterations only polish it
-        calls[0] += 1
-        if calls[0] % CHECK_EVERY == 0 and world.worst(spline_samples(knots(xk))).min() >= 0:
-            raise StopIteration
-
     x = seed[1:-1].ravel().copy()
     rounds, margin, poses = 0, -np.inf, seed
     for mu in PENALTIES:
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(lo, hi, strict=True)), callback=stop_when_clear,
-                       options={"maxiter": MAX_ITERATIONS})
+                       bounds=list(zip(lo, hi, strict=True)),
+                       options={"maxiter": MAX_ITERATIONS, "ftol": 1e-7})
         x = res.x
-        poses = np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
+        poses = knots(x)
         margin = float(world.worst(spline_samples(poses)).min())
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
         if margin >= -CHECK_TOL_M:
