@@ -28,6 +28,8 @@ from trunkbot.planning.collision import CHECK_TOL_M, World
 log = logging.getLogger(__name__)
 
 BUFFER_M = 0.004  # optimise to this much beyond the requirement; the check needs 0
+ACCEPT_M = 0.0005  # an optimised spline is taken with this much to spare at its dense samples
+# (the timed motion samples it elsewhere)
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
 PENALTIES = (1e3, 1e4, 1e5, 1e6, 1e7)
@@ -62,7 +64,7 @@ class PathResult:
 
     @property
     def clear(self) -> bool:
-        return self.margin_m >= -CHECK_TOL_M
+        return self.margin_m >= (ACCEPT_M if self.curve == "spline" else -CHECK_TOL_M)
 
 
 def spline_basis(knots: int, samples: int) -> np.ndarray:
@@ -75,7 +77,7 @@ def spline_basis(knots: int, samples: int) -> np.ndarray:
 def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
     """The natural cubic spline through ``poses`` (K, N, 2), every ``step`` rad of travel."""
     travel = float(np.abs(np.diff(poses, axis=0)).max(axis=(1, 2)).sum())
-    s = max(2, int(np.ceil(1.5 * travel / step)) + 1)
+    s = max(2, int(np.ceil(2.0 * travel / step)) + 1)
     flat = poses.reshape(poses.shape[0], -1)
     return (spline_basis(poses.shape[0], s) @ flat).reshape(s, *poses.shape[1:])
 
@@ -131,7 +133,7 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         poses = knots(x)
         margin = float(world.worst(spline_samples(poses)).min())
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
-        if margin >= -CHECK_TOL_M:
+        if margin >= ACCEPT_M:
             break
     return PathResult(poses, margin, rounds, "spline")
 
