@@ -117,3 +117,19 @@ def test_reversals_count_back_and_forth() -> None:
     assert motion.reversals(t, q, 0.0, 1.0) == 6
     q[:, 0, 0] = t**2
     assert motion.reversals(t, q, 0.0, 1.0) == 0
+
+
+@pytest.mark.parametrize("grasp", ["pinch", "wrap"])
+def test_solver_jacobian_matches_finite_differences(trunk, grasp) -> None:
+    spec, _ = trunk
+    food = np.array([0.4, -0.1, -0.6]) * spec.length
+    other = ((food + np.array([0.05, 0.1, 0.0]), 0.03),)
+    scene = co.Scene(food[2] - 0.04, food[0] - 0.07, food, 0.04, other)
+    prob = grasp_pose._Problem(spec, scene, grasp)
+    rng = np.random.default_rng(5)
+    for x in (spec.rest.ravel(), rng.uniform(0.5 * prob.lo, 0.5 * prob.hi)):
+        jac = prob.jac(x)
+        h = 1e-7
+        num = np.stack([(prob.fun(x + h * e) - prob.fun(x - h * e)) / (2 * h)
+                        for e in np.eye(x.size)], axis=1)
+        np.testing.assert_allclose(jac, num, atol=1e-5)
