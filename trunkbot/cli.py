@@ -1,4 +1,4 @@
-"""The ``trunkbot`` command line: shared flags, error handling and the table of subcommands.
+"""The `trunkbot` command line: shared flags, error handling and the table of subcommands.
 
 Each subcommand lives in ``trunkbot/commands/<name>.py`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. This module only dispatches and turns
@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
+import logging
 import os
 import sys
-from typing import Any
 
 from trunkbot import __version__
-from trunkbot.errors import TrunkbotError
+from trunkbot.commands import _output
+from trunkbot.errors import ExitCode, TrunkbotError
+
+DESCRIPTION = ("Control a robotic elephant trunk built from Dynamixel servos: plan a feed, "
+               "dry-run it on an emulated servo chain, run it on the real trunk, record and "
+               "replay motions.")
 
 # name -> (module, one-line help). Add a subcommand by adding a row and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -37,32 +41,27 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         text = f"{message} (see '{self.prog} --help')"
-        if "--json" in (_argv if _argv is not None else sys.argv[1:]):
-            _failure_json(text, 2)
-        self.exit(2, f"{self.prog}: error: {text}\n")
-
-
-_emitted = False  # has this command printed its one JSON object yet?
-_argv: list[str] | None = None  # the arguments main() was given (None: sys.argv)
-
-
-def _failure_json(message: str, exit_code: int) -> None:
-    """With --json, a failure is still one JSON object on stdout (unless one was printed)."""
-    if not _emitted:
-        emit_json({"ok": False, "error": message, "exit_code": exit_code})
+        if _output.json_requested():
+            _output.failure_json(text, ExitCode.BAD_INPUT)
+        self.exit(ExitCode.BAD_INPUT, f"{self.prog}: error: {text}\n")
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--config", metavar="PATH", default=None,
-        help="trunk configuration YAML (default: the thesis trunk shipped with trunkbot)",
+        "--config", metavar="PATH|NAME", default=None,
+        help="trunk configuration: a YAML file, or a built-in one by name (trunk, prototype8; "
+             "default: trunk, the thesis trunk)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="trunkbot", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="trunkbot", description=DESCRIPTION,
+                     epilog="'trunkbot COMMAND --help' describes each command. Exit codes: 0 "
+                            "done, 1 something to fix (check, scan, calibrate), 2 bad input, "
+                            "3 cannot be planned, 4 bus error, 5 stopped by a fault (holding), "
+                            "6 fed nothing, 130 interrupted (holding).")
     parser.add_argument("--version", action="version", version=f"trunkbot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -75,40 +74,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def emit_json(obj: Any) -> None:
-    """Print one JSON object on stdout (the only thing on stdout with --json)."""
-    global _emitted
-    _emitted = True
-    json.dump(obj, sys.stdout, allow_nan=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()
-
-
 def main(argv: list[str] | None = None) -> int:
-    global _emitted, _argv
-    _emitted, _argv = False, argv
+    raw = sys.argv[1:] if argv is None else argv
+    _output.start("--json" in raw)
     parser = build_parser()
     args = parser.parse_args(argv)
+    handler = _output.configure_logging(args.debug)
     try:
         return int(args._module.run(args))
     except TrunkbotError as exc:
         if args.debug:
             raise
+        message = _output.describe(exc, dry_run=bool(getattr(args, "dry_run", False)))
         if args.json:
-            _failure_json(str(exc), exc.exit_code)
-        print(f"trunkbot {args.command}: error: {exc}", file=sys.stderr)
+            _output.failure_json(message, exc.exit_code)
+        print(f"trunkbot {args.command}: error: {message}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:
         # stdout went away (`trunkbot reach … | head`): not an error worth a traceback.
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - keeps interpreter exit quiet
-        return 141
+        return ExitCode.BROKEN_PIPE
     except KeyboardInterrupt:
         if args.debug:
             raise
         if args.json:
-            _failure_json("interrupted", 130)
+            _output.failure_json("interrupted", ExitCode.INTERRUPTED)
         print(f"trunkbot {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
+    finally:
+        logging.getLogger("trunkbot").removeHandler(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover
