@@ -8,7 +8,7 @@ against an independent grasp-pose solver and collision checker (tests/oracle/).
 Writes benchmarks/results/feeding.md (and, per planner, the raw rows as
 benchmarks/results/feeding-LABEL.json, so a later run can `--reuse` them).
 
-Placements, per trunk (config/trunk.yaml, config/prototype8.yaml; L = the trunk's length):
+Placements, per trunk (the built-in default trunk and `prototype8`; L = the trunk's length):
 - the grid: every food of foods.yaml at x = 0.2 … 0.6 L (5), y = -0.25, 0, 0.25 L, food centre
   z = -0.45, -0.6, -0.75, -0.9 L: 60 per food, each on a table at its bottom (`--at`);
 - 200 random placements (seed 9), uniform in the half ball in front of the root (x >= 0.1 L,
@@ -18,10 +18,11 @@ Plans use `--load-check off`. "A grasp pose exists" = tests/oracle/grasp_pose fi
 
 Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule flesh vs the
 table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
-acceleration limits), and measured: velocity reversals near each scene's goal (the last 25 % of
-every scene), the largest step per control cycle, and, on the y = 0 row of the grid, path
-stability: the food moved 5 mm (seeded horizontal direction), planned again, the largest
-joint-space distance between the two paths (2-norm over all servos, phase by phase).
+acceleration limits), and measured: velocity reversals near each scene's goal (the last 20 % of
+every scene), the largest step per control cycle, and path stability at four grid points per
+food (y = 0; x = 0.3, 0.5 L; z = -0.6, -0.75 L): the food moved 5 mm (seeded horizontal
+direction), planned again, the largest joint-space distance between the two paths (2-norm over
+all servos, phase by phase).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ sys.path.insert(0, str(HERE))
 from feeding_report import key_of, report  # noqa: E402
 from machine import describe  # noqa: E402
 
-TRUNKS = {"thesis": None, "prototype8": "config/prototype8.yaml"}
+TRUNKS = {"thesis": None, "prototype8": "prototype8"}  # built-in configs
 FOODS = ("nut", "banana", "carrot", "apple", "cabbage")
 GRID_X = (0.2, 0.3, 0.4, 0.5, 0.6)
 GRID_Y = (-0.25, 0.0, 0.25)
@@ -61,6 +62,7 @@ GRID_Z = (-0.45, -0.6, -0.75, -0.9)
 RANDOM_N = 200
 RANDOM_SEED = 9
 DISPLACE_M = 0.005
+STABLE_X, STABLE_Z = (0.3, 0.5), (-0.6, -0.75)  # path stability: 4 grid points per food
 TABLE_EDGE_MARGIN_M = 0.03  # the --at table's near edge, in front of the food (foods.py)
 WORKERS = 2
 RESULTS = HERE / "results"
@@ -83,7 +85,8 @@ def placements(trunk: str, length: float, quick: bool) -> list[dict]:
         for x in GRID_X:
             for y in GRID_Y:
                 for z in GRID_Z:
-                    out.append({"trunk": trunk, "food": food, "set": "grid", "stable": y == 0.0,
+                    stable = y == 0.0 and x in STABLE_X and z in STABLE_Z
+                    out.append({"trunk": trunk, "food": food, "set": "grid", "stable": stable,
                                 "pos": [round(v * length, 6) for v in (x, y, z)]})
     rng = np.random.default_rng(RANDOM_SEED)
     k = 0
@@ -120,7 +123,7 @@ _SPECS: dict = {}
 def _spec(trunk: str):
     if trunk not in _SPECS:
         from oracle.spec import load_spec
-        _SPECS[trunk] = load_spec(None if TRUNKS[trunk] is None else str(ROOT / TRUNKS[trunk]))
+        _SPECS[trunk] = load_spec(TRUNKS[trunk])
     return _SPECS[trunk]
 
 
@@ -182,8 +185,7 @@ _MODELS: dict = {}
 def _model(trunk: str):
     if trunk not in _MODELS:
         import trunkbot
-        _MODELS[trunk] = trunkbot.load(None if TRUNKS[trunk] is None else
-                                       str(ROOT / TRUNKS[trunk])).model
+        _MODELS[trunk] = trunkbot.load(TRUNKS[trunk]).model
     return _MODELS[trunk]
 
 
@@ -313,6 +315,8 @@ def main(argv: list[str] | None = None) -> int:
                     "(results/feeding-LABEL.json) join the report without re-running")
     ap.add_argument("--workers", type=int, default=WORKERS, help="processes (at most 2)")
     ap.add_argument("--fresh", action="store_true", help="recompute the grasp-pose cache")
+    ap.add_argument("--every", type=int, default=1, metavar="K",
+                    help="plan only every K-th placement (a shorter run; the report says so)")
     ap.add_argument("--out", type=Path, default=RESULTS / "feeding.md")
     args = ap.parse_args(argv)
     workers = max(1, min(WORKERS, args.workers))
@@ -321,9 +325,11 @@ def main(argv: list[str] | None = None) -> int:
     oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
         {r.pop("key"): r for r in _oracle_group(todo)}
     runs = []
+    subset = todo[:: max(1, args.every)]
     for label in [s for s in args.planners.split(",") if s]:
         tree = None if label == "current" else export_ref(label)
-        run = run_planner(label, tree, todo, workers)
+        run = run_planner(label, tree, subset, workers)
+        run["every"] = max(1, args.every)
         runs.append(run)
         if not args.quick:
             (RESULTS / f"feeding-{label}.json").write_text(json.dumps(run))

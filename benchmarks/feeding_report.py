@@ -113,6 +113,9 @@ def _ratios(todo: list[dict], oracle: dict, runs: list[dict]) -> str:
 def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -> list[str]:
     lines = ["", f"## Planner `{run['label']}` ({run['commit']}), run {run['when']}, "
              f"{run['wall_s']:.0f} s wall", "", f"Machine at that run: {run['machine']}."]
+    if run.get("every", 1) > 1:
+        lines += ["", f"This run planned every {run['every']}th placement only (`--every "
+                  f"{run['every']}`): {len(run['rows'])} placements."]
     for trunk in trunks:
         rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
         if not rows:

@@ -17,7 +17,7 @@ from oracle.spec import load_spec
 import trunkbot
 from trunkbot.behaviors.foods import Table
 
-TRUNKS = (None, "config/prototype8.yaml")
+TRUNKS = (None, "prototype8")
 
 
 @pytest.fixture(scope="module", params=TRUNKS, ids=("thesis", "prototype8"))

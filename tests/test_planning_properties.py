@@ -30,7 +30,7 @@ from trunkbot.behaviors.feeding import FeedOptions, plan_feed
 from trunkbot.behaviors.foods import Item, Scene, Table, load_foods
 from trunkbot.errors import PlanError
 
-TRUNKS = {"thesis": None, "prototype8": "config/prototype8.yaml"}
+TRUNKS = {"thesis": None, "prototype8": "prototype8"}  # built-in configs
 FOODS = load_foods()
 KINDS = tuple(FOODS.foods)
 OLD_PLANNER = importlib.util.find_spec("trunkbot.planning") is None

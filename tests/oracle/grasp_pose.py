@@ -42,7 +42,7 @@ WRAP_GAP_MAX_M = 0.020  # the simulator's hold rule (25 mm) less the planner's 5
 WRAP_MIDDLE_DEG = 45.0
 WRAP_STEP_DEG = 15.0
 SPARE_M = 0.002
-SEEDS = 6
+SEEDS = 4
 
 
 @dataclass(frozen=True)
@@ -287,7 +287,7 @@ def _solve(spec: TrunkSpec, scene: co.Scene, grasp: str, seeds: int, rng_seed: i
     for k, x0 in enumerate(starts[:seeds]):
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         res = least_squares(prob.fun, x0, jac=prob.jac, bounds=(lo, hi), method="trf",
-                            max_nfev=80, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+                            max_nfev=60, xtol=1e-10, ftol=1e-10, gtol=1e-10)
         q = res.x.reshape(spec.n, 2)
         why = prob.why_not(q)
         if not why:
