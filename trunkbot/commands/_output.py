@@ -42,10 +42,15 @@ def emit_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
-def failure_json(message: str, exit_code: int) -> None:
-    """With --json, a failure is still one JSON object on stdout (unless one was printed)."""
+def failure_json(message: str, exit_code: int, exc: BaseException | None = None) -> None:
+    """With --json, a failure is still one JSON object on stdout (unless one was printed);
+    a planning refusal adds its machine-readable ``reason`` and what was ``tried``."""
     if not _session.emitted:
-        emit_json({"ok": False, "error": message, "exit_code": exit_code})
+        out: dict[str, Any] = {"ok": False, "error": message, "exit_code": exit_code}
+        if exc is not None and hasattr(exc, "reason"):
+            out["reason"] = getattr(exc, "reason", None)
+            out["tried"] = list(getattr(exc, "tried", []))
+        emit_json(out)
 
 
 def next_step(command: NextCommand | None, dry_run: bool = False) -> str:
