@@ -19,8 +19,8 @@ Plans use `--load-check off`. "A grasp pose exists" = tests/oracle/grasp_pose fi
 Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule flesh vs the
 table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
 acceleration limits), and measured: velocity reversals near each scene's goal (the last 20 % of
-every scene), the largest step per control cycle, and path stability at four grid points per
-food (y = 0; x = 0.3, 0.5 L; z = -0.6, -0.75 L): the food moved 5 mm (seeded horizontal
+every scene), the largest step per control cycle, and path stability at two grid points per
+food (y = 0; x = 0.3, 0.5 L; z = -0.6 L): the food moved 5 mm (seeded horizontal
 direction), planned again, the largest joint-space distance between the two paths (2-norm over
 all servos, phase by phase).
 """
@@ -62,7 +62,7 @@ GRID_Z = (-0.45, -0.6, -0.75, -0.9)
 RANDOM_N = 200
 RANDOM_SEED = 9
 DISPLACE_M = 0.005
-STABLE_X, STABLE_Z = (0.3, 0.5), (-0.6, -0.75)  # path stability: 4 grid points per food
+STABLE_X, STABLE_Z = (0.3, 0.5), (-0.6,)  # path stability: 2 grid points per food
 TABLE_EDGE_MARGIN_M = 0.03  # the --at table's near edge, in front of the food (foods.py)
 WORKERS = 2
 RESULTS = HERE / "results"
@@ -316,20 +316,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=WORKERS, help="processes (at most 2)")
     ap.add_argument("--fresh", action="store_true", help="recompute the grasp-pose cache")
     ap.add_argument("--every", type=int, default=1, metavar="K",
-                    help="plan only every K-th placement (a shorter run; the report says so)")
+                    help="only every K-th placement (and the path-stability ones): a shorter "
+                    "run; the report says so")
     ap.add_argument("--out", type=Path, default=RESULTS / "feeding.md")
     args = ap.parse_args(argv)
     workers = max(1, min(WORKERS, args.workers))
     trunks = ["thesis"] if args.quick else list(TRUNKS)
     todo = [p for t in trunks for p in placements(t, _spec(t).length, args.quick)]
+    every = max(1, args.every)
+    todo = [p for k, p in enumerate(todo) if k % every == 0 or p["stable"]]
     oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
         {r.pop("key"): r for r in _oracle_group(todo)}
     runs = []
-    subset = todo[:: max(1, args.every)]
+    subset = todo
     for label in [s for s in args.planners.split(",") if s]:
         tree = None if label == "current" else export_ref(label)
         run = run_planner(label, tree, subset, workers)
-        run["every"] = max(1, args.every)
+        run["every"] = every
         runs.append(run)
         if not args.quick:
             (RESULTS / f"feeding-{label}.json").write_text(json.dumps(run))

@@ -115,7 +115,8 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
              f"{run['wall_s']:.0f} s wall", "", f"Machine at that run: {run['machine']}."]
     if run.get("every", 1) > 1:
         lines += ["", f"This run planned every {run['every']}th placement only (`--every "
-                  f"{run['every']}`): {len(run['rows'])} placements."]
+                  f"{run['every']}`, and the path-stability ones): {len(run['rows'])} "
+                  f"placements."]
     for trunk in trunks:
         rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
         if not rows:
