@@ -316,15 +316,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=WORKERS, help="processes (at most 2)")
     ap.add_argument("--fresh", action="store_true", help="recompute the grasp-pose cache")
     ap.add_argument("--every", type=int, default=1, metavar="K",
-                    help="only every K-th placement (and the path-stability ones): a shorter "
-                    "run; the report says so")
+                    help="only a seeded 1/K of the placements (and the path-stability ones): "
+                    "a shorter run; the report says so")
     ap.add_argument("--out", type=Path, default=RESULTS / "feeding.md")
     args = ap.parse_args(argv)
     workers = max(1, min(WORKERS, args.workers))
     trunks = ["thesis"] if args.quick else list(TRUNKS)
     todo = [p for t in trunks for p in placements(t, _spec(t).length, args.quick)]
     every = max(1, args.every)
-    todo = [p for k, p in enumerate(todo) if k % every == 0 or p["stable"]]
+    if every > 1:  # a seeded 1/K of the placements (a stride would pick one food only)
+        pick = np.random.default_rng(RANDOM_SEED).permutation(len(todo))[: len(todo) // every]
+        chosen = set(pick.tolist())
+        todo = [p for k, p in enumerate(todo) if k in chosen or p["stable"]]
     oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
         {r.pop("key"): r for r in _oracle_group(todo)}
     runs = []

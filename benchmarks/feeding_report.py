@@ -114,9 +114,9 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
     lines = ["", f"## Planner `{run['label']}` ({run['commit']}), run {run['when']}, "
              f"{run['wall_s']:.0f} s wall", "", f"Machine at that run: {run['machine']}."]
     if run.get("every", 1) > 1:
-        lines += ["", f"This run planned every {run['every']}th placement only (`--every "
-                  f"{run['every']}`, and the path-stability ones): {len(run['rows'])} "
-                  f"placements."]
+        lines += ["", f"This run planned a seeded 1/{run['every']} of the placements only "
+                  f"(`--every {run['every']}`, and the path-stability ones): "
+                  f"{len(run['rows'])} placements."]
     for trunk in trunks:
         rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
         if not rows:
