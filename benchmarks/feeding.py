@@ -20,9 +20,10 @@ Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule
 table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
 acceleration limits), and measured: velocity reversals near each scene's goal (the last 20 % of
 every scene), the largest step per control cycle, and path stability at two grid points per
-food (y = 0; x = 0.3, 0.5 L; z = -0.6 L): the food moved 5 mm (seeded horizontal
-direction), planned again, the largest joint-space distance between the two paths (2-norm over
-all servos, phase by phase).
+food (y = 0.25 L, off the midline whose crossing mirrors the motion; x = 0.3, 0.5 L;
+z = -0.6 L): the food moved 5 mm (seeded horizontal direction), planned again, the Hausdorff
+distance in joint space between the two paths (2-norm over all servos, phase by phase: timing
+differences do not count).
 """
 
 from __future__ import annotations
@@ -62,7 +63,9 @@ GRID_Z = (-0.45, -0.6, -0.75, -0.9)
 RANDOM_N = 200
 RANDOM_SEED = 9
 DISPLACE_M = 0.005
-STABLE_X, STABLE_Z = (0.3, 0.5), (-0.6,)  # path stability: 2 grid points per food
+# path stability: 2 grid points per food, off the midline (at y = 0 a 5 mm move may cross it,
+# and the thesis's side rule then rightly mirrors the whole motion)
+STABLE_X, STABLE_Y, STABLE_Z = (0.3, 0.5), 0.25, (-0.6,)
 TABLE_EDGE_MARGIN_M = 0.03  # the --at table's near edge, in front of the food (foods.py)
 WORKERS = 2
 RESULTS = HERE / "results"
@@ -85,7 +88,7 @@ def placements(trunk: str, length: float, quick: bool) -> list[dict]:
         for x in GRID_X:
             for y in GRID_Y:
                 for z in GRID_Z:
-                    stable = y == 0.0 and x in STABLE_X and z in STABLE_Z
+                    stable = y == STABLE_Y and x in STABLE_X and z in STABLE_Z
                     out.append({"trunk": trunk, "food": food, "set": "grid", "stable": stable,
                                 "pos": [round(v * length, 6) for v in (x, y, z)]})
     rng = np.random.default_rng(RANDOM_SEED)
@@ -106,7 +109,9 @@ def placements(trunk: str, length: float, quick: bool) -> list[dict]:
 
 def oracle_version() -> str:
     h = hashlib.sha256()
-    for f in sorted((ROOT / "tests" / "oracle").glob("*.py")):
+    # the files the grasp-pose answers depend on (not the motion checker's)
+    for name in ("spec.py", "kinematics.py", "collision.py", "grasp_pose.py"):
+        f = ROOT / "tests" / "oracle" / name
         h.update(f.read_bytes())
     return h.hexdigest()[:12]
 

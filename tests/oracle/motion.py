@@ -63,8 +63,14 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
     # accelerations only between full cycles (the last, shorter interval ends the motion)
     full = np.abs(dt - 1.0 / spec.rate_hz) < 1e-9
     a = np.diff(v, axis=0) / (1.0 / spec.rate_hz)
-    a = a[full[1:] & full[:-1]]
-    acc_frac = float((np.abs(a) / spec.acceleration).max()) if a.size else 0.0
+    keep = full[1:] & full[:-1]
+    a, ta = a[keep], tc[1:-1][keep]
+    acc_frac, acc_at = 0.0, ""
+    if a.size:
+        acc_ratio = (np.abs(a) / spec.acceleration).reshape(a.shape[0], -1).max(axis=1)
+        k_acc = int(np.argmax(acc_ratio))
+        acc_frac = float(acc_ratio[k_acc])
+        acc_at = f"t={ta[k_acc]:.2f} s ({_phase_at(phases, float(ta[k_acc]))})"
     lo, hi = spec.limits[:, :, 0], spec.limits[:, :, 1]
     excess = float(max((angles - hi).max(), (lo - angles).max()))
     max_step = float(np.abs(np.diff(qc, axis=0)).max()) if qc.shape[0] > 1 else 0.0
@@ -105,7 +111,7 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
     if vel_frac > VEL_TOL:
         out.faults.append(f"velocity {vel_frac:.0%} of its limit")
     if acc_frac > ACC_TOL:
-        out.faults.append(f"acceleration {acc_frac:.0%} of its limit")
+        out.faults.append(f"acceleration {acc_frac:.0%} of its limit at {acc_at}")
     for name, gap in worst.items():
         if gap < need - 1e-6:
             out.faults.append(f"{name} clearance {gap * 1000:.1f} mm < {need * 1000:.0f} mm "
@@ -139,10 +145,11 @@ def reversals(times: np.ndarray, angles: np.ndarray, start_s: float, end_s: floa
 
 
 def phase_distance(a: tuple[np.ndarray, np.ndarray, list], b: tuple[np.ndarray, np.ndarray, list],
-                   samples: int = 200) -> float:
-    """The largest joint-space distance (rad, the 2-norm over all servos) between two plans,
-    phase by phase at the same fraction of each phase's duration. Plans whose phases differ
-    in name are compared over their whole duration."""
+                   samples: int = 300) -> float:
+    """How far apart two plans' paths are (rad): phase by phase, the Hausdorff distance in
+    joint space (the 2-norm over all servos) between the two paths — the farthest any pose of
+    one is from every pose of the other, whatever the timing. Plans whose phases differ in
+    name are compared over their whole duration."""
     (ta, qa, pa), (tb, qb, pb) = a, b
     names_a, names_b = [p[0] for p in pa], [p[0] for p in pb]
     spans = list(zip(pa, pb, strict=True)) if names_a == names_b and pa else \
@@ -150,8 +157,8 @@ def phase_distance(a: tuple[np.ndarray, np.ndarray, list], b: tuple[np.ndarray, 
     worst = 0.0
     u = np.linspace(0.0, 1.0, samples)
     for (_, a0, a1), (_, b0, b1) in spans:
-        xa = sample(ta, qa, a0 + u * (a1 - a0))
-        xb = sample(tb, qb, b0 + u * (b1 - b0))
-        d = np.linalg.norm((xa - xb).reshape(samples, -1), axis=1)
-        worst = max(worst, float(d.max()))
+        xa = sample(ta, qa, a0 + u * (a1 - a0)).reshape(samples, -1)
+        xb = sample(tb, qb, b0 + u * (b1 - b0)).reshape(samples, -1)
+        d = np.linalg.norm(xa[:, None, :] - xb[None, :, :], axis=2)
+        worst = max(worst, float(d.min(axis=1).max()), float(d.min(axis=0).max()))
     return worst
