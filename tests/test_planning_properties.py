@@ -41,12 +41,11 @@ old_planner_fails = pytest.mark.xfail(
     OLD_PLANNER, strict=False,
     reason="the keyframe planner on main (no trunkbot.planning yet) passes the table closer "
     "than planning.clearance_m, ignores other items and refuses without a reason (issue #9)")
-# Found by these tests on the new planner (issue #9, open): its wrap lets the grasping flesh
-# come down to the table top beside the food (the issue excepts only the contact with the
-# food), and some curls bring non-adjacent flesh 4-7 mm together at a control cycle.
+# Found by these tests on the new planner (issue #9, open): on prototype8 some curls bring
+# non-adjacent flesh 8-9.5 mm together at a control cycle (between the planner's own samples).
 margin_not_kept = pytest.mark.xfail(
-    strict=False, reason="the planner's wrap exempts the grasping flesh from the table margin "
-    "and some curls come within 4-7 mm of themselves (issue #9)")
+    strict=False, reason="on prototype8 some of the planner's curls come 8-9.5 mm close to "
+    "themselves at a control cycle (issue #9)")
 
 PROPERTY = settings(max_examples=5, deadline=None, derandomize=True,
                     phases=(Phase.explicit, Phase.reuse, Phase.generate),
