@@ -91,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
             raise
         message = _output.describe(exc, dry_run=bool(getattr(args, "dry_run", False)))
         if args.json:
-            _output.failure_json(message, exc.exit_code)
+            _output.failure_json(message, exc.exit_code, exc)
         print(f"trunkbot {args.command}: error: {message}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:

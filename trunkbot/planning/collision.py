@@ -1,0 +1,347 @@
+"""The trunk's flesh against the world: signed distances and their gradients.
+
+The flesh is a tapered capsule along every segment P_i -> P_(i+1), its radius running from w_i
+to w_(i+1) (THESIS.md §3), sampled by spheres (`Flesh`): P_i itself and, between, as many as
+keep the sampled surface within about 1 % of the radius of the capsule's. Obstacles:
+
+- the table: the block ``x >= edge_x_m, z <= top_z_m`` (a floor: ``z <= top``);
+- spheres: the scene's other items, the food before it is grasped, the elephant's head/body
+  (``head:`` in the trunk config);
+- the trunk itself: pairs of samples far enough apart along the trunk (`Flesh.pairs`) that
+  they only meet when the trunk folds back onto itself;
+- a held food: a sphere fixed in the holding segment's frame, against the table, the items
+  and the head.
+
+Every distance is checked against a *requirement*: ``clearance_m`` for everything, except the
+grasp's own contact (the grasping flesh may touch, and press `CONTACT_TOL_M` into, the food
+it grasps; the held food may still rest on the table while it is lifted).
+``margin = distance − requirement``;
+a pose is clear when every margin is >= 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trunkbot.behaviors.foods import Table
+from trunkbot.model import TrunkModel
+from trunkbot.planning import kinematics as kin
+
+CONTACT_TOL_M = 0.003  # a grasping sphere may press this far into its food (soft flesh)
+TABLE_TOUCH_TOL_M = 0.001  # the held food may sink this far into the table as it is lifted
+SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk may not touch
+SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
+CHECK_TOL_M = 1e-4  # numerical slack of the final checks
+
+
+@dataclass(frozen=True)
+class Ball:
+    """A spherical obstacle (m)."""
+
+    name: str
+    centre: np.ndarray  # (3,)
+    radius: float
+
+
+@dataclass(frozen=True)
+class Held:
+    """Food held at ``offset`` in the frame of point ``hold`` (segment hold−1), radius (m)."""
+
+    hold: int
+    offset: np.ndarray
+    radius: float
+
+
+@dataclass(frozen=True)
+class Flesh:
+    """Sample spheres of the trunk's flesh: ``seg`` (S,) the segment of each (N: the tip),
+    ``frac`` (S,) how far along it, ``radius`` (S,) m, ``arc`` (S,) m from P0, ``mix``
+    (S, N+1): sample centres = mix @ points; ``pairs`` (P, 2) samples that may not touch."""
+
+    seg: np.ndarray
+    frac: np.ndarray
+    radius: np.ndarray
+    arc: np.ndarray
+    mix: np.ndarray
+    pairs: np.ndarray
+
+    def first_of(self, point: int) -> int:
+        """The index of the sample at P_point."""
+        return int(np.flatnonzero((self.seg == point) & (self.frac == 0.0))[0])
+
+    def name(self, s: int) -> str:
+        i, f = int(self.seg[s]), float(self.frac[s])
+        return f"P{i}" if f == 0.0 else f"the flesh between P{i} and P{i + 1}"
+
+
+def flesh(model: TrunkModel) -> Flesh:
+    w, ll, n = model.radii, model.lengths, model.n
+    k = max(1, max(int(np.ceil(ll[i] / (SAMPLE_SPACING * min(w[i], w[i + 1]))))
+                   for i in range(n)))
+    seg = np.append(np.repeat(np.arange(n), k), n)
+    frac = np.append(np.tile(np.arange(k) / k, n), 0.0)
+    i = np.minimum(seg, n - 1)
+    f = np.where(seg >= n, 1.0, frac)
+    mix = np.zeros((seg.size, n + 1))
+    mix[np.arange(seg.size), i] = 1 - f
+    mix[np.arange(seg.size), i + 1] += f
+    radius = mix @ w
+    arc = mix @ np.concatenate([[0.0], np.cumsum(ll)])
+    a, b = np.triu_indices(seg.size, 1)
+    keep = (arc[b] - arc[a]) > SELF_ARC * (radius[a] + radius[b])
+    return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1))
+
+
+_FLESH: dict[int, Flesh] = {}
+
+
+def _flesh_of(model: TrunkModel) -> Flesh:
+    """`flesh` of a model, built once per model (it is a pure function of its geometry)."""
+    key = id(model)
+    if key not in _FLESH or _FLESH[key].mix.shape[1] != model.n + 1:
+        if len(_FLESH) > 32:
+            _FLESH.clear()
+        _FLESH[key] = flesh(model)
+    return _FLESH[key]
+
+
+def self_pairs(model: TrunkModel) -> np.ndarray:
+    """(P, 2) flesh sample pairs that may not touch (see `flesh`)."""
+    return flesh(model).pairs
+
+
+def table_distance(table: Table, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (...,) from points to the table (< 0 inside), and its gradient (..., 3)."""
+    x, z = centres[..., 0], centres[..., 2]
+    grad = np.zeros(centres.shape)
+    if table.edge_x_m is None:
+        grad[..., 2] = 1.0
+        return z - table.top_z_m, grad
+    dx = table.edge_x_m - x  # > 0: in front of the edge
+    dz = z - table.top_z_m  # > 0: above the top
+    ox, oz = np.maximum(dx, 0.0), np.maximum(dz, 0.0)
+    outside = np.hypot(ox, oz)
+    inside = (dx <= 0) & (dz <= 0)
+    dist = np.where(inside, -np.minimum(-dx, -dz), outside)
+    safe = np.maximum(outside, 1e-12)
+    gx = np.where(inside, np.where(-dx < -dz, -1.0, 0.0), -ox / safe)
+    gz = np.where(inside, np.where(-dx < -dz, 0.0, 1.0), oz / safe)
+    grad[..., 0], grad[..., 2] = gx, gz
+    return dist, grad
+
+
+@dataclass
+class Margins:
+    """Margins of K poses: ``table`` (K, B), ``balls`` (K, B, M), ``self_`` (K, P), where B is
+    the number of bodies (the N+1 flesh spheres, then the held food if any)."""
+
+    table: np.ndarray
+    balls: np.ndarray
+    self_: np.ndarray
+
+    def worst(self) -> np.ndarray:
+        """The smallest margin of each pose (K,)."""
+        parts = [self.table.min(axis=1)]
+        if self.balls.size:
+            parts.append(self.balls.min(axis=(1, 2)))
+        if self.self_.size:
+            parts.append(self.self_.min(axis=1))
+        return np.min(np.stack(parts), axis=0)
+
+
+@dataclass
+class World:
+    """What one stretch of the motion must keep clear of, with its requirements.
+
+    ``contact_from``: the first segment whose flesh grasps (it may touch the food; its own
+    point P_contact_from may not; the table it keeps clear of like all flesh); ``food``: the
+    index in ``balls`` of the food it grasps, or None; ``held``: the food carried.
+    """
+
+    model: TrunkModel
+    table: Table
+    balls: list[Ball]
+    clearance: float
+    contact_from: int | None = None
+    food: int | None = None
+    held: Held | None = None
+    held_on_table: bool = False  # the held food may still rest on the table (the lift)
+
+    def __post_init__(self) -> None:
+        m = self.model
+        fl = _flesh_of(m)
+        self.flesh = fl
+        self.pairs = fl.pairs
+        ns = fl.seg.size
+        b = ns + (1 if self.held is not None else 0)
+        self.radii = np.concatenate([fl.radius, [self.held.radius] if self.held else []])
+        self.centres_o = (np.array([x.centre for x in self.balls]).reshape(-1, 3))
+        self.radii_o = np.array([x.radius for x in self.balls])
+        req_t = np.full(b, self.clearance)
+        req_b = np.full((b, len(self.balls)), self.clearance)
+        if self.contact_from is not None:
+            cf = self.contact_from
+            contact = np.flatnonzero((fl.seg > cf) | ((fl.seg == cf) & (fl.frac > 0)))
+            if self.food is not None:
+                req_b[contact, self.food] = -CONTACT_TOL_M
+        if self.held is not None and self.held_on_table:
+            req_t[-1] = -TABLE_TOUCH_TOL_M
+        req_t[0] = -np.inf  # P0 is fixed to the head: nothing the planner can change
+        req_b[0] = -np.inf
+        self.req_t, self.req_b = req_t, req_b
+        self.req_p = np.full(self.pairs.shape[0], self.clearance)
+        # the pairs' centre differences straight from the points: (P, N+1), one product
+        self.pair_mix = fl.mix[self.pairs[:, 0]] - fl.mix[self.pairs[:, 1]]
+        self.pair_radii = fl.radius[self.pairs[:, 0]] + fl.radius[self.pairs[:, 1]]
+
+    def with_(self, **changes: object) -> World:
+        kw = {k: getattr(self, k) for k in ("model", "table", "balls", "clearance",
+                                            "contact_from", "food", "held", "held_on_table")}
+        kw.update(changes)
+        return World(**kw)  # type: ignore[arg-type]
+
+    # -- evaluation -------------------------------------------------------------------------
+
+    def bodies(self, c: kin.Chain) -> np.ndarray:
+        """Centres (K, B, 3): the flesh samples, then the held food if any."""
+        flesh_c = np.matmul(self.flesh.mix, c.points)
+        if self.held is None:
+            return flesh_c
+        food = kin.attached(c, self.held.hold - 1, self.held.offset)
+        return np.concatenate([flesh_c, food[:, None]], axis=1)
+
+    def margins(self, angles: np.ndarray) -> Margins:
+        """Margins of poses (K, N, 2)."""
+        return self._evaluate(kin.chain(self.model, angles), grads=False)[0]
+
+    def worst(self, angles: np.ndarray) -> np.ndarray:
+        return self.margins(angles).worst()
+
+    def penalty(self, angles: np.ndarray, buffer: float) -> tuple[float, np.ndarray]:
+        """Σ max(0, buffer − margin)² over every pose and pair, and its gradient (K, N, 2)."""
+        c = kin.chain(self.model, angles)
+        _, parts = self._evaluate(c, grads=True, buffer=buffer)
+        value, (g_bodies, g_pairs) = parts
+        ns = self.flesh.seg.size
+        extra = None if self.held is None else (self.bodies(c)[:, -1], g_bodies[:, -1])
+        g_points = np.matmul(self.flesh.mix.T, g_bodies[:, :ns])
+        if g_pairs is not None:
+            g_points += np.matmul(self.pair_mix.T, g_pairs)
+        grad = kin.backprop(c, g_points,
+                            *(extra if extra else (None, None)),
+                            extra_segment=(self.held.hold - 1) if self.held else 0)
+        return value, grad
+
+    def _evaluate(self, c: kin.Chain, grads: bool, buffer: float = 0.0
+                  ) -> tuple[Margins, tuple[float, tuple[np.ndarray, np.ndarray | None]]]:
+        """Margins, and with ``grads`` the penalty and its gradient with respect to the bodies
+        (K, B, 3) and to the pairs' differences (K, P, 3)."""
+        bodies = self.bodies(c)  # (K, B, 3)
+        r = self.radii
+        dt, gt = table_distance(self.table, bodies)
+        mt = dt - r - self.req_t
+        if self.balls:
+            diff = bodies[:, :, None, :] - self.centres_o[None, None]
+            dist = np.linalg.norm(diff, axis=-1)
+            mb = dist - r[None, :, None] - self.radii_o[None, None] - self.req_b
+        else:
+            mb = np.zeros((bodies.shape[0], bodies.shape[1], 0))
+        dp = np.matmul(self.pair_mix, c.points)  # (K, P, 3)
+        lp = np.sqrt(np.einsum("kpj,kpj->kp", dp, dp))
+        mp = lp - self.pair_radii - self.req_p
+        margins = Margins(mt, mb, mp)
+        if not grads:
+            return margins, (0.0, (np.empty(0), None))
+        g = np.zeros(bodies.shape)
+        ht = np.maximum(buffer - mt, 0.0)  # hinges
+        ht[~np.isfinite(ht)] = 0.0
+        value = float(np.sum(ht * ht))
+        g -= 2 * ht[..., None] * gt
+        if self.balls:
+            hb = np.maximum(buffer - mb, 0.0)
+            hb[~np.isfinite(hb)] = 0.0
+            value += float(np.sum(hb * hb))
+            unit = diff / np.maximum(dist, 1e-12)[..., None]
+            g -= 2 * np.einsum("kbm,kbmj->kbj", hb, unit)
+        gp = None
+        if self.pairs.size:
+            hp = np.maximum(buffer - mp, 0.0)
+            value += float(np.sum(hp * hp))
+            gp = (-2 * hp / np.maximum(lp, 1e-12))[..., None] * dp
+        return margins, (value, (g, gp))
+
+    def margin_rows(self, angle: np.ndarray) -> np.ndarray:
+        """Every margin of one pose (N, 2), flattened: table (B), balls (B·M), self (P)."""
+        m = self.margins(angle[None])
+        return np.concatenate([m.table[0], m.balls[0].ravel(), m.self_[0]])
+
+    def margin_jacobian(self, angle: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """d margin / dq (R, 2N) of the ``rows`` of `margin_rows` (infinite rows: zero)."""
+        c = kin.chain(self.model, angle[None])
+        bodies = self.bodies(c)[0]  # (B, 3)
+        nb = bodies.shape[0]
+        nm = len(self.balls)
+        segs = np.arange(-1, self.model.n)  # P_k moves with joints 0 … k−1
+        jp = kin.point_jacobians(c, c.points[0], segs)  # (N+1, 3, 2N)
+        jb = np.einsum("sp,pjd->sjd", self.flesh.mix, jp)
+        if self.held is not None:
+            jh = kin.point_jacobians(c, bodies[-1:], np.array([self.held.hold - 1]))
+            jb = np.concatenate([jb, jh])
+        _, gt = table_distance(self.table, bodies)  # (B, 3)
+        r = np.asarray(rows, dtype=int)
+        out = np.zeros((r.size, jb.shape[2]))
+        t = r < nb
+        out[t] = np.einsum("rj,rjd->rd", gt[r[t]], jb[r[t]])
+        b = (r >= nb) & (r < nb + nb * nm)
+        if b.any():
+            bi, oi = np.divmod(r[b] - nb, nm)
+            diff = bodies[bi] - self.centres_o[oi]
+            u = diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
+            out[b] = np.einsum("rj,rjd->rd", u, jb[bi])
+        p = r >= nb + nb * nm
+        if p.any():
+            pk = r[p] - nb - nb * nm
+            pi, pj = self.pairs[pk, 0], self.pairs[pk, 1]
+            d = bodies[pi] - bodies[pj]
+            u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
+            out[p] = np.einsum("rj,rjd->rd", u, jb[pi] - jb[pj])
+        return out
+
+    # -- reports ----------------------------------------------------------------------------
+
+    def explain(self, angle: np.ndarray) -> str:
+        """The worst pair of one pose in words: 'P12 12 mm inside the table' or 'P3 4.0 mm
+        from P20 (the trunk itself) (10 mm needed)'."""
+        margin, a, b = self._worst_pair(angle)
+        gap = margin + self.clearance
+        if gap < 0:
+            return f"{a} {-gap * 1000:.0f} mm into {b}"
+        return f"{a} {gap * 1000:.1f} mm from {b} ({self.clearance * 1000:.0f} mm needed)"
+
+    def explain_path(self, angles: np.ndarray) -> str:
+        """`explain` of the worst pose of a path (K, N, 2)."""
+        return self.explain(angles[int(np.argmin(self.worst(angles)))])
+
+    def describe_worst(self, angle: np.ndarray) -> tuple[float, str]:
+        """(margin, what) of the worst pair of one pose (N, 2): e.g. 'P7 and the table'."""
+        margin, a, b = self._worst_pair(angle)
+        return margin, f"{a} and {b}"
+
+    def _worst_pair(self, angle: np.ndarray) -> tuple[float, str, str]:
+        m = self.margins(angle[None])
+        ns = self.flesh.seg.size
+
+        def body(k: int) -> str:
+            return "the held food" if k >= ns else self.flesh.name(k)
+
+        cands = [(float(m.table[0].min()), body(int(np.argmin(m.table[0]))), "the table")]
+        if m.balls.size:
+            b, o = np.unravel_index(int(np.argmin(m.balls[0])), m.balls[0].shape)
+            cands.append((float(m.balls[0, b, o]), body(int(b)), self.balls[o].name))
+        if m.self_.size:
+            p = int(np.argmin(m.self_[0]))
+            a, b = (self.flesh.name(int(x)) for x in self.pairs[p])
+            cands.append((float(m.self_[0, p]), a, f"{b} (the trunk itself)"))
+        return min(cands)
