@@ -7,6 +7,12 @@ from collections.abc import Iterator
 
 import pytest
 from dynamixel_sdk import port_handler
+from hypothesis import settings
+
+# Property tests bound their work by example counts, never by the wall clock: a per-example
+# deadline fails on a loaded 2-core machine although nothing is wrong.
+settings.register_profile("trunkbot", deadline=None)
+settings.load_profile("trunkbot")
 
 
 @pytest.fixture
