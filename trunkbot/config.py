@@ -408,7 +408,28 @@ def _servos(c: _Checker, raw: dict[str, Any], n: int) -> tuple[ServoSpec, ...]:
             if (j, role) not in by_slot:
                 raise c.fail("servos", f"joint {j} has no {role} servo: every joint needs two "
                                        f"(head and pitch)")
+    _check_dual_axis(c, specs, by_slot)
     return tuple(sorted(specs, key=lambda s: (s.joint, ROLES.index(s.role))))
+
+
+def _check_dual_axis(c: _Checker, specs: list[ServoSpec],
+                     by_slot: dict[tuple[int, str], int]) -> None:
+    """A dual-axis body (2XL430/2XC430) is one joint's head and pitch: both axes the same
+    model, so that the two ids of one body drive one joint."""
+    try:
+        from trunkbot.hardware.control_table import MODELS
+    except ImportError:
+        return
+    for k, s in enumerate(specs):
+        spec = MODELS.get(s.model)
+        if spec is None or spec.axes != 2:
+            continue
+        other = specs[by_slot[(s.joint, "pitch" if s.role == "head" else "head")]]
+        if other.model != s.model:
+            raise c.fail(f"servos[{k}].model",
+                         f"{s.model} is a dual-axis servo (two ids in one body): joint "
+                         f"{s.joint}'s head and pitch must both be {s.model} (the other is "
+                         f"{other.model})")
 
 
 def _bus(c: _Checker, raw: Any) -> BusConfig:

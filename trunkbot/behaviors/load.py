@@ -7,12 +7,12 @@ head (or pitch) servo must hold is the moment of everything beyond P_i about tha
 
     τ = a · Σ_k (c_k − P_i) × (m_k g)        (g = (0, 0, −9.81) m/s²)
 
-It is compared with the model's stall torque (`trunkbot.hardware.control_table`; the table
-below is the fallback for models it does not list). Static only: inertia is not counted. The
-straight thesis trunk has about 0.8 kg·m² about its root, so at the root's acceleration limit
-(~6 rad/s²) inertia could add up to ~5 N·m for a moment — a dynamic check (or a lower
-``motion_limits.acceleration_dps2``) is left for later; ``mass.max_load_fraction`` < 1 is
-only some room for it.
+It is compared with the model's stall torque; servo masses and stall torques both come from
+the shared servo data (`trunkbot.hardware.control_table`, the e-manual's figures). Static
+only: inertia is not counted. A trunk's inertia about its root at the root's acceleration
+limit can add a few N·m for a moment; a dynamic check (or a lower
+``motion_limits.acceleration_dps2``) is left for later, and ``mass.max_load_fraction`` < 1
+is only some room for it.
 """
 
 from __future__ import annotations
@@ -22,37 +22,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.config import TrunkConfig
+from trunkbot.hardware.control_table import model as servo_model
 from trunkbot.model import TrunkModel
 
 G = np.array([0.0, 0.0, -9.81])  # m/s²
 
-# Servo masses (e-manual "Weight"); the control table carries no masses.
-SERVO_MASS_KG = {
-    "XL430-W250": 0.0572,
-    "XM430-W350": 0.082,
-    "XM430-W210": 0.082,
-    "XL330-M288": 0.018,
-    "XC330-M288": 0.023,
-}
-DEFAULT_SERVO_MASS_KG = 0.082  # unknown model: assume an X430-sized servo
-
-# Stall torque (N·m) used only when the hardware control table does not know the model.
-FALLBACK_STALL_NM = {
-    "XL430-W250": 1.4,
-    "XM430-W350": 4.1,
-    "XM430-W210": 3.0,
-    "XL330-M288": 0.52,
-    "XC330-M288": 0.93,
-}
-
 
 def stall_torque_nm(model: str) -> float:
-    try:
-        from trunkbot.hardware.control_table import model as spec
+    """Stall torque (N·m) at the rated voltage, from the shared servo data."""
+    return float(servo_model(model).stall_torque_nm)
 
-        return float(spec(model).stall_torque_nm)
-    except (ImportError, KeyError):
-        return FALLBACK_STALL_NM.get(model, 1.4)
+
+def servo_mass_kg(model: str) -> float:
+    """What one configured servo (one id) weighs: the e-manual's Weight, halved for each axis
+    of a dual-axis body."""
+    return float(servo_model(model).mass_per_axis_kg)
 
 
 def segment_masses(config: TrunkConfig) -> np.ndarray:
@@ -61,7 +45,7 @@ def segment_masses(config: TrunkConfig) -> np.ndarray:
         return np.array(config.mass.segments_kg, dtype=float)
     m = config.mass.structure_kg_per_m * np.asarray(config.lengths_m, dtype=float)
     for s in config.servos:
-        m[s.joint] += SERVO_MASS_KG.get(s.model, DEFAULT_SERVO_MASS_KG)
+        m[s.joint] += servo_mass_kg(s.model)
     return m
 
 

@@ -11,7 +11,9 @@ Stable API (others depend on it; extend, do not rename):
                     area ("EEPROM"|"RAM"), default, min, max, signed, unit, limits, allowed``.
 - ``ModelSpec``     one servo model: ``name, model_number, registers, firmware_default,
                     fast_read_min_firmware, stall_torque_nm, stall_current_a, rated_voltage_v,
-                    no_load_speed_rpm, velocity_unit_rpm, current_unit_ma, table_size, ...``
+                    no_load_speed_rpm, velocity_unit_rpm, current_unit_ma, table_size,
+                    mass_kg, input_voltage_v, standby_current_a, axes, shared_registers,
+                    emanual``
                     with ``spec.register(name)``, ``spec.at(address)``, ``spec.has(name)``,
                     ``spec.supports_fast_read(firmware)``.
 - ``MODELS``        ``dict[str, ModelSpec]`` keyed by model name, e.g. ``MODELS["XL430-W250"]``.
@@ -23,7 +25,10 @@ Stable API (others depend on it; extend, do not rename):
 - Units: ``TICKS_PER_TURN``, ``CENTER_TICK``, ``VELOCITY_UNIT_RPM``, ``ACCELERATION_UNIT_RPM2``,
   ``RETURN_DELAY_UNIT_S``, ``BUS_WATCHDOG_UNIT_S``, ``VOLTAGE_UNIT_V``.
 
-Values checked against the ROBOTIS e-manual pages of each model (control tables of the
+Dual-axis models (2XL430-W250, 2XC430-W250) are one body with two ids, each axis with its own
+control table; ``mass_kg`` is the whole body, ``mass_per_axis_kg`` what one id adds.
+
+Values checked against the ROBOTIS e-manual pages of each model (``spec.emanual``) (control tables of the
 current firmware; the old Acceleration Limit (40) of early X430 firmware is not listed).
 """
 
@@ -174,6 +179,12 @@ class ModelSpec:
     velocity_unit_rpm: float = VELOCITY_UNIT_RPM
     current_unit_ma: float | None = None  # None: no current sensor (Present Load in 0.1 %)
     table_size: int = 662  # bytes of addressable table (last address + 1)
+    mass_kg: float = 0.0  # e-manual "Weight" of the whole body (both axes of a dual-axis one)
+    input_voltage_v: tuple[float, float] = (0.0, 0.0)  # e-manual "Input Voltage" (min, max)
+    standby_current_a: float = 0.0
+    axes: int = 1  # 2: a dual-axis body (2XL430/2XC430), two ids with one control table each
+    shared_registers: tuple[str, ...] = ()  # written on one axis, changed on both
+    emanual: str = ""  # the e-manual page every figure of this model comes from
     _by_name: dict[str, Register] = field(default_factory=dict, compare=False, repr=False)
     _by_address: dict[int, Register] = field(default_factory=dict, compare=False, repr=False)
     _by_byte: dict[int, Register] = field(default_factory=dict, compare=False, repr=False)
@@ -210,6 +221,17 @@ class ModelSpec:
     def has_current_sensor(self) -> bool:
         return self.current_unit_ma is not None
 
+    @property
+    def mass_per_axis_kg(self) -> float:
+        """The mass one configured servo (one id) adds: half the body of a dual-axis one."""
+        return self.mass_kg / self.axes
+
+    @property
+    def family(self) -> str:
+        """"X330", "X430" or "X540" (the size; 2XL430 and 2XC430 are X430s)."""
+        digits = self.name.split("-")[0].lstrip("2")[2:]
+        return f"X{digits}"
+
 
 def _reg(name: str, address: int, size: int, access: str, default: int | None = None,
          lo: int | None = None, hi: int | None = None, signed: bool = False, unit: str = "",
@@ -237,6 +259,7 @@ class _Figures:
     operating_modes: tuple[int, ...]
     pwm_slope: bool
     indirect_count: int  # 56 on X430, 20 on X330
+    external_ports: bool = False  # X540: External Port Mode 1..3 (56..58), Data 1..3 (152..)
 
 
 def _x_series(f: _Figures) -> tuple[Register, ...]:
@@ -270,6 +293,10 @@ def _x_series(f: _Figures) -> tuple[Register, ...]:
         _reg("Min Position Limit", 52, 4, "RW", 0, 0, 4095, unit="pulse"),
         _reg("Startup Configuration", 60, 1, "RW", 0, 0, 3),
     ]
+    if f.external_ports:
+        regs += [_reg(f"External Port Mode {n}", 55 + n, 1, "RW", 3, 0, 3) for n in (1, 2, 3)]
+        regs += [_reg(f"External Port Data {n}", 150 + 2 * n, 2, "RW", 0, 0, 65535)
+                 for n in (1, 2, 3)]
     if f.pwm_slope:
         regs.append(_reg("PWM Slope", 62, 1, "RW", 140, 1, 255, unit="1.977 mV/ms"))
     regs += [
@@ -369,6 +396,14 @@ _XL330_M288 = _Figures(
     gains=(1600, 180, 0, 0, 400), shutdown=53, operating_modes=_X430_MODES,
     pwm_slope=True, indirect_count=20,
 )
+_XM540_W150 = replace(_XM430_W350, drive_mode_max=5, current_limit=2047, velocity_limit=230,
+                      external_ports=True)
+_XM540_W270 = replace(_XM540_W150, velocity_limit=128)
+_2XL430_W250 = replace(_XL430_W250, drive_mode_max=5, velocity_limit=250,
+                       gains=(1800, 100, 2000, 0, 640))
+_2XC430_W250 = replace(_XL430_W250, drive_mode_max=5, temperature_limit=80,
+                       voltage_range=(60, 160), velocity_limit=275,
+                       gains=(1920, 100, 0, 0, 700))
 _XC330_M288 = replace(
     _XL330_M288, current_limit=2352, velocity_limit=350, gains=(1600, 50, 500, 0, 1100),
     shutdown=52,
@@ -397,24 +432,60 @@ def _spec(name: str, number: int, fig: _Figures, **kw: object) -> ModelSpec:
                      **kw)  # type: ignore[arg-type]
 
 
+_EMANUAL = "https://emanual.robotis.com/docs/en/dxl/x/"
+_SHARED_2X = ("Baud Rate", "Protocol Type")  # the 2X e-manual: one of each for both axes
+
+# Physical figures: the e-manual's Specifications table of each model (page in ``emanual``):
+# Weight, Stall Torque and its current at the recommended ("rated") input voltage, No Load
+# Speed at that voltage, Input Voltage range and Standby Current.
 MODELS: dict[str, ModelSpec] = {
     spec.name: spec
     for spec in (
         _spec("XL430-W250", 1060, _XL430_W250, firmware_default=46, fast_read_min_firmware=45,
               stall_torque_nm=1.4, stall_current_a=1.3, rated_voltage_v=11.1,
-              no_load_speed_rpm=57.0, current_unit_ma=None),
+              no_load_speed_rpm=57.0, current_unit_ma=None, mass_kg=0.0572,
+              input_voltage_v=(6.5, 12.0), standby_current_a=0.052,
+              emanual=_EMANUAL + "xl430-w250/"),
+        _spec("2XL430-W250", 1090, _2XL430_W250, firmware_default=46, fast_read_min_firmware=45,
+              stall_torque_nm=1.4, stall_current_a=1.3, rated_voltage_v=11.1,
+              no_load_speed_rpm=57.0, current_unit_ma=None, mass_kg=0.0982,
+              input_voltage_v=(6.5, 12.0), standby_current_a=0.052, axes=2,
+              shared_registers=_SHARED_2X, emanual=_EMANUAL + "2xl430-w250/"),
+        _spec("2XC430-W250", 1160, _2XC430_W250, firmware_default=46, fast_read_min_firmware=45,
+              stall_torque_nm=1.8, stall_current_a=1.4, rated_voltage_v=12.0,
+              no_load_speed_rpm=64.0, current_unit_ma=None, mass_kg=0.102,
+              input_voltage_v=(6.5, 14.8), standby_current_a=0.052, axes=2,
+              shared_registers=_SHARED_2X, emanual=_EMANUAL + "2xc430-w250/"),
         _spec("XM430-W350", 1020, _XM430_W350, firmware_default=46, fast_read_min_firmware=45,
               stall_torque_nm=4.1, stall_current_a=2.3, rated_voltage_v=12.0,
-              no_load_speed_rpm=46.0, current_unit_ma=2.69),
+              no_load_speed_rpm=46.0, current_unit_ma=2.69, mass_kg=0.082,
+              input_voltage_v=(10.0, 14.8), standby_current_a=0.040,
+              emanual=_EMANUAL + "xm430-w350/"),
         _spec("XM430-W210", 1030, _XM430_W210, firmware_default=46, fast_read_min_firmware=45,
               stall_torque_nm=3.0, stall_current_a=2.3, rated_voltage_v=12.0,
-              no_load_speed_rpm=77.0, current_unit_ma=2.69),
+              no_load_speed_rpm=77.0, current_unit_ma=2.69, mass_kg=0.082,
+              input_voltage_v=(10.0, 14.8), standby_current_a=0.040,
+              emanual=_EMANUAL + "xm430-w210/"),
+        _spec("XM540-W150", 1130, _XM540_W150, firmware_default=46, fast_read_min_firmware=45,
+              stall_torque_nm=7.3, stall_current_a=4.4, rated_voltage_v=12.0,
+              no_load_speed_rpm=53.0, current_unit_ma=2.69, mass_kg=0.165,
+              input_voltage_v=(10.0, 14.8), standby_current_a=0.040,
+              emanual=_EMANUAL + "xm540-w150/"),
+        _spec("XM540-W270", 1120, _XM540_W270, firmware_default=46, fast_read_min_firmware=45,
+              stall_torque_nm=10.6, stall_current_a=4.4, rated_voltage_v=12.0,
+              no_load_speed_rpm=30.0, current_unit_ma=2.69, mass_kg=0.165,
+              input_voltage_v=(10.0, 14.8), standby_current_a=0.040,
+              emanual=_EMANUAL + "xm540-w270/"),
         _spec("XL330-M288", 1200, _XL330_M288, firmware_default=47, fast_read_min_firmware=46,
               stall_torque_nm=0.52, stall_current_a=1.47, rated_voltage_v=5.0,
-              no_load_speed_rpm=103.0, current_unit_ma=1.0),
+              no_load_speed_rpm=103.0, current_unit_ma=1.0, mass_kg=0.018,
+              input_voltage_v=(3.7, 6.0), standby_current_a=0.017,
+              emanual=_EMANUAL + "xl330-m288/"),
         _spec("XC330-M288", 1240, _XC330_M288, firmware_default=47, fast_read_min_firmware=46,
               stall_torque_nm=0.93, stall_current_a=1.80, rated_voltage_v=5.0,
-              no_load_speed_rpm=81.0, current_unit_ma=1.0),
+              no_load_speed_rpm=81.0, current_unit_ma=1.0, mass_kg=0.023,
+              input_voltage_v=(3.7, 6.0), standby_current_a=0.017,
+              emanual=_EMANUAL + "xc330-m288/"),
     )
 }
 

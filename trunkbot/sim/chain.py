@@ -247,6 +247,21 @@ def wire_time(n_bytes: int, baud: int) -> float:
     return n_bytes * 10.0 / baud
 
 
+def pair_dual_axis(servos: Sequence[EmulatedServo]) -> None:
+    """Join the servos of dual-axis models (2XL430, 2XC430) two by two, in map order, into
+    bodies (a config lists a joint's head then its pitch, and both axes of a 2X drive one
+    joint). An odd one out stays alone."""
+    waiting: dict[str, EmulatedServo] = {}
+    for s in servos:
+        if s.spec.axes != 2:
+            continue
+        other = waiting.pop(s.spec.name, None)
+        if other is None:
+            waiting[s.spec.name] = s
+        else:
+            other.partner, s.partner = s, other
+
+
 class Chain:
     """Emulated servos on one bus. All public methods are thread-safe."""
 
@@ -304,6 +319,7 @@ class Chain:
             pos = positions.get(servo_id, 2048) if positions else 2048
             servos.append(EmulatedServo(model(model_name), servo_id, clock=clock, baud=baud,
                                         firmware=fw, position=pos))
+        pair_dual_axis(servos)
         return cls(servos, clock=clock, faults=faults)
 
     # ------------------------------------------------------------------ lookups / helpers

@@ -35,6 +35,9 @@ What the e-manual says and this model does (where it is not obvious):
 - An external torque above stall torque (``servo.external_torque_nm``, set by a test or a
   scene) held for ``OVERLOAD_AFTER_S`` latches Overload. Homing Offset (20) shifts Present
   Position (present = actual + offset).
+- Dual-axis bodies (2XL430, 2XC430): two servos, each with its own control table and id, whose
+  ``partner`` is the other axis; a write to a shared register (Baud Rate, Protocol Type) changes
+  both, and giving one axis the other's ID is a Data Limit Error (the 2XL430 e-manual).
 - Indirect Data n reads and writes the byte at Indirect Address n (writes without the range
   checks). Drive Mode's reverse bit, current and PWM control are not modelled: in current
   and PWM modes the horn holds still.
@@ -91,6 +94,8 @@ class EmulatedServo:
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
+        # the other axis of a dual-axis body (2XL430/2XC430): shares spec.shared_registers
+        self.partner: EmulatedServo | None = None
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
         self._vel = 0.0  # pulses/s
@@ -263,6 +268,11 @@ class EmulatedServo:
                 if target is not None and target < self.spec.table_size:
                     self.memory[target] = b
         self._after_write(before_torque, before_mode, before_offset)
+        if self.partner is not None:
+            for name in self.spec.shared_registers:
+                reg = self.spec.register(name)
+                if address <= reg.address and reg.end <= address + len(data):
+                    self.partner.memory[reg.address: reg.end] = self.memory[reg.address: reg.end]
         return ErrorCode.NONE
 
     def reg_write(self, address: int, data: bytes) -> int:
@@ -354,6 +364,8 @@ class EmulatedServo:
             return ErrorCode.DATA_RANGE
         if reg.name == "Bus Watchdog" and value == -1:
             return ErrorCode.DATA_RANGE
+        if reg.name == "ID" and self.partner is not None and value == self.partner.id:
+            return ErrorCode.DATA_LIMIT  # the e-manual: both axes of a 2X with one ID
         if reg.name == "Torque Enable" and value == 1 and self.hardware_error_status:
             return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
         mode = new.get("Operating Mode", self.memory[11])
