@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "assign-id": ("trunkbot.commands.assign_id", "give the one connected servo its id and baud"),
     "calibrate": ("trunkbot.commands.calibrate", "record servo offsets with the trunk straight"),
     "check": ("trunkbot.commands.check", "the configured chain against what answers on a port"),
+    "size": ("trunkbot.commands.size", "the lightest servos that hold the feeding workspace"),
 }
 
 
@@ -46,10 +47,13 @@ _emitted = False  # has this command printed its one JSON object yet?
 _argv: list[str] | None = None  # the arguments main() was given (None: sys.argv)
 
 
-def _failure_json(message: str, exit_code: int) -> None:
+def _failure_json(message: str, exit_code: int, reason: str | None = None) -> None:
     """With --json, a failure is still one JSON object on stdout (unless one was printed)."""
     if not _emitted:
-        emit_json({"ok": False, "error": message, "exit_code": exit_code})
+        out: dict[str, Any] = {"ok": False, "error": message, "exit_code": exit_code}
+        if reason is not None:
+            out["reason"] = reason
+        emit_json(out)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -95,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         if args.json:
-            _failure_json(str(exc), exc.exit_code)
+            _failure_json(str(exc), exc.exit_code, getattr(exc, "reason", None))
         print(f"trunkbot {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:

@@ -27,9 +27,17 @@ class UsageError(TrunkbotError):
 
 
 class PlanError(TrunkbotError):
-    """A motion cannot be planned (food out of reach, IK failed, a limit would be crossed)."""
+    """A motion cannot be planned (food out of reach, IK failed, a limit would be crossed).
+
+    ``reason`` is a machine-readable word for it (out_of_reach, no_path, unsafe_load, ...) or
+    None; a refusal's JSON carries it as ``"reason"``.
+    """
 
     exit_code = 3
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 class BusError(TrunkbotError):

@@ -2,7 +2,8 @@
 
 Segment i (P_i → P_(i+1)) carries joint i's two servos and its share of frame and skin
 (``mass.structure_kg_per_m``), lumped at the segment's middle; ``mass.segments_kg`` replaces
-that estimate. Food held by the trunk is a point mass at its centre. The torque that joint i's
+that estimate. A gripper (``gripper.mass_kg``) is a point mass at the tip P_N.
+Food held by the trunk is a point mass at its centre. The torque that joint i's
 head (or pitch) servo must hold is the moment of everything beyond P_i about that servo's axis:
 
     τ = a · Σ_k (c_k − P_i) × (m_k g)        (g = (0, 0, −9.81) m/s²)
@@ -49,6 +50,12 @@ def segment_masses(config: TrunkConfig) -> np.ndarray:
     return m
 
 
+def tip_mass_kg(config: TrunkConfig) -> float:
+    """What the tip P_N carries besides food: the gripper (servo and fingers), if any."""
+    gripper = getattr(config, "gripper", None)
+    return float(gripper.mass_kg) if gripper is not None else 0.0
+
+
 def stall_torques(config: TrunkConfig) -> np.ndarray:
     """(N, 2) N·m: each joint's head and pitch servo's stall torque."""
     out = np.empty((config.n_joints, 2))
@@ -58,10 +65,12 @@ def stall_torques(config: TrunkConfig) -> np.ndarray:
 
 
 def gravity_torques(model: TrunkModel, angles: np.ndarray, masses: np.ndarray,
-                    payload_kg: float = 0.0, payload_at: np.ndarray | None = None) -> np.ndarray:
+                    payload_kg: float = 0.0, payload_at: np.ndarray | None = None,
+                    tip_kg: float = 0.0) -> np.ndarray:
     """(N, 2) N·m: the gravity torque each head/pitch servo holds in pose ``angles`` (N, 2).
 
-    ``payload_at`` (3,) m is the held food's centre (beyond every joint).
+    ``payload_at`` (3,) m is the held food's centre (beyond every joint); ``tip_kg`` sits at
+    the tip P_N (a gripper).
     """
     pose = model.pose(angles)
     p = pose.points
@@ -75,6 +84,10 @@ def gravity_torques(model: TrunkModel, angles: np.ndarray, masses: np.ndarray,
         fp = payload_kg * G
         m_suffix = m_suffix + np.cross(payload_at, fp)
         f_suffix = f_suffix + fp
+    if tip_kg > 0:
+        ft = tip_kg * G
+        m_suffix = m_suffix + np.cross(p[-1], ft)
+        f_suffix = f_suffix + ft
     moment = m_suffix - np.cross(p[:-1], f_suffix)  # (N, 3) about each P_i
     return np.stack([np.sum(moment * pose.head_axes, axis=1),
                      np.sum(moment * pose.pitch_axes, axis=1)], axis=1)
@@ -103,14 +116,16 @@ def worst_load(model: TrunkModel, times: np.ndarray, angles: np.ndarray,
     """Scan poses (T, N, 2) at ``times`` (T,); payload (T,) kg at (T, 3) m (0 = none)."""
     masses = segment_masses(model.config)
     stall = stall_torques(model.config)
+    tip = tip_mass_kg(model.config)
     best = None
     for k in range(len(times)):
         pk = 0.0 if payload_kg is None else float(payload_kg[k])
         pa = None if payload_at is None else payload_at[k]
-        frac = np.abs(gravity_torques(model, angles[k], masses, pk, pa)) / stall
+        tau_all = gravity_torques(model, angles[k], masses, pk, pa, tip)
+        frac = np.abs(tau_all) / stall
         j, r = np.unravel_index(int(np.argmax(frac)), frac.shape)
         if best is None or frac[j, r] > best[0]:
-            tau = gravity_torques(model, angles[k], masses, pk, pa)[j, r]
+            tau = tau_all[j, r]
             best = (float(frac[j, r]), int(j), int(r), float(times[k]), float(tau))
     assert best is not None
     f, j, r, t, tau = best

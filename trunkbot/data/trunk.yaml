@@ -1,9 +1,10 @@
-# The thesis trunk (THESIS.md §3), built from 40 Dynamixel X-series servos.
+# The thesis trunk (THESIS.md §3), sized to hold itself: 40 Dynamixel X-series servos and a
+# tip gripper. docs/building.md gives the parts list, the supplies and why these servos.
 #
 # 20 actuated joints at P0..P19, 21 points P0..P20 (P20 is the tip). The radius tapers 5:1 from
 # root to tip, w_i = w0 (1/5)^(i/20), and each bone is half its radius long, l_i = w_i / 2.
-# w0 = 0.16 m gives a 0.83 m trunk whose root segment (80 mm) holds a pair of XM430 servos;
-# the thesis gives no absolute size. Angles in this file are degrees, lengths metres.
+# w0 = 0.16 m gives a 0.83 m trunk: the shortest that still takes food from the shipped tables
+# (0.58-0.63 m below the root). Angles in this file are degrees, lengths metres.
 name: thesis-trunk
 
 geometry:
@@ -23,50 +24,64 @@ joints:
   default_limits: {head_deg: [-60, 60], pitch_deg: [-60, 60]}
   limits: []               # per-joint overrides, e.g. {joint: 0, head_deg: [-30, 45]}
 
-# Joint i: head servo id 2i+1, pitch servo id 2i+2. Heavier servos at the root.
+# Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose:
+# the lightest model per joint and axis that holds the feeding workspace (the shipped scenes and
+# a grid of placements, food and gripper included) at <= 80 % of its stall torque. X540/X430 run
+# at 12 V, X330 at 5 V: two supplies (docs/building.md).
 # Each entry may also set direction (1/-1), offset_ticks, min_ticks, max_ticks (0..4095).
 servo_defaults: {direction: 1, offset_ticks: 0, min_ticks: 0, max_ticks: 4095}
 servos:
-  - {joint:  0, role: head,  id:  1, model: XM430-W350}
+  - {joint:  0, role: head,  id:  1, model: XM540-W270}
   - {joint:  0, role: pitch, id:  2, model: XM430-W350}
-  - {joint:  1, role: head,  id:  3, model: XM430-W350}
+  - {joint:  1, role: head,  id:  3, model: XM540-W270}
   - {joint:  1, role: pitch, id:  4, model: XM430-W350}
-  - {joint:  2, role: head,  id:  5, model: XM430-W350}
+  - {joint:  2, role: head,  id:  5, model: XM540-W270}
   - {joint:  2, role: pitch, id:  6, model: XM430-W350}
-  - {joint:  3, role: head,  id:  7, model: XM430-W350}
+  - {joint:  3, role: head,  id:  7, model: XM540-W270}
   - {joint:  3, role: pitch, id:  8, model: XM430-W350}
   - {joint:  4, role: head,  id:  9, model: XM430-W350}
-  - {joint:  4, role: pitch, id: 10, model: XM430-W350}
+  - {joint:  4, role: pitch, id: 10, model: XL430-W250}
   - {joint:  5, role: head,  id: 11, model: XM430-W350}
-  - {joint:  5, role: pitch, id: 12, model: XM430-W350}
+  - {joint:  5, role: pitch, id: 12, model: XL430-W250}
   - {joint:  6, role: head,  id: 13, model: XM430-W350}
-  - {joint:  6, role: pitch, id: 14, model: XM430-W350}
+  - {joint:  6, role: pitch, id: 14, model: XC330-M288}
   - {joint:  7, role: head,  id: 15, model: XM430-W350}
-  - {joint:  7, role: pitch, id: 16, model: XM430-W350}
-  - {joint:  8, role: head,  id: 17, model: XL430-W250}
-  - {joint:  8, role: pitch, id: 18, model: XL430-W250}
-  - {joint:  9, role: head,  id: 19, model: XL430-W250}
-  - {joint:  9, role: pitch, id: 20, model: XL430-W250}
-  - {joint: 10, role: head,  id: 21, model: XL430-W250}
-  - {joint: 10, role: pitch, id: 22, model: XL430-W250}
-  - {joint: 11, role: head,  id: 23, model: XL430-W250}
-  - {joint: 11, role: pitch, id: 24, model: XL430-W250}
+  - {joint:  7, role: pitch, id: 16, model: XC330-M288}
+  - {joint:  8, role: head,  id: 17, model: XM430-W350}
+  - {joint:  8, role: pitch, id: 18, model: XC330-M288}
+  - {joint:  9, role: head,  id: 19, model: XM430-W350}
+  - {joint:  9, role: pitch, id: 20, model: XC330-M288}
+  - {joint: 10, role: head,  id: 21, model: XM430-W350}
+  - {joint: 10, role: pitch, id: 22, model: XC330-M288}
+  - {joint: 11, role: head,  id: 23, model: 2XC430-W250}
+  - {joint: 11, role: pitch, id: 24, model: 2XC430-W250}
   - {joint: 12, role: head,  id: 25, model: XL430-W250}
-  - {joint: 12, role: pitch, id: 26, model: XL430-W250}
+  - {joint: 12, role: pitch, id: 26, model: XL330-M288}
   - {joint: 13, role: head,  id: 27, model: XL430-W250}
-  - {joint: 13, role: pitch, id: 28, model: XL430-W250}
-  - {joint: 14, role: head,  id: 29, model: XL430-W250}
-  - {joint: 14, role: pitch, id: 30, model: XL430-W250}
-  - {joint: 15, role: head,  id: 31, model: XL430-W250}
-  - {joint: 15, role: pitch, id: 32, model: XL430-W250}
-  - {joint: 16, role: head,  id: 33, model: XL430-W250}
-  - {joint: 16, role: pitch, id: 34, model: XL430-W250}
-  - {joint: 17, role: head,  id: 35, model: XL430-W250}
-  - {joint: 17, role: pitch, id: 36, model: XL430-W250}
-  - {joint: 18, role: head,  id: 37, model: XL430-W250}
-  - {joint: 18, role: pitch, id: 38, model: XL430-W250}
-  - {joint: 19, role: head,  id: 39, model: XL430-W250}
-  - {joint: 19, role: pitch, id: 40, model: XL430-W250}
+  - {joint: 13, role: pitch, id: 28, model: XL330-M288}
+  - {joint: 14, role: head,  id: 29, model: XC330-M288}
+  - {joint: 14, role: pitch, id: 30, model: XL330-M288}
+  - {joint: 15, role: head,  id: 31, model: XC330-M288}
+  - {joint: 15, role: pitch, id: 32, model: XL330-M288}
+  - {joint: 16, role: head,  id: 33, model: XL330-M288}
+  - {joint: 16, role: pitch, id: 34, model: XL330-M288}
+  - {joint: 17, role: head,  id: 35, model: XL330-M288}
+  - {joint: 17, role: pitch, id: 36, model: XL330-M288}
+  - {joint: 18, role: head,  id: 37, model: XL330-M288}
+  - {joint: 18, role: pitch, id: 38, model: XC330-M288}
+  - {joint: 19, role: head,  id: 39, model: XL330-M288}
+  - {joint: 19, role: pitch, id: 40, model: XC330-M288}
+
+# The pinch's end effector: an XL330-M288 at the tip in current-based position mode. It closes
+# until Goal Current (the grip force) or until fully closed (nothing between the fingers).
+gripper:
+  id: 41
+  model: XL330-M288
+  open_deg: 60             # fingers opening_m apart
+  closed_deg: -30          # fingers touching
+  goal_current_ma: 300     # about 0.1 N·m at the horn: holds a nut or a banana, crushes neither
+  opening_m: 0.06
+  mass_kg: 0.03            # the servo (18 g, e-manual) and its fingers
 
 bus:
   port: null               # e.g. /dev/ttyUSB0; --port on the command line wins

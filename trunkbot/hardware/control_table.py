@@ -28,8 +28,9 @@ Stable API (others depend on it; extend, do not rename):
 Dual-axis models (2XL430-W250, 2XC430-W250) are one body with two ids, each axis with its own
 control table; ``mass_kg`` is the whole body, ``mass_per_axis_kg`` what one id adds.
 
-Values checked against the ROBOTIS e-manual pages of each model (``spec.emanual``) (control tables of the
-current firmware; the old Acceleration Limit (40) of early X430 firmware is not listed).
+Values checked against the ROBOTIS e-manual pages of each model (``spec.emanual``; control
+tables of the current firmware; the old Acceleration Limit (40) of early X430 firmware is
+not listed).
 """
 
 from __future__ import annotations

@@ -1,0 +1,203 @@
+"""Servo sizing: the lightest servo for each joint and axis that holds the feeding workspace.
+
+The static load model is `trunkbot.behaviors.load`'s: segment i carries joint i's two servos and
+``mass.structure_kg_per_m`` of frame and skin, lumped at its middle, and the food held is a
+point mass at its centre. The torque on joint i's servos depends only on what lies beyond P_i,
+so the choice runs from the tip to the root: at joint i every servo beyond is already chosen,
+and the torque is linear in the mass the candidate pair adds to segment i,
+
+    τ_i = a · (M_beyond + (c_i − P_i) × (m_i g))      (g = (0, 0, −9.81) m/s²)
+
+A pair holds when both servos stay at or below ``mass.max_load_fraction`` of their stall torque
+in every sample of the workspace (`trunkbot.behaviors.workspace`). Candidates are every pair of
+single-axis catalogue models (head, pitch), and every dual-axis model as both axes; the
+lightest pair that holds wins (ties: the larger margin). Figures (mass, stall torque at the
+rated voltage, currents, input voltage) are the shared servo data's, from the e-manual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trunkbot.behaviors.load import G
+from trunkbot.behaviors.load import tip_mass_kg as tip_mass
+from trunkbot.behaviors.workspace import Workspace
+from trunkbot.config import ROLES, TrunkConfig
+from trunkbot.errors import ConfigError, PlanError
+from trunkbot.hardware.control_table import MODELS, ModelSpec
+from trunkbot.model import TrunkModel
+
+
+def default_catalogue() -> list[str]:
+    """Every X-series model in the servo data."""
+    return [name for name, spec in MODELS.items() if spec.family.startswith("X")]
+
+
+@dataclass(frozen=True)
+class AxisChoice:
+    joint: int
+    role: str
+    model: str
+    mass_kg: float  # what this servo adds (half a dual-axis body)
+    worst_load_fraction: float
+    torque_nm: float  # the worst gravity torque it holds
+    sample: int  # the workspace sample that sets it (-1: no samples)
+
+
+@dataclass(frozen=True)
+class Supply:
+    """One power supply: the models it feeds, its voltage, the current it must give."""
+
+    voltage_v: float
+    models: tuple[str, ...]
+    servo_count: int
+    peak_current_a: float  # every servo at its own worst static load at once, plus standby
+    stall_current_a: float  # every servo stalled at once (what its fuse must survive)
+
+
+@dataclass(frozen=True)
+class Sizing:
+    axes: tuple[AxisChoice, ...]  # 2N, joint by joint, head then pitch
+    segment_mass_kg: np.ndarray  # (N,) with the chosen servos
+    supplies: tuple[Supply, ...]
+    max_load_fraction: float
+    tip_mass_kg: float = 0.0  # the gripper
+
+    @property
+    def total_mass_kg(self) -> float:
+        return float(np.sum(self.segment_mass_kg)) + self.tip_mass_kg
+
+
+def _pairs(catalogue: list[str]) -> list[tuple[ModelSpec, ModelSpec, float]]:
+    specs = [MODELS[m] for m in catalogue]
+    single = [s for s in specs if s.axes == 1]
+    pairs = [(h, p, h.mass_per_axis_kg + p.mass_per_axis_kg) for h in single for p in single]
+    pairs += [(d, d, d.mass_kg) for d in specs if d.axes == 2]
+    return sorted(pairs, key=lambda t: t[2])
+
+
+def _geometry(model: TrunkModel, ws: Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (S, N+1, 3), head axes and pitch axes (S, N, 3) of every sample."""
+    poses = [model.pose(a) for a in ws.angles]
+    return (np.array([p.points for p in poses]), np.array([p.head_axes for p in poses]),
+            np.array([p.pitch_axes for p in poses]))
+
+
+def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
+                catalogue: list[str] | None = None) -> Sizing:
+    """Choose every joint's servos (tip to root); PlanError (exit 3) when none holds a joint.
+
+    The gripper (``config.gripper``: its mass at the tip P_N, its servo on a supply) counts.
+    """
+    tip_mass_kg = tip_mass(config)
+    if config.mass.segments_kg is not None:
+        raise ConfigError(f"{config.source}: mass.segments_kg: sizing adds the servos' own "
+                          f"masses to mass.structure_kg_per_m; remove segments_kg to size")
+    names = catalogue or default_catalogue()
+    unknown = [m for m in names if m not in MODELS]
+    if unknown:
+        raise ConfigError(f"unknown servo model {unknown[0]!r} in the catalogue (known: "
+                          f"{', '.join(MODELS)})")
+    if ws.size == 0:
+        raise PlanError("no feed of the workspace could be planned, so there is nothing to "
+                        "size against; check that the foods are within reach of this trunk",
+                        reason="out_of_reach")
+    pairs = _pairs(names)
+    limit = config.mass.max_load_fraction
+    n = config.n_joints
+    structure = config.mass.structure_kg_per_m * np.asarray(config.lengths_m, dtype=float)
+    points, head_axes, pitch_axes = _geometry(model, ws)
+    centres = (points[:, :-1] + points[:, 1:]) / 2  # (S, N, 3)
+    # moment of everything beyond P_(i+1)'s segment, kept as sums: Σ c_k × F_k and Σ F_k
+    fp = ws.payload_kg[:, None] * G  # (S, 3)
+    m_sum = np.cross(ws.payload_at, fp) + np.cross(points[:, -1], tip_mass_kg * G)
+    f_sum = fp + tip_mass_kg * G
+    masses = np.zeros(n)
+    chosen: list[AxisChoice] = []
+    for i in range(n - 1, -1, -1):
+        p_i = points[:, i]
+        beyond = m_sum - np.cross(p_i, f_sum)  # (S, 3) about P_i, segment i not yet included
+        arm = np.cross(centres[:, i] - p_i, G)  # (S, 3) per kg in segment i
+        axes = (head_axes[:, i], pitch_axes[:, i])
+        base = [np.sum(beyond * a, axis=1) + structure[i] * np.sum(arm * a, axis=1)
+                for a in axes]
+        per_kg = [np.sum(arm * a, axis=1) for a in axes]
+        pick = None
+        for head, pitch, added in pairs:
+            tau = [base[r] + added * per_kg[r] for r in range(2)]
+            frac = [np.abs(tau[0]) / head.stall_torque_nm, np.abs(tau[1]) / pitch.stall_torque_nm]
+            worst = max(float(frac[0].max()), float(frac[1].max()))
+            if worst <= limit and (pick is None or (added <= pick[2] + 1e-12
+                                                    and worst < pick[3])):
+                pick = (head, pitch, added, worst, tau, frac)
+            if pick is not None and added > pick[2] + 1e-12:
+                break
+        if pick is None:
+            raise _refusal(config, i, pairs, base, per_kg, limit)
+        head, pitch, added, _, tau, frac = pick
+        masses[i] = structure[i] + added
+        for r, spec in enumerate((head, pitch)):
+            s = int(np.argmax(frac[r]))
+            chosen.append(AxisChoice(i, ROLES[r], spec.name, spec.mass_per_axis_kg,
+                                     float(frac[r][s]), float(abs(tau[r][s])), s))
+        f_i = masses[i] * G
+        m_sum = m_sum + np.cross(centres[:, i], f_i)
+        f_sum = f_sum + f_i
+    chosen.sort(key=lambda a: (a.joint, ROLES.index(a.role)))
+    extra = []
+    if config.gripper is not None:
+        g = MODELS[config.gripper.model]
+        # it holds at Goal Current: that, not a load fraction, is what it draws
+        extra.append(AxisChoice(n, "gripper", g.name, config.gripper.mass_kg,
+                                config.gripper.goal_current_ma / 1000 / g.stall_current_a,
+                                0.0, -1))
+    return Sizing(tuple(chosen), masses, supplies(chosen + extra), limit, tip_mass_kg)
+
+
+def _refusal(config: TrunkConfig, joint: int, pairs: list[tuple[ModelSpec, ModelSpec, float]],
+             base: list[np.ndarray], per_kg: list[np.ndarray], limit: float) -> PlanError:
+    strongest = max((p for p in pairs), key=lambda t: min(t[0].stall_torque_nm,
+                                                          t[1].stall_torque_nm))
+    head, pitch, added = strongest
+    need = [float(np.max(np.abs(base[r] + added * per_kg[r]))) for r in range(2)]
+    r = int(np.argmax([need[0] / head.stall_torque_nm, need[1] / pitch.stall_torque_nm]))
+    spec = (head, pitch)[r]
+    return PlanError(
+        f"no servo of the catalogue holds joint {joint} of {config.name}: its {ROLES[r]} servo "
+        f"must hold {need[r]:.2f} N·m, and the strongest ({spec.name}) gives "
+        f"{spec.stall_torque_nm * limit:.2f} N·m at mass.max_load_fraction {limit:.0%}; a "
+        f"shorter or thinner trunk (geometry), a lighter frame (mass.structure_kg_per_m) or "
+        f"lighter food would help", reason="unsafe_load")
+
+
+def supplies(chosen: list[AxisChoice] | tuple[AxisChoice, ...]) -> tuple[Supply, ...]:
+    """Group the chosen servos into supplies whose input-voltage ranges overlap (an X330 at
+    5 V and an X430/X540 at 12 V cannot share one); each supply runs at the highest rated
+    voltage of its models that every one of them accepts."""
+    specs = sorted({a.model for a in chosen}, key=lambda m: MODELS[m].rated_voltage_v)
+    groups: list[list[str]] = []
+    for name in specs:
+        lo, hi = MODELS[name].input_voltage_v
+        for g in groups:
+            g_lo = max(MODELS[m].input_voltage_v[0] for m in g)
+            g_hi = min(MODELS[m].input_voltage_v[1] for m in g)
+            if max(lo, g_lo) <= min(hi, g_hi):
+                g.append(name)
+                break
+        else:
+            groups.append([name])
+    out = []
+    for g in groups:
+        g_lo = max(MODELS[m].input_voltage_v[0] for m in g)
+        g_hi = min(MODELS[m].input_voltage_v[1] for m in g)
+        volts = min(max(MODELS[m].rated_voltage_v for m in g), g_hi)
+        volts = max(volts, g_lo)
+        members = [a for a in chosen if a.model in g]
+        # a dual-axis body draws its standby current once, its two motors each their own
+        peak = sum(a.worst_load_fraction * MODELS[a.model].stall_current_a
+                   + MODELS[a.model].standby_current_a / MODELS[a.model].axes for a in members)
+        stall = sum(MODELS[a.model].stall_current_a for a in members)
+        out.append(Supply(round(volts, 1), tuple(g), len(members), peak, stall))
+    return tuple(out)
