@@ -27,11 +27,12 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from trunkbot.errors import BusError, PortFailure
+from trunkbot.errors import BusError, PortFailure, TrunkbotError
+from trunkbot.gripper import GripperMissed
 from trunkbot.hardware.faults import ServoFault
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import phases_from_names
@@ -111,6 +112,7 @@ class RunReport:
     loop: LoopStats
     safety: SafetyCounts
     ease_in_s: float = 0.0
+    gripper_missed: bool = False  # the tip gripper closed on nothing: the feed stopped
 
 
 @dataclass
@@ -164,6 +166,9 @@ class Controller:
     stop: StopRequest = field(default_factory=StopRequest)
     on_cycle: Callable[[float, np.ndarray, str], None] | None = None  # (t, present, phase)
     on_progress: Callable[[str, float, float, float], None] | None = None
+    # The tip gripper (trunkbot.gripper.GripperDriver): started before the motion, stepped
+    # every cycle with the trajectory's own time; True from step() holds the trajectory.
+    gripper: Any = None
 
     # -- public ---------------------------------------------------------------------------
 
@@ -182,6 +187,9 @@ class Controller:
         plan = lead_in.then(trajectory) if lead_in.duration_s > 0 else trajectory
         safety = SafetyStage(self.joint_map, self.max_speed_rad_s)
         safety.reset(present)
+        self._grip_offset = lead_in.duration_s
+        if self.gripper is not None:
+            self.gripper.start()
         report = self._loop(plan, safety)
         report.ease_in_s = lead_in.duration_s
         return report
@@ -208,6 +216,8 @@ class Controller:
         next_progress = s.progress_every_s
         braking: np.ndarray | None = None  # velocity (N, 2) while decelerating to a stop
         present = safety.previous
+        held_s = 0.0  # how long the trajectory has waited for the gripper
+        gripper_missed = False
 
         while True:
             deadline = t0 + (k + 1) * dt
@@ -221,10 +231,11 @@ class Controller:
                 braking, goal = self._brake(braking, safety.previous, dt)
                 phase = "stopping"
             else:
-                if t > plan.end_s + 1e-9:
+                tp = t - held_s  # the trajectory's time
+                if tp > plan.end_s + 1e-9:
                     break
-                goal = plan.sample(min(t, plan.end_s))
-                phase = plan.phase_at(t) or ""
+                goal = plan.sample(min(tp, plan.end_s))
+                phase = plan.phase_at(tp) or ""
             safe, ticks = safety.limit(goal, dt, t)
             gap = self.clock.now() - last_write
             stats.max_gap_ms = max(stats.max_gap_ms, gap * 1000.0)
@@ -271,6 +282,14 @@ class Controller:
                 stopped = why
                 self._hold(present)
                 break
+            if self.gripper is not None and braking is None:
+                try:
+                    if self.gripper.step(tp - self._grip_offset, t):
+                        held_s += dt
+                except TrunkbotError as exc:  # GripperMissed, or the gripper's bus failed
+                    stopped, gripper_missed = str(exc), isinstance(exc, GripperMissed)
+                    self._hold(present)
+                    break
             elapsed = self.clock.now() - cycle_start
             rec_t.append(t)
             rec_goal.append(safe)
@@ -305,7 +324,8 @@ class Controller:
         if interrupted and stopped is None:
             stopped = self.stop.reason or "stop requested"
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts)
+                         telemetry=telemetry, loop=stats, safety=safety.counts,
+                         gripper_missed=gripper_missed)
 
     # -- pieces ---------------------------------------------------------------------------
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +25,7 @@ from trunkbot.controller import (
     stop_on_signals,
 )
 from trunkbot.errors import BusError, UsageError
+from trunkbot.gripper import GripperDriver, close_ends, gripper_track
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
@@ -60,6 +61,8 @@ class Execution:
     bus_stats: dict[str, int]
     chain: Chain | None = None  # the emulated chain (dry runs), for tests and checks
     warnings: list[str] = field(default_factory=list)
+    gripper_checks: list[dict[str, object]] | None = None  # every close: angle, current, result
+    gripper_track: tuple[np.ndarray, np.ndarray] | None = None  # (run times s, finger gaps m)
 
     def executed(self) -> Trajectory:
         return self.report.telemetry.executed()
@@ -117,8 +120,13 @@ def _progress(phase: str, t: float, total: float, rate: float) -> None:
 def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    record: str | Path | None = None, source: str = "feed",
                    progress: bool = True, stop: StopRequest | None = None,
-                   dry_run_start: np.ndarray | None = None) -> Execution:
-    """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked."""
+                   dry_run_start: np.ndarray | None = None,
+                   on_chain: Callable[[Chain], None] | None = None) -> Execution:
+    """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked.
+
+    With a gripper channel and ``cfg.gripper`` the tip gripper plays along (`trunkbot.gripper`);
+    ``on_chain`` is called with a dry run's emulated chain before anything moves.
+    """
     stop = stop if stop is not None else StopRequest()
     settings = ControllerSettings(
         rate_hz=cfg.bus.rate_hz,
@@ -136,11 +144,18 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
     # starts, holding, instead of interrupting the bring-up half done.
     with stop_on_signals(stop), open_servos(cfg, target, dry_run_start) as (bus, clock, chain), \
             (writer if writer is not None else contextlib.nullcontext()):
+        if on_chain is not None and chain is not None:
+            on_chain(chain)
+        gripper = None
+        if cfg.gripper is not None and trajectory.gripper is not None:
+            gripper = GripperDriver(bus, cfg.gripper, trajectory,
+                                    close_ends(trajectory, cfg.gripper), clock)
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
             max_speed_rad_s=np.asarray(speed), settings=settings, stop=stop,
             on_cycle=(lambda t, q, ph: writer.write(t, q, ph)) if writer is not None else None,
-            on_progress=_progress if progress and trajectory.duration_s > 1.0 else None)
+            on_progress=_progress if progress and trajectory.duration_s > 1.0 else None,
+            gripper=gripper)
         over_budget = bus.budget().warning(settings.rate_hz)
         if over_budget:
             print(f"trunkbot: warning: {over_budget}", file=sys.stderr)
@@ -149,7 +164,9 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             print(f"trunkbot: warning: {warning}", file=sys.stderr)
         warnings = list(bus.warnings) + ([over_budget] if over_budget else [])
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
-                         warnings=warnings)
+                         warnings=warnings,
+                         gripper_checks=None if gripper is None else list(gripper.checks),
+                         gripper_track=gripper_track(gripper))
 
 
 def execution_summary(ex: Execution) -> dict[str, object]:
@@ -170,10 +187,13 @@ def execution_summary(ex: Execution) -> dict[str, object]:
                 "reboots": ex.bus_stats.get("reboots", 0),
                 "bytes_per_cycle": ex.bus_stats.get("bytes_per_cycle", 0)},
         "warnings": ex.warnings,
+        "gripper": ex.gripper_checks,
     }
 
 
 def exit_code(ex: Execution) -> int:
     if ex.report.interrupted:
         return EXIT_INTERRUPTED
+    if ex.report.gripper_missed:
+        return EXIT_NOT_EATEN
     return 0 if ex.report.completed else EXIT_STOPPED

@@ -25,7 +25,9 @@ log = logging.getLogger(__name__)
 SAMPLE_EVERY = 5
 GRASP_POSES = ("grasp", "wrapped")  # the key pose at which the food is taken
 # The grid of food centres (m) per grasp, as in benchmarks/feeding.py (one side: the trunk is
-# symmetric about y = 0 and the mirrored scene covers the other side).
+# symmetric about y = 0 and the mirrored scene covers the other side), for a trunk of
+# GRID_TRUNK_LENGTH_M (the thesis trunk's 0.83 m); another trunk's grid is scaled by its length.
+GRID_TRUNK_LENGTH_M = 0.8277
 GRID = {
     "pinch": {"x": (0.18, 0.30), "y": (0.0, 0.14), "z": (-0.72, -0.60)},
     "wrap": {"x": (0.18, 0.24), "y": (0.0, 0.14), "z": (-0.64, -0.60)},
@@ -72,9 +74,11 @@ class Workspace:
 
 
 def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = None,
-                       grid: bool = True) -> list[Placement]:
+                       grid: bool = True, trunk_length_m: float = GRID_TRUNK_LENGTH_M,
+                       ) -> list[Placement]:
     """Every kind of every built-in scene, then (``grid``) every kind at every grid point of
-    its grasp."""
+    its grasp, scaled to a trunk ``trunk_length_m`` long."""
+    k = trunk_length_m / GRID_TRUNK_LENGTH_M
     foods = foods or load_foods()
     wanted = kinds or list(foods.foods)
     out: list[Placement] = []
@@ -86,7 +90,8 @@ def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = 
     if grid:
         for kind in wanted:
             g = GRID[foods.food(kind).grasp]
-            out += [Placement(kind, position_m=(x, y, z))
+            out += [Placement(kind, position_m=(round(k * x, 4), round(k * y, 4),
+                                                round(k * z, 4)))
                     for x in g["x"] for y in g["y"] for z in g["z"]]
     return out
 

@@ -22,7 +22,7 @@ from trunkbot.commands._motion_args import (
     print_outputs,
     target_from,
 )
-from trunkbot.commands.plan import add_plan_arguments, make_plan
+from trunkbot.commands.plan import add_plan_arguments, make_plan, plan_json
 from trunkbot.config import load_config
 from trunkbot.execute import (
     EXIT_NOT_EATEN,
@@ -31,6 +31,8 @@ from trunkbot.execute import (
     fault_plan,
     run_trajectory,
 )
+from trunkbot.sim.chain import Chain
+from trunkbot.sim.gripper import FoodAtTip
 from trunkbot.sim.world import SceneSpec, simulate
 
 
@@ -52,16 +54,21 @@ def run(args: argparse.Namespace) -> int:
         print("trunkbot feed: note: on a --port this motion would be refused (the servo load "
               "above); a dry run only warns", file=sys.stderr)
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
+    on_chain = None
+    if trunk.config.gripper is not None:
+        def on_chain(chain: Chain) -> None:  # the food between the fingers if the tip is at it
+            FoodAtTip(chain, trunk.model, trunk.config.gripper, plan.food_start_m,
+                      plan.food.radius_m)
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", progress=not args.no_progress,
-                        dry_run_start=plan.trajectory.angles[0])
+                        dry_run_start=plan.trajectory.angles[0], on_chain=on_chain)
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
                       food_length_m=plan.food.length_m,
                       mouth=plan.mouth_m, table=plan.table, grasp=plan.grasp,
                       grasp_points=tuple(int(k) for k in contact_points(trunk.model, plan.grasp)),
                       carry_point=holding_frame(trunk.model, plan.grasp))
     played = ex.executed()
-    world = simulate(trunk.model, played.times, played.angles, scene)
+    world = simulate(trunk.model, played.times, played.angles, scene, ex.gripper_track)
     if args.render:
         from trunkbot.sim.render import render_execution
 
@@ -71,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     executed = {**execution_summary(ex), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     if args.json:
-        out = plan.to_json()
+        out = plan_json(trunk, plan)
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
                     "record": args.record, "ok": ok})
         emit_json(out)

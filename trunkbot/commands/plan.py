@@ -23,6 +23,7 @@ from trunkbot.behaviors.feeding import (
     plan_feed,
 )
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
+from trunkbot.behaviors.gripper_plan import add_gripper, gripper_events
 from trunkbot.cli import emit_json
 from trunkbot.commands._args import parse_metres
 from trunkbot.files import check_output
@@ -84,9 +85,19 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
                           blend=args.blend, method=args.method,
                           load_check=args.load_check or default_load_check(args))
     plan = plan_feed(trunk.model, args.food, position, scene, options, foods=foods)
+    if trunk.config.gripper is not None:
+        plan = add_gripper(plan, trunk.config.gripper, trunk.config.bus.rate_hz)
     for w in plan.warnings:
         print(f"trunkbot {args.command}: warning: {w}", file=sys.stderr)
     return trunk, plan
+
+
+def plan_json(trunk: Trunk, plan: FeedPlan) -> dict:
+    """The plan's JSON, with the gripper's ``[{t_s, action}]`` when the trunk has one."""
+    out = plan.to_json()
+    if trunk.config.gripper is not None:
+        out["gripper"] = [e.as_dict() for e in gripper_events(plan)]
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -106,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
         render_plan(trunk.model, plan, args.render)
     if args.json:
-        out = plan.to_json()
+        out = plan_json(trunk, plan)
         out.update({"out": args.out, "render": args.render})
         emit_json(out)
         return 0

@@ -1,6 +1,7 @@
 """`trunkbot size [--config F] [--json] [--write OUT.yaml]`: the lightest servos that hold it.
 
-Plans every feed of the feeding workspace (the built-in scenes and a grid of food positions),
+Plans every feed of the feeding workspace (the built-in scenes and a grid of food positions
+scaled to the trunk's length),
 then chooses, from the tip to the root, the lightest servo for each joint and axis that holds
 the worst gravity load with food at or below ``mass.max_load_fraction`` of its stall torque
 (`trunkbot.behaviors.sizing`). ``--write`` writes the config with that servo map.
@@ -35,6 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="size for this food only (repeatable; default: every food)")
     p.add_argument("--scenes-only", action="store_true",
                    help="only the built-in scenes, not the grid of placements (faster)")
+    p.add_argument("--grid-only", action="store_true",
+                   help="only the grid of placements (for a trunk too short for the scenes)")
 
 
 def _catalogue(text: str | None) -> list[str]:
@@ -56,7 +59,12 @@ def run(args: argparse.Namespace) -> int:
     for kind in args.food or []:
         foods.food(kind)  # unknown kinds: exit 2
     trunk = load(args.config)
-    placements = default_placements(foods, args.food, grid=not args.scenes_only)
+    if args.scenes_only and args.grid_only:
+        raise UsageError("--scenes-only and --grid-only leave nothing to size against")
+    placements = default_placements(foods, args.food, grid=not args.scenes_only,
+                                    trunk_length_m=float(sum(trunk.config.lengths_m)))
+    if args.grid_only:
+        placements = [p for p in placements if p.scene is None]
     ws = sample_workspace(trunk.model, placements, foods)
     sizing = size_servos(trunk.config, trunk.model, ws, catalogue)
     if args.write:

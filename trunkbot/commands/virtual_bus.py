@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
@@ -38,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None, choices=sorted(MODELS),
                         help=f"model of the --ids servos (default: {DEFAULT_MODEL}); the "
                              f"config's servo map names each servo's own model")
+    parser.add_argument("--grip-width", default=None, metavar="M",
+                        help="an object this wide (m) lies between the gripper's fingers "
+                             "whenever they close (default: nothing: the gripper closes on "
+                             "air)")
     parser.add_argument("--firmware", type=int, default=None, metavar="V",
                         help="firmware version the servos report (default: the model's; "
                              "older than 45 (X430) / 46 (X330) disables Fast Sync Read)")
@@ -82,7 +87,10 @@ def _servo_map(args: argparse.Namespace) -> tuple[list[tuple[int, str]], int, in
     cfg = load_config(args.config)
     baud = args.baud if args.baud is not None else cfg.bus.baud
     delay = getattr(cfg.bus, "return_delay_us", 500) // 2
-    return [(s.id, s.model) for s in cfg.servos], baud, delay
+    servo_map = [(s.id, s.model) for s in cfg.servos]
+    if cfg.gripper is not None:
+        servo_map.append((cfg.gripper.id, cfg.gripper.model))
+    return servo_map, baud, delay
 
 
 def build_chain(args: argparse.Namespace) -> Chain:
@@ -110,7 +118,26 @@ def build_chain(args: argparse.Namespace) -> Chain:
         raise ConfigError(f"cannot build the emulated chain: {exc.args[0]}") from None
     for s in chain.servos:
         s.set("Return Delay Time", delay)
+    if args.grip_width is not None:
+        _place_grip_object(args, chain)
     return chain
+
+
+def _place_grip_object(args: argparse.Namespace, chain: Chain) -> None:
+    from trunkbot.config import load_config
+    from trunkbot.sim.gripper import place_object
+
+    try:
+        width = float(args.grip_width)
+    except ValueError:
+        width = math.nan
+    if not math.isfinite(width) or width <= 0:
+        raise UsageError(f"--grip-width {args.grip_width!r}: give the object's width in "
+                         f"metres, e.g. 0.024")
+    cfg = load_config(args.config)
+    if cfg.gripper is None or args.ids is not None:
+        raise UsageError("--grip-width needs a config with a gripper: section (and no --ids)")
+    place_object(chain.servo(cfg.gripper.id), cfg.gripper, width)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -337,6 +337,13 @@ class DynamixelBus:
         """"servo 7 (joint 3 head)" for configured ids, "servo 7" otherwise."""
         return self._labels.get(servo_id, f"servo {servo_id}")
 
+    def add_servo(self, sid: int, model: str, label: str) -> None:
+        """A servo outside the trunk's chain on the same bus (the tip gripper): its model's
+        table for `read_register`/`write_register`, its name in messages. It takes no part in
+        the group reads and goal writes of the chain."""
+        self._specs[sid] = ct.model(model)
+        self._labels[sid] = f"servo {sid} ({label})"
+
     def _spec_of(self, sid: int) -> ct.ModelSpec:
         """The servo's model, or the XL430-W250 table for an id outside the config (the
         registers commissioning uses sit at the same address on every X-series model)."""

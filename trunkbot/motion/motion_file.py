@@ -11,7 +11,8 @@ Format (version 1)::
 - line 2 is ``#`` and one JSON object (`MotionMeta`): joint count, joint names, units, rate,
   source, the trunk's fingerprint (`TrunkConfig.fingerprint`), creation time (UTC, ISO 8601);
 - line 3 is the header: ``t_s``, then ``<joint>_head_deg,<joint>_pitch_deg`` for each joint in
-  order; more columns may follow (``phase`` is the one trunkbot writes and reads);
+  order; more columns may follow (trunkbot writes and reads ``gripper_deg``, the tip
+  gripper's angle, and ``phase``; a file without ``gripper_deg`` has no gripper channel);
 - then one row per sample, times strictly increasing.
 
 `MotionWriter` writes and flushes row by row, so a write that is interrupted (power, Ctrl-C)
@@ -41,6 +42,7 @@ from trunkbot.motion.trajectory import Phase, Trajectory
 MAGIC = "# trunkbot motion v1"
 UNITS = {"t": "s", "angles": "deg"}
 PHASE_COLUMN = "phase"
+GRIPPER_COLUMN = "gripper_deg"
 
 
 def joint_names(n: int) -> list[str]:
@@ -118,11 +120,12 @@ class MotionWriter:
     """
 
     def __init__(self, path: str | Path, meta: MotionMeta, *, fsync: bool = False,
-                 phase_column: bool = True) -> None:
+                 phase_column: bool = True, gripper_column: bool = False) -> None:
         self.path = Path(path)
         self.meta = meta
         self.fsync = fsync
         self.phase_column = phase_column
+        self.gripper_column = gripper_column
         self.rows = 0
         self._last_t: float | None = None
         self._fh: IO[str] | None = None
@@ -151,12 +154,15 @@ class MotionWriter:
         except OSError as e:
             raise ConfigError(f"{self.path}: cannot write the motion file ({e.strerror})"
                               ) from None
-        header = self.meta.columns + ([PHASE_COLUMN] if self.phase_column else [])
+        header = (self.meta.columns + ([GRIPPER_COLUMN] if self.gripper_column else [])
+                  + ([PHASE_COLUMN] if self.phase_column else []))
         self._fh.write(f"{MAGIC}\n# {self.meta.to_json()}\n{','.join(header)}\n")
         self._flush()
 
-    def write(self, t: float, angles: np.ndarray, phase: str | None = None) -> None:
-        """Append one sample: time ``t`` s, ``angles`` (N, 2) rad."""
+    def write(self, t: float, angles: np.ndarray, phase: str | None = None,
+              gripper: float | None = None) -> None:
+        """Append one sample: time ``t`` s, ``angles`` (N, 2) rad, ``gripper`` rad (with a
+        gripper column; None there writes an empty cell: the gripper left as it is)."""
         if self._fh is None:
             raise RuntimeError("MotionWriter is not open (use it in a with block)")
         a = np.asarray(angles, dtype=float)
@@ -170,6 +176,10 @@ class MotionWriter:
             raise ValueError(f"times must increase: {t} s after {self._last_t} s")
         t = float(stamp)
         cells = [stamp, *(f"{v:.6f}" for v in np.degrees(a).ravel())]
+        if self.gripper_column:
+            if gripper is not None and not math.isfinite(gripper):
+                raise ValueError(f"sample at t={t}: the gripper angle must be finite")
+            cells.append("" if gripper is None else f"{math.degrees(gripper):.6f}")
         if self.phase_column:
             name = phase or ""
             if any(c in name for c in ",\n\r\""):
@@ -181,8 +191,10 @@ class MotionWriter:
         self.rows += 1
 
     def write_trajectory(self, traj: Trajectory) -> None:
-        for t, a in zip(traj.times, traj.angles, strict=True):
-            self.write(float(t), a, traj.phase_at(float(t)))
+        grip = traj.gripper if self.gripper_column else None
+        for k, (t, a) in enumerate(zip(traj.times, traj.angles, strict=True)):
+            self.write(float(t), a, traj.phase_at(float(t)),
+                       None if grip is None else float(grip[k]))
 
     def _flush(self) -> None:
         assert self._fh is not None
@@ -198,7 +210,7 @@ class MotionWriter:
 
 def write_motion(path: str | Path, meta: MotionMeta, traj: Trajectory) -> Path:
     """Write a whole trajectory (phases in the ``phase`` column)."""
-    with MotionWriter(path, meta) as w:
+    with MotionWriter(path, meta, gripper_column=traj.gripper is not None) as w:
         w.write_trajectory(traj)
     return Path(path)
 
@@ -288,6 +300,9 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
     extra_cols = header[len(expected):]
     phase_col = extra_cols.index(PHASE_COLUMN) + len(expected) if PHASE_COLUMN in extra_cols \
         else None
+    grip_col = extra_cols.index(GRIPPER_COLUMN) + len(expected) \
+        if GRIPPER_COLUMN in extra_cols else None
+    grip: list[float] = []
 
     n_angle = 2 * meta.joints
     times: list[float] = []
@@ -325,11 +340,33 @@ def read_motion(path: str | Path) -> tuple[MotionMeta, Trajectory]:
         rows.append(values[1:])
         phase_names.append(cells[phase_col].strip() if phase_col is not None
                            and phase_col < len(cells) else "")
+        if grip_col is not None:
+            cell = cells[grip_col].strip() if grip_col < len(cells) else ""
+            try:
+                g = float(cell) if cell else math.nan  # empty: left as it is
+            except ValueError:
+                raise fail(ln_no, grip_col + 1, f"{cell!r} is not a number",
+                           GRIPPER_COLUMN) from None
+            if math.isinf(g):
+                raise fail(ln_no, grip_col + 1, f"{cell!r} is not a finite number",
+                           GRIPPER_COLUMN)
+            grip.append(g)
     if not rows:
         raise fail(len(lines) + 1, None, "no samples after the header")
     angles = np.radians(np.array(rows)).reshape(len(rows), meta.joints, 2)
     tarr = np.array(times)
-    return meta, Trajectory(tarr, angles, phases_from_names(tarr, phase_names))
+    channel = _gripper_channel(tarr, grip) if grip_col is not None else None
+    return meta, Trajectory(tarr, angles, phases_from_names(tarr, phase_names), channel)
+
+
+def _gripper_channel(times: np.ndarray, degrees: list[float]) -> np.ndarray | None:
+    """Radians; empty cells between given angles are interpolated, before the first or after
+    the last they take that one; a column empty throughout is no channel at all."""
+    g = np.array(degrees)
+    known = np.isfinite(g)
+    if not known.any():
+        return None
+    return np.radians(np.interp(times, times[known], g[known], left=g[known][0]))
 
 
 def cell_repr(v: float) -> str:

@@ -4,6 +4,8 @@ controller consumes (DESIGN.md, central types).
 - ``times`` (T,) s, strictly increasing (the first need not be 0).
 - ``angles`` (T, N, 2) rad, ``[:, :, 0]`` head, ``[:, :, 1]`` pitch.
 - ``phases``: named, contiguous parts (`Phase`), e.g. "rest->food", covering the time span.
+- ``gripper``: optional (T,) rad, the tip gripper servo's goal angle at each sample (None: no
+  gripper channel; whoever builds a Trajectory from a Trajectory passes it through).
 
 Between samples the angles are interpolated linearly: planners sample densely (the bus rate),
 so a linear interpolant is what a position-controlled servo would follow anyway.
@@ -35,6 +37,7 @@ class Trajectory:
     times: np.ndarray  # (T,) s
     angles: np.ndarray  # (T, N, 2) rad
     phases: tuple[Phase, ...] = field(default_factory=tuple)
+    gripper: np.ndarray | None = None  # (T,) rad
 
     def __post_init__(self) -> None:
         t = np.asarray(self.times, dtype=float)
@@ -49,6 +52,12 @@ class Trajectory:
             k = int(np.argmax(np.diff(t) <= 0))
             raise ValueError(f"times must increase: sample {k + 1} at {t[k + 1]} s follows "
                              f"{t[k]} s")
+        if self.gripper is not None:
+            g = np.asarray(self.gripper, dtype=float)
+            if g.shape != t.shape or not np.all(np.isfinite(g)):
+                raise ValueError(f"gripper must be {t.size} finite angles, got shape {g.shape}")
+            g.setflags(write=False)
+            object.__setattr__(self, "gripper", g)
         t.setflags(write=False)
         a.setflags(write=False)
         object.__setattr__(self, "times", t)
@@ -147,7 +156,13 @@ class Trajectory:
         ts[-1] = self.end_s
         if n >= 1 and ts[-1] <= ts[-2]:
             ts = ts[:-1]
-        return Trajectory(ts, self.sample(ts), self.phases)
+        return Trajectory(ts, self.sample(ts), self.phases, self.sample_gripper(ts))
+
+    def sample_gripper(self, t: float | np.ndarray) -> np.ndarray | None:
+        """The gripper's angle (rad) at time(s) ``t`` (linear between samples), or None."""
+        if self.gripper is None:
+            return None
+        return np.interp(np.asarray(t, dtype=float), self.times, self.gripper)
 
     def phase_at(self, t: float) -> str | None:
         """The name of the phase playing at ``t`` (the later one at a boundary), or None."""
@@ -186,4 +201,5 @@ class Trajectory:
         """The samples with start_s <= t <= end_s (times kept as they are)."""
         keep = (self.times >= start_s - 1e-12) & (self.times <= end_s + 1e-12)
         phases = tuple(p for p in self.phases if p.end_s >= start_s and p.start_s <= end_s)
-        return Trajectory(self.times[keep], self.angles[keep], phases)
+        grip = None if self.gripper is None else self.gripper[keep]
+        return Trajectory(self.times[keep], self.angles[keep], phases, grip)

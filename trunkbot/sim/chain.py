@@ -287,10 +287,15 @@ class Chain:
                     faults: FaultPlan | None = None,
                     firmware: int | Mapping[int, int] | None = None,
                     positions: Mapping[int, int] | None = None) -> Chain:
-        """Exactly the configured trunk: ``cfg.servos`` (ids, models) at ``cfg.bus.baud``,
+        """Exactly the configured trunk: ``cfg.servos`` (ids, models) and the gripper's at
+        ``cfg.bus.baud``,
         with the Return Delay Time of ``cfg.bus.return_delay_us`` when it gives one."""
         bus = getattr(cfg, "bus", None)
-        chain = cls.from_servo_map(cfg.servos, baud=getattr(bus, "baud", 1_000_000), clock=clock,
+        servo_map: list[Any] = list(cfg.servos)
+        gripper = getattr(cfg, "gripper", None)
+        if gripper is not None:  # the tip gripper answers on the same bus
+            servo_map.append((gripper.id, gripper.model))
+        chain = cls.from_servo_map(servo_map, baud=getattr(bus, "baud", 1_000_000), clock=clock,
                                    firmware=firmware, faults=faults, positions=positions)
         delay_us = getattr(bus, "return_delay_us", None)
         if delay_us is not None:

@@ -51,8 +51,11 @@ def emulated_chain(cfg: TrunkConfig, clock: Clock, *, faults: FaultPlan | None =
     if start_angles is not None:
         ticks = JointMap.from_config(cfg).to_ticks(start_angles)
         positions = {s.id: int(t) for s, t in zip(cfg.servos, ticks, strict=True)}
-    return Chain.from_servo_map([(s.id, s.model) for s in cfg.servos], baud=cfg.bus.baud,
-                                clock=clock, faults=faults, positions=positions)
+    servo_map = [(s.id, s.model) for s in cfg.servos]
+    if getattr(cfg, "gripper", None) is not None:  # the tip gripper shares the bus
+        servo_map.append((cfg.gripper.id, cfg.gripper.model))
+    return Chain.from_servo_map(servo_map, baud=cfg.bus.baud, clock=clock, faults=faults,
+                                positions=positions)
 
 
 def _serve_in_child(cfg: TrunkConfig, faults: FaultPlan | None,

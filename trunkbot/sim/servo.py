@@ -38,6 +38,9 @@ What the e-manual says and this model does (where it is not obvious):
 - Dual-axis bodies (2XL430, 2XC430): two servos, each with its own control table and id, whose
   ``partner`` is the other axis; a write to a shared register (Baud Rate, Protocol Type) changes
   both, and giving one axis the other's ID is a Data Limit Error (the 2XL430 e-manual).
+- A gripper (`grip_object`): in current-based position mode, closing on an object the horn
+  stops where the fingers meet it; Moving falls to 0 and Present Current rises to Goal
+  Current (the grip). With nothing between the fingers it closes all the way.
 - Indirect Data n reads and writes the byte at Indirect Address n (writes without the range
   checks). Drive Mode's reverse bit, current and PWM control are not modelled: in current
   and PWM modes the horn holds still.
@@ -96,6 +99,10 @@ class EmulatedServo:
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
         # the other axis of a dual-axis body (2XL430/2XC430): shares spec.shared_registers
         self.partner: EmulatedServo | None = None
+        # a gripper closing on an object: (ticks where the fingers meet it, closing direction
+        # +1/-1); None: nothing between the fingers. See `grip_object`.
+        self.grip_stop: tuple[float, int] | None = None
+        self._gripping = False
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
         self._vel = 0.0  # pulses/s
@@ -510,6 +517,7 @@ class EmulatedServo:
                 self._profile_type = self._classify_profile(target, vmax, accel)
                 self._planned_goal = target
             self._advance_to_position(float(target), vmax, accel, dt)
+            self._stop_at_object(float(target))
         elif mode == OperatingMode.VELOCITY:
             goal_v = self._raw("Goal Velocity") * PULSES_PER_S_PER_VELOCITY_UNIT
             profile_a = self._raw("Profile Acceleration")
@@ -518,6 +526,25 @@ class EmulatedServo:
         else:  # current / PWM control are not modelled: the horn holds still
             self._vel = 0.0
             self._acc = 0.0
+
+    def grip_object(self, stop_ticks: float | None, closing: int = -1) -> None:
+        """Put an object between a gripper's fingers: moving in the ``closing`` direction
+        (+1: increasing ticks) the horn stops at ``stop_ticks``, where the fingers meet it;
+        None takes it away."""
+        self.grip_stop = None if stop_ticks is None else (float(stop_ticks), int(closing))
+        if stop_ticks is None:
+            self._gripping = False
+
+    def _stop_at_object(self, target: float) -> None:
+        """Current-based position mode against an object: the fingers stall on it and push
+        with Goal Current (Present Current rises to it; Moving drops to 0)."""
+        self._gripping = False
+        if self.grip_stop is None or self.memory[11] != OperatingMode.CURRENT_BASED_POSITION:
+            return
+        stop, sign = self.grip_stop
+        if (target - stop) * sign > 0 and (self._pos - stop) * sign >= 0:
+            self._pos, self._vel, self._acc = stop, 0.0, 0.0
+            self._gripping = True
 
     def _classify_profile(self, target: int, vmax: float, accel: float) -> int:
         profile_v = self._raw("Profile Velocity")
@@ -600,7 +627,7 @@ class EmulatedServo:
         self._pos, self._vel, self._acc = p, v, last_a
 
     def _moving(self) -> bool:
-        if not self.torque_on:
+        if not self.torque_on or self._gripping:
             return False
         if self.memory[11] in _POSITION_MODES:
             return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
@@ -634,7 +661,11 @@ class EmulatedServo:
         self.set("Present PWM", round(pwm * 885))
         if self.spec.has("Present Current"):
             unit = self.spec.current_unit_ma or 1.0
-            self.set("Present Current", round(load * self.spec.stall_current_a * 1000 / unit))
+            current = round(load * self.spec.stall_current_a * 1000 / unit)
+            if self._gripping:
+                current = self._raw("Goal Current") * self.grip_stop[1] if self.grip_stop \
+                    else current
+            self.set("Present Current", current)
         else:
             self.set("Present Load", round(max(-1.0, min(1.0, load)) * 1000))
         self.set("Present Input Voltage", round(self.spec.rated_voltage_v * 10))

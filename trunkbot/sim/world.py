@@ -8,7 +8,8 @@ checks the scene, sample by sample:
   trunk's end, ``grasp_points``) are within ``wrap_tol_m`` of it — the trunk closes around the
   food, leaving the gaps the planner keeps so as not to crush it. The food is carried (fixed
   in the frame of ``carry_point``: the tip, or the wrap's middle) from the moment the grip
-  starts to rise;
+  starts to rise. With a tip gripper (its finger gaps as read) a pinch holds the food only
+  while the fingers are closed on it, and lets go where they open;
 - **mouth** — reached when the carried food comes within ``mouth_tol_m`` of the mouth; it is
   eaten (left in the mouth) where the trunk stops pushing it in;
 - **table** — any sphere sunk into the table (top and near edge) by more than ``table_tol_m``;
@@ -20,6 +21,7 @@ Input is a telemetry trace: times (T,) s and angles (T, N, 2) rad.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +30,7 @@ from trunkbot.behaviors.foods import Table
 from trunkbot.behaviors.grasp import PINCH_HOLD_TOL_M, WRAP_HOLD_CONTACTS, WRAP_HOLD_TOL_M
 from trunkbot.model import TrunkModel
 
+GRIP_TOL_M = 0.005  # fingers this much wider than the food still hold it
 LIFT_START_M = 1e-4  # the tip rising this much in one sample starts carrying the food
 
 
@@ -59,6 +62,7 @@ class SceneSpec:
 class SceneReport:
     grasped: bool = False
     grasp_t_s: float | None = None
+    released_t_s: float | None = None  # the gripper let go of the food (at the mouth, or not)
     reached_mouth: bool = False
     mouth_t_s: float | None = None
     tip_to_food_min_m: float = float("inf")
@@ -76,6 +80,7 @@ class SceneReport:
 
         return {
             "grasped": self.grasped, "grasp_t_s": self.grasp_t_s,
+            "released_t_s": self.released_t_s,
             "reached_mouth": self.reached_mouth, "mouth_t_s": self.mouth_t_s,
             "tip_to_food_min_m": metres(self.tip_to_food_min_m),
             "tip_to_mouth_min_m": metres(self.tip_to_mouth_min_m),
@@ -84,9 +89,13 @@ class SceneReport:
         }
 
 
-def simulate(model: TrunkModel, times: np.ndarray, angles: np.ndarray, scene: SceneSpec
-             ) -> SceneReport:
-    """Replay a trace through the scene; see the module docstring for the rules."""
+def simulate(model: TrunkModel, times: np.ndarray, angles: np.ndarray, scene: SceneSpec,
+             gripper: tuple[np.ndarray, np.ndarray] | None = None) -> SceneReport:
+    """Replay a trace through the scene; see the module docstring for the rules.
+
+    ``gripper`` (times s, finger gaps m): with a tip gripper a pinch holds the food only while
+    the fingers are closed on it (gap at most its width + ``GRIP_TOL_M``); opened, they let go.
+    """
     report = SceneReport()
     radii = model.radii
     if scene.grasp == "wrap":
@@ -101,7 +110,17 @@ def simulate(model: TrunkModel, times: np.ndarray, angles: np.ndarray, scene: Sc
     last_tip_z: float | None = None
     carry = model.n if scene.carry_point is None else int(scene.carry_point)
     path = np.empty((len(times), 3))
+    pinch_grip = gripper is not None and scene.grasp != "wrap"
     for k, (t, q) in enumerate(zip(times, angles, strict=True)):
+        closed_on = True
+        if pinch_grip:
+            assert gripper is not None
+            j = int(np.searchsorted(gripper[0], t, side="right")) - 1
+            gap = float(gripper[1][j]) if j >= 0 else math.inf
+            closed_on = gap <= 2 * scene.food_radius_m + GRIP_TOL_M
+            if attach is not None and not closed_on and not report.reached_mouth:
+                attach = None  # the fingers opened: the food stays where it is
+                report.released_t_s = float(t)
         pose = model.pose(q)
         pts = pose.points
         tip = pts[-1]
@@ -116,8 +135,8 @@ def simulate(model: TrunkModel, times: np.ndarray, angles: np.ndarray, scene: Sc
                 i = int(np.argmin(gap))
                 report.through_food = (f"P{i} {depth * 100:.1f} cm inside the food at "
                                        f"t={t:.2f} s")
-            touching = np.count_nonzero(holding & (gap <= tol)) >= needed
-            if touching and not report.grasped:
+            touching = np.count_nonzero(holding & (gap <= tol)) >= needed and closed_on
+            if touching and not report.grasped and report.released_t_s is None:
                 report.grasped, report.grasp_t_s = True, float(t)
             # The food stays where it lies while the trunk closes on it and goes with the
             # trunk from the moment the grip starts to rise.

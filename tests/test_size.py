@@ -1,0 +1,136 @@
+"""`trunkbot size`: the lightest servos that hold the feeding workspace, or a plain refusal.
+
+Expected torques are worked out by hand from the e-manual's figures (see each test); the sized
+config is checked by the planner's own load check, not by the sizing code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+
+from trunkbot.behaviors.feeding import plan_feed
+from trunkbot.behaviors.sizing import size_servos, supplies
+from trunkbot.behaviors.workspace import Placement, Workspace, default_placements
+from trunkbot.cli import main
+from trunkbot.config import load_config, parse_config
+from trunkbot.errors import PlanError
+from trunkbot.model import TrunkModel
+
+
+def _one_joint(payload_kg: float, structure: float = 0.0) -> tuple:
+    """One 0.1 m segment pointing straight out along +x (tilt 90°), food at the tip."""
+    raw = {"geometry": {"segments": [{"length_m": 0.1, "radius_m": 0.03}],
+                        "tip_radius_m": 0.02},
+           "base": {"tilt_deg": 90.0}, "mass": {"structure_kg_per_m": structure},
+           "servos": [{"joint": 0, "role": "head", "id": 1},
+                      {"joint": 0, "role": "pitch", "id": 2}]}
+    cfg = parse_config(raw, "one.yaml")
+    model = TrunkModel(cfg)
+    ws = Workspace(np.zeros((1, 1, 2)), np.array([payload_kg]), np.array([[0.1, 0.0, 0.0]]),
+                   np.zeros(1), np.zeros(1, dtype=int), [Placement("nut", scene="x")])
+    return cfg, model, ws
+
+
+def test_one_horizontal_joint_by_hand() -> None:
+    # 0.3 kg at 0.1 m: 0.2943 N·m, plus the pair's own mass at 0.05 m. An XL330-M288 pair
+    # (2 x 18 g) adds 0.0177 N·m: 0.312 N·m, 60 % of its 0.52 N·m stall: the lightest holds.
+    cfg, model, ws = _one_joint(0.3)
+    sizing = size_servos(cfg, model, ws)
+    assert [a.model for a in sizing.axes] == ["XL330-M288", "XL330-M288"]
+    loaded = max(sizing.axes, key=lambda a: a.torque_nm)
+    assert loaded.torque_nm == pytest.approx(9.81 * (0.3 * 0.1 + 0.036 * 0.05), rel=1e-6)
+    assert loaded.worst_load_fraction == pytest.approx(loaded.torque_nm / 0.52, rel=1e-6)
+    assert sizing.total_mass_kg == pytest.approx(0.036)
+
+
+def test_a_heavier_food_takes_the_next_lighter_servo_on_the_loaded_axis_only() -> None:
+    # 0.5 kg: 0.49 N·m is 94 % of an XL330's 0.52; an XC330-M288 (0.93 N·m, 23 g) holds it at
+    # 54 %. The axis that carries nothing (about the segment itself) keeps the 18 g XL330.
+    cfg, model, ws = _one_joint(0.5)
+    sizing = size_servos(cfg, model, ws)
+    assert sorted(a.model for a in sizing.axes) == ["XC330-M288", "XL330-M288"]
+    loaded = max(sizing.axes, key=lambda a: a.torque_nm)
+    assert loaded.model == "XC330-M288"
+    assert loaded.torque_nm == pytest.approx(9.81 * (0.5 * 0.1 + 0.041 * 0.05), rel=1e-6)
+
+
+def test_no_servo_holds_a_very_heavy_food() -> None:
+    # 20 kg at 0.1 m: 19.6 N·m, more than any X-series servo's 10.6 N·m
+    cfg, model, ws = _one_joint(20.0)
+    with pytest.raises(PlanError, match=r"joint 0.*19\.\d\d N·m.*XM540-W270.*would help") as e:
+        size_servos(cfg, model, ws)
+    assert e.value.reason == "unsafe_load"
+
+
+def test_x330_and_x430_need_two_supplies() -> None:
+    cfg, model, ws = _one_joint(0.5)
+    chosen = list(size_servos(cfg, model, ws).axes)
+    chosen[0] = replace(chosen[0], model="XM430-W350")
+    out = supplies(chosen)
+    assert sorted(s.voltage_v for s in out) == [5.0, 12.0]
+
+
+HEAVY = """
+name: too-heavy
+geometry: {root_radius_m: 0.16, taper: 5.0, length_per_radius: 0.5}
+joints: {count: 20}
+mass: {structure_kg_per_m: 30.0}
+"""
+
+
+def test_cli_refuses_a_trunk_too_heavy_for_any_servo(tmp_path, capsys) -> None:
+    path = tmp_path / "heavy.yaml"
+    path.write_text(HEAVY)
+    code = main(["size", "--config", str(path), "--scenes-only", "--food", "nut", "--json"])
+    assert code == 3
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] is False and out["reason"] == "unsafe_load"
+    assert "no servo of the catalogue holds joint" in out["error"]
+    assert "N·m" in out["error"] and "shorter" in out["error"]
+
+
+def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> None:
+    """Not tuned for: prototype8, sized on its (scaled) grid; the written config is then
+    planned at every grid point with the planner's refusing load check."""
+    out_path = tmp_path / "p8-sized.yaml"
+    code = main(["size", "--config", "config/prototype8.yaml", "--grid-only", "--food", "nut",
+                 "--json", "--write", str(out_path)])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    limit = report["max_load_fraction"]
+    assert report["placements"]["planned"] >= 4
+    for j in report["joints"]:
+        for role in ("head", "pitch"):
+            assert j[role]["worst_load_fraction"] <= limit
+            assert j[role]["mass_kg"] > 0 and "placement" in j[role]["pose"]
+    assert report["total_mass_kg"] > report["servo_mass_kg"] > 0
+    assert report["supplies"] and all(s["peak_current_a"] > 0 for s in report["supplies"])
+    written = yaml.safe_load(out_path.read_text())
+    assert len(written["servos"]) == 16
+    cfg = load_config(out_path)
+    model = TrunkModel(cfg)
+    planned = 0
+    for place in default_placements(kinds=["nut"], trunk_length_m=0.55):
+        if place.scene is not None or place.describe() in report["placements"]["refused"]:
+            continue
+        plan = plan_feed(model, "nut", np.array(place.position_m))  # load check: refuse
+        assert plan.load.worst_fraction <= limit + 1e-9
+        planned += 1
+    assert planned == report["placements"]["planned"]
+
+
+def test_default_trunk_is_sized_to_hold_itself() -> None:
+    """The shipped trunk: 21 points, taper 5:1, l_i = w_i/2, 25°, and no servo above its
+    load limit on the table scene (the full check is `plan FOOD --scene table`)."""
+    cfg = load_config()
+    assert cfg.n_joints == 20
+    assert cfg.radii_m[0] / cfg.radii_m[-1] == pytest.approx(5.0)
+    assert np.allclose(cfg.lengths_m, cfg.radii_m[:-1] / 2)
+    assert math.degrees(cfg.base_tilt_rad) == pytest.approx(25.0)
+    assert cfg.gripper is not None and cfg.gripper.model == "XL330-M288"

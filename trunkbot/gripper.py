@@ -1,0 +1,151 @@
+"""The tip gripper at run time: bring it up, follow its channel, and check every close.
+
+The gripper is one servo (``cfg.gripper``) on the trunk's bus, in current-based position mode
+(Operating Mode 5): it moves toward its goal angle but pushes with at most Goal Current, so
+closing on food it stops at the food and holds it with that current. `GripperDriver.step` is
+called by the controller every cycle with the trajectory time: it writes the gripper channel's
+goal when it changes, and at the end of each close it asks the controller to wait (the trunk
+holds still) until the fingers have stopped (Moving = 0). Then:
+
+- Present Current near Goal Current (at least ``HOLDING_FRACTION`` of it): holding, go on;
+- fully closed (within ``CLOSED_TOL_DEG`` of ``closed_deg``), or stopped without the grip
+  current, or still moving after ``settle_s``: missed — `GripperMissed` (exit 6) stops the feed,
+  the trunk holding where it is.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+
+from trunkbot.config import GripperConfig
+from trunkbot.errors import TrunkbotError
+from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN, OperatingMode
+from trunkbot.hardware.control_table import model as servo_model
+from trunkbot.motion.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+HOLDING_FRACTION = 0.8
+TRACK_EVERY = 5  # cycles between reads of the fingers' angle
+CLOSED_TOL_DEG = 3.0
+
+
+class GripperMissed(TrunkbotError):
+    """The gripper closed on nothing (or could not close): the feed stops."""
+
+    exit_code = 6
+
+
+def to_ticks(angle_rad: float) -> int:
+    return round(CENTER_TICK + angle_rad * TICKS_PER_TURN / (2 * math.pi))
+
+
+def to_deg(ticks: int) -> float:
+    return (ticks - CENTER_TICK) * 360.0 / TICKS_PER_TURN
+
+
+class GripperDriver:
+    """Drives ``cfg`` on ``bus`` along ``trajectory.gripper``; ``close_ends`` (s) are the
+    trajectory times at which a close must have gripped something."""
+
+    def __init__(self, bus: Any, cfg: GripperConfig, trajectory: Trajectory,
+                 close_ends: list[float], clock: Any) -> None:
+        self.bus = bus
+        self.cfg = cfg
+        self.trajectory = trajectory
+        self.close_ends = sorted(close_ends)
+        self.clock = clock
+        self.spec = servo_model(cfg.model)
+        self._goal: int | None = None
+        self._waiting_since: float | None = None
+        self.checks: list[dict[str, float | str]] = []  # every close and what it found
+        self.track: list[tuple[float, float]] = []  # (run time s, finger gap m) as read
+        self._cycle = 0
+
+    def start(self) -> None:
+        """Operating Mode 5, Goal Current, torque on, fingers to the channel's first angle."""
+        sid = self.cfg.id
+        self.bus.add_servo(sid, self.cfg.model, "the gripper")
+        self.bus.write_register(sid, "Torque Enable", 0)
+        self.bus.write_register(sid, "Operating Mode", int(OperatingMode.CURRENT_BASED_POSITION))
+        unit = self.spec.current_unit_ma or 1.0
+        self.bus.write_register(sid, "Goal Current", max(1, round(self.cfg.goal_current_ma / unit)))
+        self.bus.write_register(sid, "Torque Enable", 1)
+        self._write_goal(0.0)
+
+    def _write_goal(self, t: float) -> None:
+        angle = self.trajectory.sample_gripper(t)
+        if angle is None:
+            return
+        ticks = to_ticks(float(angle))
+        if ticks != self._goal:
+            self.bus.write_register(self.cfg.id, "Goal Position", ticks)
+            self._goal = ticks
+
+    def step(self, t: float, t_run: float) -> bool:
+        """One control cycle at trajectory time ``t`` (run time ``t_run``); True: hold the
+        trajectory (waiting). Every ``TRACK_EVERY``-th cycle the fingers' angle is read: the
+        kinematic simulator counts a pinched food as held only while they are closed on it."""
+        self._write_goal(t)
+        if self._cycle % TRACK_EVERY == 0:
+            angle = math.radians(to_deg(self.bus.read_register(self.cfg.id, "Present Position")))
+            self.track.append((t_run, self.cfg.width_at_rad(angle)))
+        self._cycle += 1
+        if self._waiting_since is None:
+            if not self.close_ends or t < self.close_ends[0]:
+                return False
+            self._waiting_since = self.clock.now()
+        if self.bus.read_register(self.cfg.id, "Moving"):
+            if self.clock.now() - self._waiting_since > self.cfg.settle_s:
+                self._missed(t, f"still moving after {self.cfg.settle_s:.1f} s")
+            return True
+        self._check_grip(t)
+        self._waiting_since = None
+        self.close_ends.pop(0)
+        return False
+
+    def _check_grip(self, t: float) -> None:
+        sid = self.cfg.id
+        angle = to_deg(self.bus.read_register(sid, "Present Position"))
+        unit = self.spec.current_unit_ma or 1.0
+        current = abs(self.bus.read_register(sid, "Present Current")) * unit
+        found = {"t_s": round(t, 3), "angle_deg": round(angle, 1),
+                 "current_ma": round(current, 1)}
+        if abs(angle - self.cfg.closed_deg) <= CLOSED_TOL_DEG:
+            self.checks.append({**found, "result": "missed"})
+            self._missed(t, f"it closed fully ({angle:.1f}°, closed_deg "
+                            f"{self.cfg.closed_deg:g}°): nothing between its fingers")
+        if current < HOLDING_FRACTION * self.cfg.goal_current_ma:
+            self.checks.append({**found, "result": "missed"})
+            self._missed(t, f"it stopped at {angle:.1f}° with {current:.0f} mA, short of its "
+                            f"Goal Current {self.cfg.goal_current_ma:g} mA: it holds nothing")
+        self.checks.append({**found, "result": "holding"})
+        log.info("gripper holds at %.1f° with %.0f mA", angle, current)
+
+    def _missed(self, t: float, why: str) -> None:
+        raise GripperMissed(
+            f"the gripper (servo {self.cfg.id}) missed the food at t={t:.2f} s: {why}; the "
+            f"feed stopped, the trunk holding where it is. Check the food's position and the "
+            f"grasp (trunkbot plan ... --render), then run again")
+
+
+def gripper_track(driver: GripperDriver | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(times s, finger gaps m) the driver read, or None without a gripper."""
+    if driver is None or not driver.track:
+        return None
+    t, w = zip(*driver.track, strict=True)
+    return np.array(t), np.array(w)
+
+
+def close_ends(trajectory: Trajectory, cfg: GripperConfig) -> list[float]:
+    """The times at which the channel reaches ``closed_deg`` after a closing ramp."""
+    g = trajectory.gripper
+    if g is None:
+        return []
+    closed = np.abs(g - cfg.closed_rad) < 1e-9
+    starts = np.flatnonzero(closed[1:] & ~closed[:-1]) + 1
+    return [float(trajectory.times[k]) for k in starts]
