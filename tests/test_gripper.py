@@ -15,9 +15,10 @@ from trunkbot.behaviors.foods import load_scene
 from trunkbot.behaviors.grasp import contact_points
 from trunkbot.behaviors.gripper_plan import CLOSE_S, add_gripper
 from trunkbot.cli import main
+from trunkbot.commands._motion_args import exit_code
 from trunkbot.config import load_config, parse_config
-from trunkbot.errors import ConfigError
-from trunkbot.execute import EXIT_NOT_EATEN, Target, exit_code, run_trajectory
+from trunkbot.errors import ConfigError, ExitCode
+from trunkbot.execute import Target, run_trajectory
 from trunkbot.gripper import close_ends
 from trunkbot.model import TrunkModel
 from trunkbot.motion.motion_file import read_motion
@@ -144,10 +145,10 @@ def _until_after_close(plan, cfg):
 def test_a_gripper_that_closes_on_nothing_stops_the_feed(nut_plan) -> None:
     cfg, _, plan = nut_plan
     ex = run_trajectory(cfg, _until_after_close(plan, cfg), Target(dry_run=True),
-                        progress=False, dry_run_start=plan.trajectory.angles[0])
+                        dry_run_start=plan.trajectory.angles[0])
     assert not ex.report.completed
     assert ex.report.gripper_missed
-    assert exit_code(ex) == EXIT_NOT_EATEN == 6
+    assert exit_code(ex) == ExitCode.NOT_EATEN == 6
     assert "missed the food" in ex.report.stopped and "closed fully" in ex.report.stopped
     assert ex.gripper_checks[-1]["result"] == "missed"
 
@@ -159,7 +160,7 @@ def test_a_gripper_at_the_food_holds_it(nut_plan) -> None:
         FoodAtTip(chain, model, cfg.gripper, plan.food_start_m, plan.food.radius_m)
 
     ex = run_trajectory(cfg, _until_after_close(plan, cfg), Target(dry_run=True),
-                        progress=False, dry_run_start=plan.trajectory.angles[0], on_chain=food)
+                        dry_run_start=plan.trajectory.angles[0], on_chain=food)
     assert ex.report.completed, ex.report.stopped
     check = ex.gripper_checks[-1]
     assert check["result"] == "holding"

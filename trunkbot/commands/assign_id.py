@@ -12,13 +12,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.commands.scan import SCAN_ORDER
 from trunkbot.config import SERVO_BAUDS, load_config
 from trunkbot.errors import BusError, UsageError
 from trunkbot.hardware.bus import DynamixelBus, ServoInfo
 from trunkbot.hardware.control_table import baud_to_value
-from trunkbot.sim.chain import id_ranges
+from trunkbot.hardware.ids import id_ranges
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

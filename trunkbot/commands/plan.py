@@ -24,8 +24,8 @@ from trunkbot.behaviors.feeding import (
 )
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
 from trunkbot.behaviors.gripper_plan import add_gripper, gripper_events
-from trunkbot.cli import emit_json
 from trunkbot.commands._args import parse_metres
+from trunkbot.commands._output import emit_json
 from trunkbot.files import check_output
 from trunkbot.motion import quat, timing
 from trunkbot.motion.motion_file import MotionMeta, write_motion

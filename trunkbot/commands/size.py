@@ -20,7 +20,7 @@ import yaml
 from trunkbot.behaviors.foods import load_foods
 from trunkbot.behaviors.sizing import Sizing, default_catalogue, size_servos
 from trunkbot.behaviors.workspace import Workspace, default_placements, sample_workspace
-from trunkbot.cli import emit_json
+from trunkbot.commands._output import emit_json
 from trunkbot.config import default_config_path
 from trunkbot.errors import UsageError
 from trunkbot.files import check_output, load_yaml
