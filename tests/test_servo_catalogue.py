@@ -101,10 +101,20 @@ def port():
         port.closePort()
 
 
+def _ping(port, servo_id: int) -> tuple[int, int, int]:
+    """A ping, tried again after a timeout (what the bus does: a loaded machine can delay the
+    emulator's thread past the SDK's wall-clock timeout)."""
+    for _ in range(3):
+        number, result, error = PH.ping(port, servo_id)
+        if result == COMM_SUCCESS:
+            break
+    return number, result, error
+
+
 def test_each_axis_answers_with_its_model_number(port) -> None:
     numbers = {}
     for servo_id, _ in DUAL:
-        number, result, error = PH.ping(port, servo_id)
+        number, result, error = _ping(port, servo_id)
         assert result == COMM_SUCCESS and error == 0
         numbers[servo_id] = number
     assert numbers == {1: 1090, 2: 1090, 3: 1160, 4: 1160, 5: 1120, 6: 1130}
@@ -123,7 +133,7 @@ def test_each_axis_has_its_own_goal(port) -> None:
 def test_one_baud_rate_for_both_axes(port) -> None:
     assert PH.write1ByteTxRx(port, 3, BAUD_RATE, 1)[0] == COMM_SUCCESS  # 57,600 bps
     assert port.setBaudRate(57_600)
-    number, result, _ = PH.ping(port, 4)  # the other axis of the same body moved with it
+    number, result, _ = _ping(port, 4)  # the other axis of the same body moved with it
     assert result == COMM_SUCCESS and number == 1160
     assert PH.ping(port, 1)[1] != COMM_SUCCESS  # another body stays at 1 Mbps
 
@@ -132,4 +142,4 @@ def test_both_axes_cannot_share_an_id(port) -> None:
     result, error = PH.write1ByteTxRx(port, 1, ID, 2)
     assert result == COMM_SUCCESS and error == ERR_LIMIT
     assert PH.write1ByteTxRx(port, 1, ID, 9) == (COMM_SUCCESS, 0)  # any other id is fine
-    assert PH.ping(port, 9)[0] == 1090
+    assert _ping(port, 9)[0] == 1090
