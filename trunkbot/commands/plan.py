@@ -24,6 +24,7 @@ from trunkbot.behaviors.feeding import (
 )
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
 from trunkbot.behaviors.gripper_plan import add_gripper, gripper_events
+from trunkbot.behaviors.wrap_reach import check_wrap
 from trunkbot.commands._args import parse_metres
 from trunkbot.commands._output import emit_json
 from trunkbot.files import check_output
@@ -84,6 +85,8 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
     options = FeedOptions(grasp=args.grasp, mouth=args.mouth, scaling=args.scaling,
                           blend=args.blend, method=args.method,
                           load_check=args.load_check or default_load_check(args))
+    if (args.grasp or foods.food(args.food).grasp) == "wrap":
+        check_wrap(trunk.model, foods.food(args.food))
     plan = plan_feed(trunk.model, args.food, position, scene, options, foods=foods)
     if trunk.config.gripper is not None:
         plan = add_gripper(plan, trunk.config.gripper, trunk.config.bus.rate_hz)
