@@ -145,7 +145,7 @@ def _until_after_close(plan, cfg):
 def test_a_gripper_that_closes_on_nothing_stops_the_feed(nut_plan) -> None:
     cfg, _, plan = nut_plan
     ex = run_trajectory(cfg, _until_after_close(plan, cfg), Target(dry_run=True),
-                        dry_run_start=plan.trajectory.angles[0])
+                        dry_run_start=plan.trajectory.angles[0], check_grip=True)
     assert not ex.report.completed
     assert ex.report.gripper_missed
     assert exit_code(ex) == ExitCode.NOT_EATEN == 6
@@ -160,7 +160,8 @@ def test_a_gripper_at_the_food_holds_it(nut_plan) -> None:
         FoodAtTip(chain, model, cfg.gripper, plan.food_start_m, plan.food.radius_m)
 
     ex = run_trajectory(cfg, _until_after_close(plan, cfg), Target(dry_run=True),
-                        dry_run_start=plan.trajectory.angles[0], on_chain=food)
+                        dry_run_start=plan.trajectory.angles[0], on_chain=food,
+                        check_grip=True)
     assert ex.report.completed, ex.report.stopped
     check = ex.gripper_checks[-1]
     assert check["result"] == "holding"
@@ -180,3 +181,24 @@ def test_the_simulator_holds_a_pinch_only_while_the_fingers_are_closed(nut_plan)
     wide_open = simulate(model, traj.times, traj.angles, scene,
                          (traj.times, np.full(traj.times.size, cfg.gripper.opening_m)))
     assert not wide_open.grasped and not wide_open.reached_mouth
+
+
+def test_replay_plays_the_gripper_column_and_an_older_file_leaves_it(nut_plan, tmp_path) -> None:
+    from trunkbot.motion.motion_file import MotionMeta, write_motion
+    cfg, _, plan = nut_plan
+    part = _until_after_close(plan, cfg)
+    with_col, without = tmp_path / "with.csv", tmp_path / "without.csv"
+    meta = MotionMeta.for_trunk(cfg, source="test", rate_hz=cfg.bus.rate_hz)
+    write_motion(with_col, meta, part)
+    lines = with_col.read_text().splitlines()
+    col = lines[2].split(",").index("gripper_deg")
+    without.write_text("\n".join(",".join(c for k, c in enumerate(ln.split(",")) if k != col)
+                                 if i >= 2 else ln for i, ln in enumerate(lines)) + "\n")
+    played = {}
+    for name, path in (("with", with_col), ("without", without)):
+        _, traj = read_motion(path)
+        ex = run_trajectory(cfg, traj, Target(dry_run=True), dry_run_start=traj.angles[0])
+        assert ex.report.completed, ex.report.stopped  # a replay plays, it checks no grip
+        played[name] = (ex.chain.servo(cfg.gripper.id).position - 2048) * 360 / 4096
+    assert played["with"] == pytest.approx(cfg.gripper.closed_deg, abs=0.5)  # it closed
+    assert played["without"] == pytest.approx(0.0, abs=0.5)  # left where it was (power-up)

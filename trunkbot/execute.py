@@ -118,11 +118,14 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    record: str | Path | None = None, source: str = "feed",
                    on_progress: Progress | None = None, stop: StopRequest | None = None,
                    dry_run_start: np.ndarray | None = None,
-                   on_chain: Callable[[Chain], None] | None = None) -> Execution:
+                   on_chain: Callable[[Chain], None] | None = None,
+                   check_grip: bool = False) -> Execution:
     """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked.
 
     With a gripper channel and ``cfg.gripper`` the tip gripper plays along (`trunkbot.gripper`);
-    ``on_chain`` is called with a dry run's emulated chain before anything moves.
+    ``check_grip`` (a feed) waits at each close and stops the run if it gripped nothing (a
+    replay only plays the channel). ``on_chain`` is called with a dry run's emulated chain
+    before anything moves.
     """
     stop = stop if stop is not None else StopRequest()
     settings = ControllerSettings(
@@ -145,8 +148,8 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             on_chain(chain)
         gripper = None
         if cfg.gripper is not None and trajectory.gripper is not None:
-            gripper = GripperDriver(bus, cfg.gripper, trajectory,
-                                    close_ends(trajectory, cfg.gripper), clock)
+            ends = close_ends(trajectory, cfg.gripper) if check_grip else []
+            gripper = GripperDriver(bus, cfg.gripper, trajectory, ends, clock)
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
             max_speed_rad_s=np.asarray(speed), settings=settings, stop=stop,

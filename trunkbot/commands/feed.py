@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
                       plan.food.radius_m)
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
-                        dry_run_start=plan.trajectory.angles[0], on_chain=on_chain)
+                        dry_run_start=plan.trajectory.angles[0], on_chain=on_chain,
+                        check_grip=True)
     scene = SceneSpec(food_position=plan.food_start_m, food_radius_m=plan.food.radius_m,
                       food_length_m=plan.food.length_m,
                       mouth=plan.mouth_m, table=plan.table, grasp=plan.grasp,

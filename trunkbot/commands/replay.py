@@ -81,7 +81,7 @@ def scaled(traj: Trajectory, speed: float) -> Trajectory:
     t0 = traj.start_s
     phases = tuple(Phase(p.name, (p.start_s - t0) / speed, (p.end_s - t0) / speed)
                    for p in traj.phases)
-    return Trajectory((traj.times - t0) / speed, traj.angles, phases)
+    return Trajectory((traj.times - t0) / speed, traj.angles, phases, traj.gripper)
 
 
 def check_speed(traj: Trajectory, cfg: TrunkConfig, speed: float, path: str) -> None:
