@@ -71,6 +71,7 @@ def recording(tmp_path_factory) -> Path:
             time.sleep(0.01)
         for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(1.0)), strict=True):
             chain.push_to(int(sid), float(ticks))
+        chain.push_to(CFG.gripper.id, 2048 + 20 * 4096 / 360)  # the fingers, opened by hand
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=20)
@@ -88,6 +89,9 @@ def test_recording_keeps_every_sample_of_the_hand_motion(recording):
     assert np.degrees(np.abs(traj.angles[-1] - hand_pose(1.0))).max() < 0.2
     head_tip = traj.angles[:, -1, 0]
     assert np.all(np.diff(head_tip) >= -math.radians(0.1))  # the hand only curled it
+    # the tip gripper is recorded too (its column, in degrees)
+    assert traj.gripper is not None
+    assert math.degrees(traj.gripper[-1]) == pytest.approx(20.0, abs=0.2)
 
 
 def test_a_recording_replays_to_the_same_motion(recording, tmp_path):

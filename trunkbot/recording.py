@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from trunkbot.config import GripperConfig
 from trunkbot.controller import Clock, StopRequest
 from trunkbot.errors import BusError
+from trunkbot.gripper import to_deg
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionWriter
@@ -32,13 +34,18 @@ class RecordingReport:
 def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: Clock, writer: MotionWriter,
                    *, rate_hz: float, duration_s: float | None, stop: StopRequest,
                    on_sample: Callable[[int, float], None] | None = None,
-                   limits_rad: np.ndarray | None = None) -> RecordingReport:
+                   limits_rad: np.ndarray | None = None,
+                   gripper: GripperConfig | None = None) -> RecordingReport:
     """Torque off, then one sample per ``1 / rate_hz`` until ``duration_s`` or ``stop``.
 
     ``limits_rad`` (N, 2, 2): what replay will accept (the config's); a sample beyond them is
-    kept as taught and reported once per joint axis in ``beyond_limits``.
+    kept as taught and reported once per joint axis in ``beyond_limits``. With ``gripper`` its
+    torque is off too and its angle goes into the writer's gripper column.
     """
     bus.torque_off()
+    if gripper is not None:
+        bus.add_servo(gripper.id, gripper.model, "the gripper")
+        bus.write_register(gripper.id, "Torque Enable", 0)
     dt = 1.0 / rate_hz
     t0 = clock.now()
     k = missed = 0
@@ -56,12 +63,14 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: Clock, writer:
             break
         try:
             angles = joint_map.to_angles(bus.read_present())
+            grip = None if gripper is None else math.radians(
+                to_deg(bus.read_register(gripper.id, "Present Position")))
         except BusError as exc:
             why = f"{exc} (the {k} samples so far are kept)"
             break
         # stamped when it was read: a loop that falls behind must not squeeze the motion
         stamp = clock.now() - t0
-        writer.write(stamp, angles)
+        writer.write(stamp, angles, gripper=grip)
         first = stamp if k == 0 else first
         last = stamp
         for j, axis in zip(*np.nonzero((angles < lim[..., 0]) | (angles > lim[..., 1])),

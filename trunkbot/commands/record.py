@@ -59,11 +59,12 @@ def run(args: argparse.Namespace) -> int:
             until = f"for {duration:g} s" if duration else "until Ctrl-C"
             print(f"recording {args.file} at {rate:g} Hz {until}: torque is off, move the "
                   f"trunk by hand", file=sys.stderr, flush=True)
-        with MotionWriter(args.file, MotionMeta.for_trunk(cfg, "record", rate_hz=rate)) as writer, \
+        meta = MotionMeta.for_trunk(cfg, "record", rate_hz=rate)
+        with MotionWriter(args.file, meta, gripper_column=cfg.gripper is not None) as writer, \
                 stop_on_signals(stop):
             rec = record_by_hand(bus, JointMap.from_config(cfg), RealClock(), writer,
                                  rate_hz=rate, duration_s=duration, stop=stop,
-                                 limits_rad=cfg.limits_rad)
+                                 limits_rad=cfg.limits_rad, gripper=cfg.gripper)
     finally:
         bus.close(hold=False)
     for warning in rec.beyond_limits:
