@@ -287,7 +287,10 @@ class Controller:
                 break
             if self.gripper is not None and braking is None:
                 try:
-                    if self.gripper.step(tp - self._grip_offset, t):
+                    # not on a health step's cycle: a 40-servo cycle has no room for both
+                    if k % s.health_every == 0:
+                        held_s += dt if self.gripper.waiting else 0.0
+                    elif self.gripper.step(tp - self._grip_offset, t):
                         held_s += dt
                 except TrunkbotError as exc:  # GripperMissed, or the gripper's bus failed
                     stopped, gripper_missed = str(exc), isinstance(exc, GripperMissed)

@@ -30,7 +30,7 @@ from trunkbot.motion.trajectory import Trajectory
 log = logging.getLogger(__name__)
 
 HOLDING_FRACTION = 0.8
-TRACK_EVERY = 5  # cycles between reads of the fingers' angle
+GOAL_STEP_DEG = 10.0  # a ramping goal is written in steps this large
 CLOSED_TOL_DEG = 3.0
 
 
@@ -63,8 +63,10 @@ class GripperDriver:
         self._goal: int | None = None
         self._waiting_since: float | None = None
         self.checks: list[dict[str, float | str]] = []  # every close and what it found
-        self.track: list[tuple[float, float]] = []  # (run time s, finger gap m) as read
-        self._cycle = 0
+        # (run time s, finger gap m): commanded, and as measured at each close
+        self.track: list[tuple[float, float]] = []
+        self._closed_on = False
+        self._t_run = 0.0
 
     def start(self) -> None:
         """Operating Mode 5, Goal Current, torque on, fingers to the channel's first angle."""
@@ -75,26 +77,38 @@ class GripperDriver:
         unit = self.spec.current_unit_ma or 1.0
         self.bus.write_register(sid, "Goal Current", max(1, round(self.cfg.goal_current_ma / unit)))
         self.bus.write_register(sid, "Torque Enable", 1)
-        self._write_goal(0.0)
+        self._write_goal(0.0, 0.0)
 
-    def _write_goal(self, t: float) -> None:
+    def _write_goal(self, t: float, t_run: float) -> None:
+        """The channel's goal, written in steps of ``GOAL_STEP_DEG`` (and its end value): a
+        40-servo cycle has little room for one more acknowledged write every cycle."""
         angle = self.trajectory.sample_gripper(t)
         if angle is None:
             return
         ticks = to_ticks(float(angle))
-        if ticks != self._goal:
+        if ticks == self._goal:
+            return
+        ahead = self.trajectory.sample_gripper(t + 1.0 / 100.0)
+        settled = ahead is not None and to_ticks(float(ahead)) == ticks
+        if self._goal is None or settled or abs(to_deg(ticks) - to_deg(self._goal)) >= \
+                GOAL_STEP_DEG:
             self.bus.write_register(self.cfg.id, "Goal Position", ticks)
             self._goal = ticks
+            # once it holds, the measured gap stands until the next goal (the opening)
+            self._closed_on = False
+            self.track.append((t_run, self.cfg.width_at_rad(math.radians(to_deg(ticks)))))
+
+    @property
+    def waiting(self) -> bool:
+        """Waiting at a close for the fingers to stop (the trajectory holds meanwhile)."""
+        return self._waiting_since is not None
 
     def step(self, t: float, t_run: float) -> bool:
         """One control cycle at trajectory time ``t`` (run time ``t_run``); True: hold the
-        trajectory (waiting). Every ``TRACK_EVERY``-th cycle the fingers' angle is read: the
-        kinematic simulator counts a pinched food as held only while they are closed on it."""
-        self._write_goal(t)
-        if self._cycle % TRACK_EVERY == 0:
-            angle = math.radians(to_deg(self.bus.read_register(self.cfg.id, "Present Position")))
-            self.track.append((t_run, self.cfg.width_at_rad(angle)))
-        self._cycle += 1
+        trajectory (waiting). The finger gaps go into ``track``: the kinematic simulator counts
+        a pinched food as held only while they are closed on it."""
+        self._t_run = t_run
+        self._write_goal(t, t_run)
         if self._waiting_since is None:
             if not self.close_ends or t < self.close_ends[0]:
                 return False
@@ -115,6 +129,7 @@ class GripperDriver:
         current = abs(self.bus.read_register(sid, "Present Current")) * unit
         found = {"t_s": round(t, 3), "angle_deg": round(angle, 1),
                  "current_ma": round(current, 1)}
+        self.track.append((self._t_run, self.cfg.width_at_rad(math.radians(angle))))
         if abs(angle - self.cfg.closed_deg) <= CLOSED_TOL_DEG:
             self.checks.append({**found, "result": "missed"})
             self._missed(t, f"it closed fully ({angle:.1f}°, closed_deg "
@@ -124,6 +139,7 @@ class GripperDriver:
             self._missed(t, f"it stopped at {angle:.1f}° with {current:.0f} mA, short of its "
                             f"Goal Current {self.cfg.goal_current_ma:g} mA: it holds nothing")
         self.checks.append({**found, "result": "holding"})
+        self._closed_on = True
         log.info("gripper holds at %.1f° with %.0f mA", angle, current)
 
     def _missed(self, t: float, why: str) -> None:
