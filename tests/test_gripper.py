@@ -202,3 +202,22 @@ def test_replay_plays_the_gripper_column_and_an_older_file_leaves_it(nut_plan, t
         played[name] = (ex.chain.servo(cfg.gripper.id).position - 2048) * 360 / 4096
     assert played["with"] == pytest.approx(cfg.gripper.closed_deg, abs=0.5)  # it closed
     assert played["without"] == pytest.approx(0.0, abs=0.5)  # left where it was (power-up)
+
+
+@pytest.mark.parametrize("with_gripper", [True, False])
+def test_check_includes_the_gripper(with_gripper, capsys) -> None:
+    cfg = load_config()
+    servo_map = [(s.id, s.model) for s in cfg.servos]
+    if with_gripper:
+        servo_map.append((cfg.gripper.id, cfg.gripper.model))
+    chain = Chain.from_servo_map(servo_map, baud=cfg.bus.baud, clock=VirtualClock())
+    with open_virtual_bus(chain) as vb:
+        code = main(["check", "--port", vb.port, "--json", "--apply"])
+        capsys.readouterr()
+        code = main(["check", "--port", vb.port, "--json"])
+    out = json.loads(capsys.readouterr().out)
+    if with_gripper:
+        assert out["gripper"]["status"] == "ok" and code == 0, out["problems"]
+    else:
+        assert out["gripper"]["status"] == "missing" and code == 1
+        assert any("the gripper" in p for p in out["problems"])

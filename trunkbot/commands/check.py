@@ -1,10 +1,11 @@
 """``trunkbot check``: the configured chain against what answers on the port.
 
-Checks every configured id answers with its model, reports firmware (and whether it has Fast
-Sync Read), hardware errors latched in Hardware Error Status (70) (``--reboot`` clears them),
-the EEPROM settings that differ from the config (``--apply`` writes them, torque off), the USB
-latency timer, and the bus budget against ``bus.rate_hz``. Exit 0 when the chain is ready, 1
-when something differs; with ``--json`` one object says what.
+Checks every configured id (and the tip gripper's) answers with its model, reports firmware
+(and whether it has Fast Sync Read), hardware errors latched in Hardware Error Status (70)
+(``--reboot`` clears them), the EEPROM settings that differ from the config (``--apply``
+writes them, torque off), the USB latency timer, and the bus budget against ``bus.rate_hz``.
+Exit 0 when the chain is ready, 1 when something differs; with ``--json`` one object says
+what.
 """
 
 from __future__ import annotations
@@ -207,6 +208,10 @@ def _print_text(result: dict[str, Any]) -> None:
         fw = "-" if s["firmware"] is None else str(s["firmware"])
         status = s["status"] + (" (settings differ)" if s["settings_differ"] else "")
         print(f"{s['id']:>3} {s['joint']:>5} {s['role']:<5} {found:<11} {fw:>8}  {status}")
+    g = result.get("gripper")
+    if g is not None:
+        print(f"{g['id']:>3} {'tip':>5} {'grip':<5} {g['found_model'] or '-':<11} {'':>8}  "
+              f"{g['status']}")
     b = result["budget"]
     latency = result["latency_timer_ms"]
     print(f"latency timer: {'unknown (not a USB serial adapter)' if latency is None else latency}"
@@ -232,12 +237,33 @@ def _count(problems: list[str]) -> str:
     return f"{len(problems)} problem{'' if len(problems) == 1 else 's'}"
 
 
+def _check_gripper(bus: DynamixelBus, cfg: Any, result: dict[str, Any]) -> None:
+    """The tip gripper (``cfg.gripper``) answers with its model: ``result["gripper"]``, and a
+    problem (not ready) when it does not."""
+    g = cfg.gripper
+    if g is None:
+        result["gripper"] = None
+        return
+    bus.add_servo(g.id, g.model, "the gripper")
+    info = bus.ping(g.id)
+    found = None if info is None else info.model_name
+    status = "missing" if info is None else ("ok" if found == g.model else "wrong_model")
+    result["gripper"] = {"id": g.id, "model": g.model, "found_model": found, "status": status}
+    if status == "missing":
+        result["problems"].append(f"{bus.label(g.id)} ({g.model}) does not answer: check its "
+                                  f"cable at the tip and its id")
+    elif status == "wrong_model":
+        result["problems"].append(f"{bus.label(g.id)} is {found}, the config says {g.model}")
+    result["ready"] = not result["problems"]
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     bus = DynamixelBus.from_config(cfg, port=args.port)
     bus.open()
     try:
         result = inspect(bus, cfg.bus.rate_hz, args.apply, args.reboot)
+        _check_gripper(bus, cfg, result)
     finally:
         bus.close(hold=True)
     result["problem_summary"] = _grouped_problems(result)  # the lines the text output lists
