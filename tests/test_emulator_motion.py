@@ -419,7 +419,9 @@ def test_chain_from_config_serves_the_configured_servos():
 
     cfg = load_config(None)
     chain = Chain.from_config(cfg)
-    assert chain.ids == sorted(s.id for s in cfg.servos)
+    # the trunk's servos and the tip gripper on the same bus
+    assert chain.ids == sorted([s.id for s in cfg.servos] + [cfg.gripper.id])
+    assert chain[cfg.gripper.id].spec.name == cfg.gripper.model
     for s in cfg.servos:
         assert chain[s.id].spec.name == s.model
         assert chain[s.id].baud == cfg.bus.baud

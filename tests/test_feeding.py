@@ -203,13 +203,21 @@ def test_refusals_say_why_and_the_reachable_range():
         plan_feed(MODEL, "nut", scene=low)
 
 
-def test_the_default_trunk_cannot_hold_itself_and_the_plan_says_so():
-    """With the servo masses of config/trunk.yaml, the gravity torque on the root and on the
-    first XL430s exceeds their stall torque in every feeding pose: the load check refuses."""
+def test_the_40_x430_trunk_cannot_hold_itself_and_the_plan_says_so():
+    """With the servo masses of config/thesis-x430.yaml, the gravity torque on the root and on
+    the first XL430s exceeds their stall torque in every feeding pose: the load check refuses."""
+    x430 = trunkbot.load("trunkbot/data/thesis-x430.yaml").model
     with pytest.raises(PlanError, match=r"joint \d+ (head|pitch) servo must hold .* stall"):
-        plan_feed(MODEL, "nut", np.array([0.18, 0.12, -0.64]))
-    plan = planned("nut", 0.18, 0.12, -0.64)
+        plan_feed(x430, "nut", np.array([0.18, 0.12, -0.64]))
+    plan = plan_feed(x430, "nut", np.array([0.18, 0.12, -0.64]),
+                     options=FeedOptions(load_check="off"))
     assert plan.load.worst_fraction > 1.0 and not plan.load_ok
+
+
+def test_the_default_trunk_holds_itself():
+    """The shipped trunk (sized by `trunkbot size`) passes the refusing load check."""
+    plan = plan_feed(MODEL, "nut", np.array([0.18, 0.12, -0.64]))
+    assert plan.load_ok and plan.load.worst_fraction <= MODEL.config.mass.max_load_fraction
 
 
 def test_a_lighter_trunk_with_another_joint_count_passes_the_load_check():

@@ -57,8 +57,9 @@ def test_human_output(capsys):
     (["plan", "nut", "--at", "0.9", "0", "-0.6"], 3, "out of reach"),
     (["plan", "nut", "--scene", "nope.yaml"], 2, "no such file"),
     (["plan", "apple", "--scene", "low-table"], 2, "the scene has no apple"),
-    # the default trunk's servos cannot hold it (see the README): refused, joint named
-    (["plan", "nut", "--at", "0.18", "0.12", "-0.64"], 3, "servo must hold"),
+    # the 40 x X430 trunk's servos cannot hold it (docs/building.md): refused, joint named
+    (["plan", "nut", "--at", "0.18", "0.12", "-0.64", "--config",
+      "config/thesis-x430.yaml"], 3, "servo must hold"),
 ])
 def test_refusals_and_exit_codes(capsys, argv, code, message):
     got, out, err = run(capsys, *argv, "--json")
@@ -78,7 +79,7 @@ def test_food_below_the_table_is_bad_input(capsys, tmp_path):
 
 def test_load_check_can_be_relaxed_with_a_warning(capsys):
     code, out, err = run(capsys, "plan", "nut", "--at", "0.18", "0.12", "-0.64", "--json",
-                         "--load-check", "warn")
+                         "--load-check", "warn", "--config", "config/thesis-x430.yaml")
     assert code == 0
     d = json.loads(out)
     assert d["worst_load_margin"] > 1.0 and d["warnings"] and "warning: static load" in err
@@ -184,7 +185,7 @@ def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(cap
     # servo 1 (joint 0 head) turns only ±13°: the planner must respect that, not leave it
     # to the bus to clip the goals silently
     text = (Path("config") / "trunk.yaml").read_text()
-    old = "  - {joint:  0, role: head,  id:  1, model: XM430-W350}"
+    old = "  - {joint:  0, role: head,  id:  1, model: XM540-W270}"
     assert old in text
     tight = tmp_path / "tight.yaml"
     tight.write_text(text.replace(old, old[:-1] + ", min_ticks: 1900, max_ticks: 2200}"))

@@ -23,7 +23,8 @@ PH = PacketHandler(2.0)
 
 # e-manual model numbers
 MODEL_NUMBERS = {"XL430-W250": 1060, "XM430-W350": 1020, "XM430-W210": 1030,
-                 "XL330-M288": 1200, "XC330-M288": 1240}
+                 "XL330-M288": 1200, "XC330-M288": 1240, "XM540-W270": 1120,
+                 "XM540-W150": 1130, "2XL430-W250": 1090, "2XC430-W250": 1160}
 
 
 def start(*args: str) -> subprocess.Popen:
@@ -60,7 +61,7 @@ def test_serves_the_configured_trunk_and_exits_0_on_sigterm():
         info = json.loads(first_line(proc))
         assert set(info) == {"port", "baud", "ids"}
         cfg = load_config(None)  # the thesis trunk shipped with trunkbot
-        assert info["ids"] == sorted(s.id for s in cfg.servos)
+        assert info["ids"] == sorted([s.id for s in cfg.servos] + [cfg.gripper.id])
         assert info["baud"] == cfg.bus.baud
         port = open_port(info["port"], info["baud"])
         for servo in (cfg.servos[0], cfg.servos[-1]):
@@ -109,7 +110,7 @@ def test_bad_fault_spec_is_one_line_on_stderr():
     (["--model", "XL430-W250"], ["--model XL430-W250", "--ids"]),
     (["--ids", "5-1"], ["--ids '5-1'", "reversed", "1-5"]),
     (["--fault", "unplug:99"], ["--fault unplug:99", "servo 99 is not on the chain",
-                                "1-40"]),
+                                "1-41"]),
     (["--ids", "1-4", "--fault", "overload:3-6"], ["servos 5-6 are not on the chain",
                                                    "its ids are 1-4"]),
     (["--fault", "drop-rate:2"], ["--fault drop-rate:2", "probability from 0 to 1"]),
