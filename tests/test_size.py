@@ -99,7 +99,7 @@ def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> No
     """Not tuned for: prototype8, sized on its (scaled) grid; the written config is then
     planned at every grid point with the planner's refusing load check."""
     out_path = tmp_path / "p8-sized.yaml"
-    code = main(["size", "--config", "config/prototype8.yaml", "--grid-only", "--food", "nut",
+    code = main(["size", "--config", "prototype8", "--grid-only", "--food", "nut",
                  "--json", "--write", str(out_path)])
     assert code == 0
     report = json.loads(capsys.readouterr().out)

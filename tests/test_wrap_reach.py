@@ -9,7 +9,7 @@ from trunkbot.cli import main
 
 def test_prototype8_is_too_short_to_wrap_the_apple(capsys) -> None:
     code = main(["plan", "apple", "--at", "0.15", "0.0", "-0.40", "--config",
-                 "config/prototype8.yaml", "--json"])
+                 "prototype8", "--json"])
     assert code == 3
     out = json.loads(capsys.readouterr().out)
     assert out["reason"] == "too_short_to_wrap"

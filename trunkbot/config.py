@@ -16,14 +16,15 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from trunkbot.errors import ConfigError
-from trunkbot.files import load_yaml
+from trunkbot.files import builtin, builtin_names, data_path, load_yaml
+from trunkbot.hardware.control_table import MODELS
+from trunkbot.hardware.ticks import ticks_to_angle
 
 ROLES = ("head", "pitch")
 
@@ -34,15 +35,16 @@ SDK_BAUDS = SERVO_BAUDS[:-1]  # dynamixel-sdk's PortHandler has no 4.5 Mbps sett
 
 def default_config_path() -> Path:
     """The thesis trunk shipped inside the package (works from any directory)."""
-    return Path(str(resources.files("trunkbot") / "data" / "trunk.yaml"))
+    return data_path("trunk.yaml")
 
 
 @dataclass(frozen=True)
 class ServoSpec:
     """One servo of the chain: which joint and axis it drives, and how its ticks map to angles.
 
-    ``angle_rad = direction * (ticks - 2048 - offset_ticks) * 2π / 4096``; the servo itself must
-    stay within ``[min_ticks, max_ticks]`` (its own ticks, checked after the mapping).
+    Ticks map to angles by ``trunkbot.hardware.ticks`` (direction, offset from the centre
+    tick); the servo itself must stay within ``[min_ticks, max_ticks]`` (its own ticks,
+    checked after the mapping).
     """
 
     joint: int
@@ -353,8 +355,8 @@ def _limits(c: _Checker, joints: dict[str, Any], n: int) -> np.ndarray:
 
 
 def servo_angle(servo: ServoSpec, ticks: float) -> float:
-    """The joint angle (rad) at which ``servo`` reads ``ticks`` (ServoSpec's mapping)."""
-    return servo.direction * (ticks - 2048 - servo.offset_ticks) * 2.0 * math.pi / 4096
+    """The joint angle (rad) at which ``servo`` reads ``ticks``."""
+    return ticks_to_angle(servo.direction, servo.offset_ticks, ticks)
 
 
 def tighter_with_servo_ranges(limits: np.ndarray, servos: tuple[ServoSpec, ...],
@@ -379,12 +381,8 @@ def tighter_with_servo_ranges(limits: np.ndarray, servos: tuple[ServoSpec, ...],
     return out
 
 
-def _known_models() -> set[str] | None:
-    """Model names the hardware layer knows, or None while it has no control table yet."""
-    try:
-        from trunkbot.hardware.control_table import MODELS
-    except ImportError:
-        return None
+def _known_models() -> set[str]:
+    """Model names the control table knows."""
     return set(MODELS)
 
 
@@ -637,12 +635,17 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
 
 
 def load_config(path: str | Path | None = None) -> TrunkConfig:
-    """Read and validate a trunk YAML; ``None`` is the thesis trunk shipped with trunkbot."""
+    """Read and validate a trunk YAML; ``None`` is the thesis trunk shipped with trunkbot, and a
+    bare name (``prototype8``) that is not a file here is a built-in config."""
     if path is not None and not str(path):
         raise ConfigError("--config was given an empty path; give a trunk YAML file")
     p = default_config_path() if path is None else Path(path)
     source = str(path) if path is not None else "trunk.yaml (built-in)"
-    if path is not None and not p.exists() and str(path):
-        raise ConfigError(f"{source}: no such file (check the path given to --config)")
+    if path is not None and not p.exists():
+        shipped = builtin("", path)
+        if shipped is None:
+            raise ConfigError(f"{source}: no such file (check the path given to --config; "
+                              f"built-in configs: {', '.join(builtin_names())})")
+        p, source = shipped, f"{shipped.name} (built-in)"
     raw = load_yaml(p, "trunk configuration (YAML)", source)
     return parse_config(raw, source, base_dir=p.parent)

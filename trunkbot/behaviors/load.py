@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.config import TrunkConfig
-from trunkbot.hardware.control_table import model as servo_model
+from trunkbot.hardware import control_table
 from trunkbot.model import TrunkModel
 
 G = np.array([0.0, 0.0, -9.81])  # m/s²
@@ -31,13 +31,13 @@ G = np.array([0.0, 0.0, -9.81])  # m/s²
 
 def stall_torque_nm(model: str) -> float:
     """Stall torque (N·m) at the rated voltage, from the shared servo data."""
-    return float(servo_model(model).stall_torque_nm)
+    return float(control_table.model(model).stall_torque_nm)
 
 
 def servo_mass_kg(model: str) -> float:
     """What one configured servo (one id) weighs: the e-manual's Weight, halved for each axis
     of a dual-axis body."""
-    return float(servo_model(model).mass_per_axis_kg)
+    return float(control_table.model(model).mass_per_axis_kg)
 
 
 def segment_masses(config: TrunkConfig) -> np.ndarray:

@@ -23,7 +23,7 @@ from trunkbot.behaviors.workspace import Workspace, default_placements, sample_w
 from trunkbot.commands._output import emit_json
 from trunkbot.config import default_config_path
 from trunkbot.errors import UsageError
-from trunkbot.files import check_output, load_yaml
+from trunkbot.files import builtin, check_output, load_yaml
 from trunkbot.hardware.control_table import MODELS
 from trunkbot.trunk import load
 
@@ -122,6 +122,8 @@ def report(config: Any, sizing: Sizing, ws: Workspace, catalogue: list[str]) -> 
 
 def _write(args: argparse.Namespace, config: Any, sizing: Sizing) -> None:
     src = Path(args.config) if args.config else default_config_path()
+    if args.config and not src.exists():
+        src = builtin("", args.config) or src  # a built-in config by name (prototype8)
     raw = load_yaml(src, "trunk configuration (YAML)")
     assert isinstance(raw, dict)
     by_slot = {(s.joint, s.role): s for s in config.servos}

@@ -37,7 +37,7 @@ import numpy as np
 
 from trunkbot import files
 from trunkbot.errors import ConfigError
-from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.motion.trajectory import Trajectory, phases_from_names
 
 MAGIC = "# trunkbot motion v1"
 UNITS = {"t": "s", "angles": "deg"}
@@ -95,7 +95,8 @@ class MotionMeta:
         return cls(joints=config.n_joints, rate_hz=rate_hz, source=source,
                    fingerprint=config.fingerprint(), extra={**known, **extra})
 
-    def to_json(self) -> str:
+    def json_line(self) -> str:
+        """The file's second line: this header as one JSON object (a string)."""
         d = asdict(self)
         d.pop("truncated")
         d.pop("fingerprint_missing")
@@ -156,7 +157,7 @@ class MotionWriter:
                               ) from None
         header = (self.meta.columns + ([GRIPPER_COLUMN] if self.gripper_column else [])
                   + ([PHASE_COLUMN] if self.phase_column else []))
-        self._fh.write(f"{MAGIC}\n# {self.meta.to_json()}\n{','.join(header)}\n")
+        self._fh.write(f"{MAGIC}\n# {self.meta.json_line()}\n{','.join(header)}\n")
         self._flush()
 
     def write(self, t: float, angles: np.ndarray, phase: str | None = None,
@@ -371,23 +372,3 @@ def _gripper_channel(times: np.ndarray, degrees: list[float]) -> np.ndarray | No
 
 def cell_repr(v: float) -> str:
     return f"{v:g}"
-
-
-def phases_from_names(times: np.ndarray, names: list[str]) -> tuple[Phase, ...]:
-    """Contiguous runs of the same non-empty phase name -> Phases.
-
-    A phase ends where the next begins (its last sample is the next phase's first time), so the
-    phases written by `MotionWriter.write_trajectory` come back with the same boundaries.
-    """
-    phases: list[Phase] = []
-    k = 0
-    while k < len(names):
-        j = k
-        while j + 1 < len(names) and names[j + 1] == names[k]:
-            j += 1
-        if names[k]:
-            start = float(times[k])
-            end = float(times[j + 1]) if j + 1 < len(names) else float(times[j])
-            phases.append(Phase(names[k], start, end))
-        k = j + 1
-    return tuple(phases)

@@ -13,13 +13,16 @@ import math
 
 import numpy as np
 
-from trunkbot.behaviors.grasp import PINCH_HOLD_TOL_M
 from trunkbot.config import GripperConfig
 from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.model import TrunkModel
 from trunkbot.sim.chain import Chain
 from trunkbot.sim.servo import EmulatedServo
+
+# The tip touches the food when their surfaces are this close (the simulator's own rule, not
+# the planner's: the simulator never imports what it checks).
+TIP_AT_FOOD_M = 0.01
 
 
 def angle_to_ticks(angle_rad: float) -> float:
@@ -64,7 +67,7 @@ class FoodAtTip:
         if not accepted:
             return
         closing = (ticks - servo.position) * self.closing > 0
-        if closing and servo.grip_stop is None and self.tip_gap_m() <= PINCH_HOLD_TOL_M:
+        if closing and servo.grip_stop is None and self.tip_gap_m() <= TIP_AT_FOOD_M:
             place_object(servo, self.gripper, 2 * self.radius)
         elif not closing and servo.grip_stop is not None:
             # opening: the fingers let go (the food stays where the trunk left it)
