@@ -34,6 +34,7 @@ from typing import Any
 
 from trunkbot.hardware.control_table import model
 from trunkbot.sim.clock import Clock, VirtualClock
+from trunkbot.sim.dual_axis import pair_dual_axis
 from trunkbot.sim.faults import (
     FAULT_SYNTAX,
     HARDWARE_ERROR_NAMES,
@@ -78,21 +79,6 @@ class Transmission:
 def wire_time(n_bytes: int, baud: int) -> float:
     """Seconds ``n_bytes`` take on the wire: 10 bits per byte (8N1)."""
     return n_bytes * 10.0 / baud
-
-
-def pair_dual_axis(servos: Sequence[EmulatedServo]) -> None:
-    """Join the servos of dual-axis models (2XL430, 2XC430) two by two, in map order, into
-    bodies (a config lists a joint's head then its pitch, and both axes of a 2X drive one
-    joint). An odd one out stays alone."""
-    waiting: dict[str, EmulatedServo] = {}
-    for s in servos:
-        if s.spec.axes != 2:
-            continue
-        other = waiting.pop(s.spec.name, None)
-        if other is None:
-            waiting[s.spec.name] = s
-        else:
-            other.partner, s.partner = s, other
 
 
 class Chain:

@@ -18,6 +18,7 @@ from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.model import TrunkModel
 from trunkbot.sim.chain import Chain
+from trunkbot.sim.grip import NO_GRIP, GripObject
 from trunkbot.sim.servo import EmulatedServo
 
 # The tip touches the food when their surfaces are this close (the simulator's own rule, not
@@ -32,11 +33,10 @@ def angle_to_ticks(angle_rad: float) -> float:
 def place_object(servo: EmulatedServo, gripper: GripperConfig, width_m: float | None) -> None:
     """An object ``width_m`` wide between the fingers (None: nothing)."""
     if width_m is None:
-        servo.grip_object(None)
+        servo.grip = NO_GRIP
         return
     stop = angle_to_ticks(gripper.angle_for_width_rad(width_m))
-    closing = 1 if gripper.closed_deg > gripper.open_deg else -1
-    servo.grip_object(stop, closing)
+    servo.grip = GripObject(stop, 1 if gripper.closed_deg > gripper.open_deg else -1)
 
 
 class FoodAtTip:
@@ -67,8 +67,8 @@ class FoodAtTip:
         if not accepted:
             return
         closing = (ticks - servo.position) * self.closing > 0
-        if closing and servo.grip_stop is None and self.tip_gap_m() <= TIP_AT_FOOD_M:
+        if closing and servo.grip is NO_GRIP and self.tip_gap_m() <= TIP_AT_FOOD_M:
             place_object(servo, self.gripper, 2 * self.radius)
-        elif not closing and servo.grip_stop is not None:
+        elif not closing and servo.grip is not NO_GRIP:
             # opening: the fingers let go (the food stays where the trunk left it)
             place_object(servo, self.gripper, None)

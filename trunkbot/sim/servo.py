@@ -17,9 +17,8 @@ What the e-manual says and this model does (where it is not obvious):
   A new goal mid-move re-plans from the present position and velocity.
   Time-based profile (bit 2 = 1): Profile Velocity is the total time and Profile Acceleration
   the acceleration time in ms (at most half the total), planned when the goal changes.
-- Moving (122) is 1 while the profile runs; Moving Status (123) bit 0 in-position,
-  bit 1 profile ongoing, bits 4-5 the profile type (11 trapezoid, 10 triangle, 01 rectangle,
-  00 step).
+- Moving (122) is 1 while the profile runs; Moving Status (123) bit 0 in-position, bit 1
+  profile ongoing, bits 4-5 the profile type (11 trapezoid, 10 triangle, 01 rectangle, 00 step).
 - The present position follows the trajectory exactly (an ideal position loop); the Present
   Current/Load/PWM are plausible figures from acceleration, speed and an external torque.
 - Torque off: the motor is free; :meth:`EmulatedServo.push_to` moves the horn from outside
@@ -35,12 +34,7 @@ What the e-manual says and this model does (where it is not obvious):
 - An external torque above stall torque (``servo.external_torque_nm``, set by a test or a
   scene) held for ``OVERLOAD_AFTER_S`` latches Overload. Homing Offset (20) shifts Present
   Position (present = actual + offset).
-- Dual-axis bodies (2XL430, 2XC430): two servos, each with its own control table and id, whose
-  ``partner`` is the other axis; a write to a shared register (Baud Rate, Protocol Type) changes
-  both, and giving one axis the other's ID is a Data Limit Error (the 2XL430 e-manual).
-- A gripper (`grip_object`): in current-based position mode, closing on an object the horn
-  stops where the fingers meet it; Moving falls to 0 and Present Current rises to Goal
-  Current (the grip). With nothing between the fingers it closes all the way.
+- ``partner``: a 2X body's other axis (`sim.dual_axis`); ``grip``: see `sim.grip`.
 - Indirect Data n reads and writes the byte at Indirect Address n (writes without the range
   checks). Drive Mode's reverse bit, current and PWM control are not modelled: in current
   and PWM modes the horn holds still.
@@ -66,6 +60,8 @@ from trunkbot.hardware.control_table import (
     value_to_baud,
 )
 from trunkbot.sim.clock import Clock, VirtualClock
+from trunkbot.sim.dual_axis import share_with_partner
+from trunkbot.sim.grip import NO_GRIP, Grip
 from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.protocol import ErrorCode
 
@@ -125,12 +121,8 @@ class EmulatedServo:
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
-        # the other axis of a dual-axis body (2XL430/2XC430): shares spec.shared_registers
-        self.partner: EmulatedServo | None = None
-        # a gripper closing on an object: (ticks where the fingers meet it, closing direction
-        # +1/-1); None: nothing between the fingers. See `grip_object`.
-        self.grip_stop: tuple[float, int] | None = None
-        self._gripping = False
+        self.partner: EmulatedServo | None = None  # the other axis of a 2X body (dual_axis)
+        self.grip: Grip = NO_GRIP  # what lies between a gripper's fingers (sim.grip)
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
         self._vel = 0.0  # pulses/s
@@ -304,11 +296,7 @@ class EmulatedServo:
                 if target is not None and target < self.spec.table_size:
                     self.memory[target] = b
         self._after_write(before_torque, before_mode, before_offset)
-        if self.partner is not None:
-            for name in self.spec.shared_registers:
-                reg = self.spec.register(name)
-                if address <= reg.address and reg.end <= address + len(data):
-                    self.partner.memory[reg.address: reg.end] = self.memory[reg.address: reg.end]
+        share_with_partner(self, address, len(data))
         return ErrorCode.NONE
 
     def reg_write(self, address: int, data: bytes) -> int:
@@ -534,7 +522,7 @@ class EmulatedServo:
                 self._planned_goal = target
             self._pos, self._vel, self._acc = advance_to_position(
                 self._pos, self._vel, float(target), vmax, accel, dt)
-            self._stop_at_object(float(target))
+            self.grip.after_move(self, float(target))
         elif mode == OperatingMode.VELOCITY:
             goal_v = self._raw("Goal Velocity") * PULSES_PER_S_PER_VELOCITY_UNIT
             profile_a = self._raw("Profile Acceleration")
@@ -545,25 +533,6 @@ class EmulatedServo:
             self._vel = 0.0
             self._acc = 0.0
 
-    def grip_object(self, stop_ticks: float | None, closing: int = -1) -> None:
-        """Put an object between a gripper's fingers: moving in the ``closing`` direction
-        (+1: increasing ticks) the horn stops at ``stop_ticks``, where the fingers meet it;
-        None takes it away."""
-        self.grip_stop = None if stop_ticks is None else (float(stop_ticks), int(closing))
-        if stop_ticks is None:
-            self._gripping = False
-
-    def _stop_at_object(self, target: float) -> None:
-        """Current-based position mode against an object: the fingers stall on it and push
-        with Goal Current (Present Current rises to it; Moving drops to 0)."""
-        self._gripping = False
-        if self.grip_stop is None or self.memory[11] != OperatingMode.CURRENT_BASED_POSITION:
-            return
-        stop, sign = self.grip_stop
-        if (target - stop) * sign > 0 and (self._pos - stop) * sign >= 0:
-            self._pos, self._vel, self._acc = stop, 0.0, 0.0
-            self._gripping = True
-
     def _classify_profile(self, target: int, vmax: float, accel: float) -> int:
         profile_v = self._raw("Profile Velocity")
         if math.isinf(accel):
@@ -573,7 +542,7 @@ class EmulatedServo:
         return 0b11 if reaches_vmax else 0b10  # trapezoid / triangle
 
     def _moving(self) -> bool:
-        if not self.torque_on or self._gripping:
+        if not self.torque_on or self.grip.gripping:
             return False
         if self.memory[self._at.operating_mode] in _POSITION_MODES:
             return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
@@ -609,9 +578,7 @@ class EmulatedServo:
         if self.spec.has("Present Current"):
             unit = self.spec.current_unit_ma or 1.0
             current = round(load * self.spec.stall_current_a * 1000 / unit)
-            if self._gripping:
-                current = self._raw("Goal Current") * self.grip_stop[1] if self.grip_stop \
-                    else current
+            current = self.grip.current(self) if self.grip.gripping else current
             self.set("Present Current", current)
         else:
             self.set("Present Load", round(max(-1.0, min(1.0, load)) * 1000))
