@@ -51,10 +51,12 @@ class Target:
     port: str | None = None
     realtime: bool = False
     faults: tuple[str, ...] = ()  # emulator fault specs (dry runs only)
+    physics: bool = False  # dry run: the servos drive a MuJoCo trunk (trunkbot.sim.physics)
 
     def describe(self) -> str:
         if self.dry_run:
-            return f"dry run ({'real' if self.realtime else 'virtual'} time)"
+            physics = ", physics" if self.physics else ""
+            return f"dry run ({'real' if self.realtime else 'virtual'} time{physics})"
         return f"port {self.port}"
 
 
@@ -66,6 +68,8 @@ class Execution:
     warnings: list[str] = field(default_factory=list)
     gripper_checks: list[dict[str, object]] | None = None  # every close: angle, current, result
     gripper_track: tuple[np.ndarray, np.ndarray] | None = None  # (run times s, finger gaps m)
+    physics: dict[str, object] | None = None  # what the physics did (dry runs with physics)
+    physics_world: object = None  # the PhysicsWorld itself (its monitor has the food's path)
 
     def executed(self) -> Trajectory:
         return self.report.telemetry.executed()
@@ -87,8 +91,9 @@ def fault_plan(specs: tuple[str, ...], ids: Iterable[int]) -> FaultPlan | None:
 
 
 @contextlib.contextmanager
-def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | None = None
-                ) -> Iterator[tuple[DynamixelBus, Clock, Chain | None]]:
+def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | None = None,
+                physics_scene: object = None
+                ) -> Iterator[tuple[DynamixelBus, Clock, Chain | None, object]]:
     """The bus ready to move (checked, configured, torque on at the present pose).
 
     ``dry_run_start`` (N, 2) rad: where the emulated servos stand at power-up (default: every
@@ -96,9 +101,14 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
     """
     if target.dry_run:
         faults = fault_plan(target.faults, (s.id for s in cfg.servos))
+        physics = None
+        if target.physics:
+            from trunkbot.sim.physics import PhysicsScene
+
+            physics = physics_scene if physics_scene is not None else PhysicsScene()
         with dry_run_bus(cfg, realtime=target.realtime, faults=faults,
-                         start_angles=dry_run_start) as dr:
-            yield dr.bus, dr.clock, dr.chain
+                         start_angles=dry_run_start, physics=physics) as dr:
+            yield dr.bus, dr.clock, dr.chain, dr.physics
         return
     bus = DynamixelBus.from_config(cfg, port=target.port)
     bus.open()
@@ -110,7 +120,7 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
                            next_command=NextCommand("check", bus.port_name, lead="see it with"))
         bus.configure()
         bus.torque_on_safely()
-        yield bus, RealClock(), None
+        yield bus, RealClock(), None, None
     finally:
         bus.close()
 
@@ -120,13 +130,14 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    on_progress: Progress | None = None, stop: StopRequest | None = None,
                    dry_run_start: np.ndarray | None = None,
                    on_chain: Callable[[Chain], None] | None = None,
-                   check_grip: bool = False) -> Execution:
+                   check_grip: bool = False, physics_scene: object = None) -> Execution:
     """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked.
 
     With a gripper channel and ``cfg.gripper`` the tip gripper plays along (`trunkbot.gripper`);
     ``check_grip`` (a feed) waits at each close and stops the run if it gripped nothing (a
     replay only plays the channel). ``on_chain`` is called with a dry run's emulated chain
-    before anything moves.
+    before anything moves. ``physics_scene`` (a `trunkbot.sim.physics.PhysicsScene`): what
+    lies around the MuJoCo trunk when ``target.physics``.
     """
     stop = stop if stop is not None else StopRequest()
     settings = ControllerSettings(
@@ -143,7 +154,8 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         writer = MotionWriter(record, MotionMeta.for_trunk(cfg, source, rate_hz=cfg.bus.rate_hz))
     # Signals first: a Ctrl-C during bring-up (torque on) then stops the motion before it
     # starts, holding, instead of interrupting the bring-up half done.
-    with stop_on_signals(stop), open_servos(cfg, target, dry_run_start) as (bus, clock, chain), \
+    servos = open_servos(cfg, target, dry_run_start, physics_scene)
+    with stop_on_signals(stop), servos as (bus, clock, chain, world), \
             (writer if writer is not None else contextlib.nullcontext()):
         if on_chain is not None and chain is not None:
             on_chain(chain)
@@ -167,4 +179,6 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
                          warnings=warnings,
                          gripper_checks=None if gripper is None else list(gripper.checks),
-                         gripper_track=gripper_track(gripper))
+                         gripper_track=gripper_track(gripper),
+                         physics=world.report() if world is not None else None,
+                         physics_world=world)

@@ -44,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="an object this wide (m) lies between the gripper's fingers "
                              "whenever they close (default: nothing: the gripper closes on "
                              "air)")
+    parser.add_argument("--physics", action="store_true",
+                        help="the servos drive a MuJoCo model of the configured trunk (gravity, "
+                             "inertia, the firmware's position loop; needs trunkbot[physics]; "
+                             "see docs/physics.md)")
     parser.add_argument("--firmware", type=int, default=None, metavar="V",
                         help="firmware version the servos report (default: the model's; "
                              "older than 45 (X430) / 46 (X330) disables Fast Sync Read)")
@@ -143,6 +147,14 @@ def _place_grip_object(args: argparse.Namespace, chain: Chain) -> None:
 
 def run(args: argparse.Namespace) -> int:
     chain = build_chain(args)
+    if args.physics:
+        if args.ids is not None:
+            raise UsageError("--physics simulates the configured trunk; leave out --ids (the "
+                             "config's servo map is the chain)")
+        from trunkbot.config import load_config
+        from trunkbot.sim.physics import PhysicsWorld
+
+        PhysicsWorld(load_config(args.config), chain)  # attaches itself to the servos
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: FrameType | None) -> None:

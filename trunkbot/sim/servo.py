@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 from trunkbot.hardware.control_table import (
     ACCELERATION_UNIT_RPM2,
@@ -79,6 +80,14 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 OVERLOAD_AFTER_S = 1.0
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
+
+
+class Plant(Protocol):
+    """What moves the horn instead of the ideal position loop (``EmulatedServo.plant``)."""
+
+    def sync(self, now: float, force: bool = False) -> None: ...  # the plant up to ``now``
+
+    def write_present(self, servo: EmulatedServo) -> None: ...  # the Present* registers
 
 
 @dataclass(frozen=True)
@@ -123,6 +132,10 @@ class EmulatedServo:
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
         self.partner: EmulatedServo | None = None  # the other axis of a 2X body (dual_axis)
         self.grip: Grip = NO_GRIP  # what lies between a gripper's fingers (sim.grip)
+        # The plant the horn belongs to: None, the ideal position loop below (the horn is the
+        # profile); or a physics world (trunkbot.sim.physics) that turns the profile into
+        # torque and owns the Present* registers.
+        self.plant: Plant | None = None
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
         self._pos = float(position)
         self._vel = 0.0  # pulses/s
@@ -170,6 +183,8 @@ class EmulatedServo:
     def value(self, name: str) -> int:
         """Value of register ``name`` as a READ would return it now (motion updated)."""
         self.update()
+        if self.plant is not None:
+            self.plant.sync(self._t, force=True)
         return self.get(name)
 
     @property
@@ -250,6 +265,8 @@ class EmulatedServo:
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return ErrorCode.ACCESS, b""
         self.update()
+        if self.plant is not None:
+            self.plant.sync(self._t, force=True)
         if self._present_stale:
             self._refresh_present()
         data = bytearray(self.memory[address: address + length])
@@ -463,6 +480,8 @@ class EmulatedServo:
         self._check_overload(now - self._t)
         self._t = now
         self._present_stale = True
+        if self.plant is not None:
+            self.plant.sync(now)
 
     def _check_overload(self, dt: float) -> None:
         """An external torque above stall torque for OVERLOAD_AFTER_S latches Overload."""
@@ -552,6 +571,9 @@ class EmulatedServo:
     def _refresh_present(self) -> None:
         """Write the RAM items the firmware keeps current (positions, velocity, load...)."""
         self._present_stale = False
+        if self.plant is not None:
+            self.plant.write_present(self)
+            return
         pos = round(self._pos)
         vel_units = round(self._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
         self.set("Present Position", pos)

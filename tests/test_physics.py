@@ -1,0 +1,214 @@
+"""The physics emulator through the real dynamixel-sdk: servos that carry weight behave like
+X-series servos carrying weight (current, steady-state error, Overload), and feeds that a real
+trunk could not do fail with the reason (exit 5 or 6).
+
+Expected values are physics, not the code: a horizontal segment loads its head servo with
+m·g·l/2, a plumb one with nothing; the firmware's P loop leaves an error ∝ load / P gain.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+from trunkbot.behaviors.foods import data_path
+from trunkbot.config import load_config
+from trunkbot.sim.clock import VirtualClock
+from trunkbot.sim.emulated_trunk import emulated_chain
+from trunkbot.sim.ports import InProcessPort, open_virtual_bus
+
+pytest.importorskip("mujoco")
+from trunkbot.sim.physics import PhysicsWorld
+
+pytestmark = pytest.mark.usefixtures("patient_sdk", "quick_thread_switches")
+
+PH = PacketHandler(2.0)
+TORQUE_ENABLE, HW_ERROR, P_GAIN, GOAL, PRESENT_CURRENT, PRESENT_POSITION = 64, 70, 84, 116, \
+    126, 132
+OVERLOAD = 0x20
+SEGMENT_KG, LENGTH_M = 0.6, 0.20
+
+
+def one_joint(tmp_path: Path, tilt_deg: float, mass_kg: float = SEGMENT_KG,
+              model: str = "XM430-W350") -> Path:
+    """A trunk of one segment whose straight pose points ``tilt_deg`` from straight down."""
+    p = tmp_path / f"one-{tilt_deg:g}-{mass_kg:g}.yaml"
+    p.write_text(f"""name: one-joint
+geometry:
+  segments: [{{length_m: {LENGTH_M}, radius_m: 0.03}}]
+  tip_radius_m: 0.02
+base: {{position_m: [0, 0, 0], tilt_deg: {tilt_deg}}}
+mouth_m: [-0.05, 0, -0.2]
+joints: {{default_limits: {{head_deg: [-90, 90], pitch_deg: [-90, 90]}}}}
+servos:
+  - {{joint: 0, role: head, id: 1, model: {model}}}
+  - {{joint: 0, role: pitch, id: 2, model: {model}}}
+mass: {{segments_kg: [{mass_kg}]}}
+bus: {{baud: 1000000}}
+""")
+    return p
+
+
+class Rig:
+    """A physics chain of ``config`` behind a pty, and the SDK's port on it."""
+
+    def __init__(self, config: Path, in_process: bool = False) -> None:
+        self.in_process = in_process  # the SDK on InProcessPort: no pty thread to starve
+        self.cfg = load_config(config)
+        self.clock = VirtualClock()
+        self.chain = emulated_chain(self.cfg, self.clock)
+        self.world = PhysicsWorld(self.cfg, self.chain)
+
+    def __enter__(self) -> Rig:
+        if self.in_process:
+            self._ctx = None
+            self.port = InProcessPort(self.chain)
+            assert self.port.openPort() and self.port.setBaudRate(self.cfg.bus.baud)
+            return self
+        self._ctx = open_virtual_bus(self.chain)
+        self._bus = self._ctx.__enter__()
+        self.port = PortHandler(self._bus.port)
+        assert self.port.openPort() and self.port.setBaudRate(self.cfg.bus.baud)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.port.closePort()
+        if self._ctx is not None:
+            self._ctx.__exit__(*exc)
+
+    def write(self, sid: int, address: int, value: int, size: int) -> None:
+        fn = {1: PH.write1ByteTxRx, 2: PH.write2ByteTxRx, 4: PH.write4ByteTxRx}[size]
+        result, error = fn(self.port, sid, address, value)
+        assert result == COMM_SUCCESS and error == 0, (result, error)
+
+    def read(self, sid: int, address: int, size: int) -> int:
+        fn = {1: PH.read1ByteTxRx, 2: PH.read2ByteTxRx, 4: PH.read4ByteTxRx}[size]
+        for _ in range(3):  # a loaded machine can starve the pty thread past the SDK's timeout
+            value, result, _ = fn(self.port, sid, address)
+            if result == COMM_SUCCESS:
+                break
+        assert result == COMM_SUCCESS
+        bits = 8 * size
+        return value - (1 << bits) if value >= 1 << (bits - 1) else value  # signed
+
+    def hold(self, seconds: float) -> None:
+        """Let virtual time pass in 10 ms steps, reading as a controller would."""
+        for _ in range(round(seconds / 0.01)):
+            self.clock.advance(0.01)
+            self.read(1, PRESENT_POSITION, 4)
+
+
+def held_current(tmp_path: Path, tilt_deg: float) -> float:
+    with Rig(one_joint(tmp_path, tilt_deg)) as rig:
+        rig.write(1, TORQUE_ENABLE, 1, 1)
+        rig.write(2, TORQUE_ENABLE, 1, 1)
+        rig.hold(1.0)
+        samples = []
+        for _ in range(20):
+            rig.hold(0.01)
+            samples.append(rig.read(1, PRESENT_CURRENT, 2))
+        return abs(float(np.mean(samples)))
+
+
+def test_horizontal_segment_draws_more_current_than_plumb(tmp_path):
+    horizontal = held_current(tmp_path, 90.0)  # the segment sticks out along +x
+    plumb = held_current(tmp_path, 0.0)  # it hangs straight down
+    # m·g·l/2 = 0.59 N·m on an XM430-W350 (4.1 N·m at 2.3 A): ~0.33 A = ~120 units of 2.69 mA
+    assert horizontal > 60
+    assert plumb < horizontal / 4
+
+
+def steady_error(tmp_path: Path, p_gain: int) -> float:
+    with Rig(one_joint(tmp_path, 90.0)) as rig:
+        rig.write(1, P_GAIN, p_gain, 2)  # RAM: an SDK write with torque on or off
+        rig.write(1, TORQUE_ENABLE, 1, 1)
+        rig.write(2, TORQUE_ENABLE, 1, 1)
+        rig.write(1, GOAL, 2048, 4)  # hold the segment horizontal against gravity
+        rig.hold(2.0)
+        return abs(rig.read(1, GOAL, 4) - rig.read(1, PRESENT_POSITION, 4))
+
+
+def test_raising_position_p_gain_shrinks_steady_state_error(tmp_path):
+    soft, stiff = steady_error(tmp_path, 400), steady_error(tmp_path, 3200)
+    # the firmware's P loop: error ≈ load / (stall torque · P/128 / 885) pulses -> ~41 at
+    # P=400, ~5 at P=3200 (friction blurs it by a few)
+    assert soft > 20
+    assert stiff < soft / 3
+
+
+def test_a_load_beyond_stall_latches_overload_and_the_segment_drops(tmp_path):
+    # 8 kg at 10 cm: 7.8 N·m, nearly twice the XM430-W350's stall torque
+    with Rig(one_joint(tmp_path, 90.0, mass_kg=8.0)) as rig:
+        rig.write(1, TORQUE_ENABLE, 1, 1)
+        rig.write(2, TORQUE_ENABLE, 1, 1)
+        rig.hold(0.5)
+        assert rig.read(1, HW_ERROR, 1) == 0  # not yet: the output must stay saturated
+        rig.hold(2.0)
+        assert rig.read(1, HW_ERROR, 1) & OVERLOAD
+        assert rig.read(1, TORQUE_ENABLE, 1) == 0  # Shutdown's default includes Overload
+        assert abs(rig.read(1, PRESENT_POSITION, 4) - 2048) > 500  # limp: it fell
+
+
+def test_identical_inputs_give_identical_results(tmp_path):
+    def trace() -> list[int]:
+        with Rig(one_joint(tmp_path, 60.0), in_process=True) as rig:
+            rig.write(1, TORQUE_ENABLE, 1, 1)
+            rig.write(2, TORQUE_ENABLE, 1, 1)
+            out = []
+            for k in range(30):
+                rig.write(1, GOAL, 2048 + 10 * k, 4)
+                rig.write(2, GOAL, 2048 - 5 * k, 4)
+                rig.hold(0.02)
+                out += [rig.read(1, PRESENT_POSITION, 4), rig.read(2, PRESENT_CURRENT, 2)]
+            return out
+
+    first = trace()
+    assert first == trace()
+    assert len(set(first[::2])) > 10  # it moved
+
+
+def _feed(args: list[str], tmp_path: Path) -> tuple[int, dict, str]:
+    res = subprocess.run([sys.executable, "-m", "trunkbot", "feed", *args, "--dry-run",
+                          "--physics", "--json", "--no-progress"], capture_output=True,
+                         text=True, timeout=600, cwd=tmp_path)
+    return res.returncode, json.loads(res.stdout), res.stderr
+
+
+def test_servos_too_weak_for_their_trunk_sag_and_stop(tmp_path):
+    """prototype8 with XL330s (0.52 N·m) instead of its XM430/XL430s."""
+    weak = tmp_path / "weak.yaml"
+    text = data_path("prototype8.yaml").read_text()
+    weak.write_text(text.replace("XM430-W350", "XL330-M288").replace("XL430-W250",
+                                                                     "XL330-M288"))
+    code, out, err = _feed(["nut", "--at", "0.25", "0.05", "-0.40", "--config", str(weak)],
+                           tmp_path)
+    assert code == 5, err
+    ex = out["executed"]
+    assert not ex["completed"]
+    assert "tracking error" in ex["stopped"] or "Overload" in ex["stopped"]
+    assert ex["physics"]["tip_sag_max_m"] > 0.05
+    assert "stopped:" in err
+
+
+def test_a_ten_times_heavier_cabbage_is_not_eaten(tmp_path):
+    scene = tmp_path / "heavy.yaml"
+    text = (data_path("scenes", "table.yaml")).read_text()
+    scene.write_text(text.replace("{kind: cabbage, position_m: [0.18, -0.12, -0.580]}",
+                                  "{kind: cabbage, position_m: [0.18, -0.12, -0.580], "
+                                  "mass_kg: 4.0}"))
+    assert "mass_kg: 4.0" in scene.read_text()
+    code, out, err = _feed(["cabbage", "--scene", str(scene)], tmp_path)
+    assert code in (5, 6), err
+    food = out["executed"]["physics"]["food"]
+    assert not food["eaten"]
+    assert food["fate"] in ("slipped", "dropped", "untouched")
+    assert not out["ok"]
+    # moved only by contacts: a cabbage the trunk never lifted is still on the table
+    if food["fate"] in ("slipped", "untouched"):
+        assert food["final_m"][2] == pytest.approx(-0.58, abs=0.005)
