@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trunkbot.behaviors.load import DEFAULT_SERVO_MASS_KG, SERVO_MASS_KG, segment_masses
+from trunkbot.behaviors.load import segment_masses, servo_mass_kg
 from trunkbot.config import TrunkConfig
 from trunkbot.model import base_rotation
 from trunkbot.sim.motor import MotorParams, motor_params
@@ -91,7 +91,8 @@ def trunk_bodies(cfg: TrunkConfig) -> TrunkBodies:
     gripper = None
     if g is not None:
         gripper = Gripper(model=str(g.model),
-                          mass_kg=SERVO_MASS_KG.get(str(g.model), DEFAULT_SERVO_MASS_KG),
+                          # the config's gripper mass (servo and fingers), as the load model
+                          mass_kg=float(getattr(g, "mass_kg", servo_mass_kg(str(g.model)))),
                           open_rad=float(np.radians(g.open_deg)),
                           closed_rad=float(np.radians(g.closed_deg)),
                           length_m=float(radii[-1]) * 1.5)
