@@ -63,13 +63,14 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
             break
         try:
             angles = joint_map.to_angles(bus.read_present())
+            # stamped when the trunk was read: a loop that falls behind must not squeeze the
+            # motion (the gripper's read after it must not shift the trunk's time either)
+            stamp = clock.now() - t0
             grip = None if gripper is None else math.radians(
                 to_deg(bus.read_register(gripper.id, "Present Position")))
         except BusError as exc:
             why = f"{exc} (the {k} samples so far are kept)"
             break
-        # stamped when it was read: a loop that falls behind must not squeeze the motion
-        stamp = clock.now() - t0
         writer.write(stamp, angles, gripper=grip)
         first = stamp if k == 0 else first
         last = stamp
