@@ -20,6 +20,8 @@ from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionWriter
 
+GRIPPER_EVERY = 5  # samples between reads of the gripper (one more round trip each)
+
 
 @dataclass
 class RecordingReport:
@@ -48,7 +50,7 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
         bus.write_register(gripper.id, "Torque Enable", 0)
     dt = 1.0 / rate_hz
     t0 = clock.now()
-    k = missed = 0
+    k = missed = slot = 0
     why: str | None = None
     lim = joint_map.limits_rad if limits_rad is None else np.asarray(limits_rad)
     seen: set[tuple[int, int]] = set()
@@ -66,8 +68,9 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
             # stamped when the trunk was read: a loop that falls behind must not squeeze the
             # motion (the gripper's read after it must not shift the trunk's time either)
             stamp = clock.now() - t0
-            grip = None if gripper is None else math.radians(
-                to_deg(bus.read_register(gripper.id, "Present Position")))
+            grip = None  # an empty cell: the reader interpolates between the ones read
+            if gripper is not None and k % GRIPPER_EVERY == 0:
+                grip = math.radians(to_deg(bus.read_register(gripper.id, "Present Position")))
         except BusError as exc:
             why = f"{exc} (the {k} samples so far are kept)"
             break
@@ -83,13 +86,16 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
                               f"(t={stamp:.2f} s), beyond its limits {math.degrees(lo):.1f}.."
                               f"{math.degrees(hi):.1f}°: replay will refuse the file there")
         k += 1
+        slot += 1
         if on_sample is not None:
             on_sample(k, stamp)
-        wait = t0 + k * dt - clock.now()
-        if wait > 0:
-            clock.sleep(wait)
-        else:
+        now = clock.now()
+        if t0 + slot * dt <= now:
+            # behind: wait for the next slot instead of reading again at once; samples much
+            # closer together than the rate make one tick's step look like a jump to replay
             missed += 1
+            slot = math.floor((now - t0) / dt) + 1
+        clock.sleep(t0 + slot * dt - now)
     return RecordingReport(samples=k, duration_s=last - first if k else 0.0, stopped=why,
                            missed=missed,
                            beyond_limits=beyond)
