@@ -41,8 +41,6 @@ from trunkbot.sim.world import SceneSpec, simulate
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plan_arguments(p, moves=True)
     add_target_arguments(p)
-    p.add_argument("--render", metavar="FILE.gif|.png",
-                   help="animate (GIF) or show key frames (PNG) of what the servos did")
     p.add_argument("--record", metavar="FILE.csv", help="record what the servos did")
 
 
@@ -78,12 +76,13 @@ def run(args: argparse.Namespace) -> int:
         track = ex.physics_world.monitor.food_track(played.times)
         if track is not None:
             drawn = dataclasses.replace(world, food_path=track)
-    if args.render:
-        from trunkbot.sim.render import render_execution
+    if args.render or args.plot:
+        from trunkbot.viz.output import draw_run
 
-        render_execution(trunk.config, played, args.render, scene=scene, world=drawn,
-                         title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} "
-                               f"({target.describe()})")
+        draw_run(trunk.model, ex, plan.trajectory, render=args.render, plot=args.plot,
+                 title=f"feed {plan.food.kind}: {plan.grasp} from the {plan.side} — "
+                       f"{target.describe()}", scene=scene, world=drawn,
+                 food_label=plan.food.kind)
     executed = {**execution_summary(ex, target.dry_run), **world.as_dict()}
     ok = ex.report.completed and world.grasped and world.reached_mouth
     food = (ex.physics or {}).get("food")
@@ -97,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = plan_json(trunk, plan)
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
-                    "record": args.record, "ok": ok})
+                    "plot": args.plot, "record": args.record, "ok": ok})
         emit_json(out)
     else:
         state = ("completed" if ex.report.completed
