@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from trunkbot.hardware.control_table import model
+from trunkbot.sim.body import BodyServo
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.dual_axis import pair_dual_axis
 from trunkbot.sim.faults import (
@@ -141,7 +142,7 @@ class Chain:
             seen.add(servo_id)
             fw = firmware.get(servo_id) if isinstance(firmware, Mapping) else firmware
             pos = positions.get(servo_id, 2048) if positions else 2048
-            servos.append(EmulatedServo(model(model_name), servo_id, clock=clock, baud=baud,
+            servos.append(BodyServo(model(model_name), servo_id, clock=clock, baud=baud,
                                         firmware=fw, position=pos))
         pair_dual_axis(servos)
         return cls(servos, clock=clock, faults=faults)

@@ -1,7 +1,7 @@
 """The tip gripper in the emulator: an object of the food's width between its fingers.
 
 `place_object` puts an object of a given width between an emulated gripper's fingers (the servo
-then stalls on it in current-based position mode, `EmulatedServo.grip_object`). `FoodAtTip`
+then stalls on it in current-based position mode, `BodyServo.grip_object`). `FoodAtTip`
 does it the way a dry run needs: each time the gripper is told to close, it looks where the
 emulated trunk's tip is (forward kinematics of the trunk servos' present positions) and puts
 the food between the fingers only if the tip is at the food; otherwise they close on nothing.
@@ -17,9 +17,9 @@ from trunkbot.config import GripperConfig
 from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.model import TrunkModel
+from trunkbot.sim.body import BodyServo
 from trunkbot.sim.chain import Chain
 from trunkbot.sim.grip import NO_GRIP, GripObject
-from trunkbot.sim.servo import EmulatedServo
 
 # The tip touches the food when their surfaces are this close (the simulator's own rule, not
 # the planner's: the simulator never imports what it checks).
@@ -30,7 +30,7 @@ def angle_to_ticks(angle_rad: float) -> float:
     return CENTER_TICK + angle_rad * TICKS_PER_TURN / (2 * math.pi)
 
 
-def place_object(servo: EmulatedServo, gripper: GripperConfig, width_m: float | None) -> None:
+def place_object(servo: BodyServo, gripper: GripperConfig, width_m: float | None) -> None:
     """An object ``width_m`` wide between the fingers (None: nothing)."""
     if width_m is None:
         servo.grip = NO_GRIP
@@ -61,7 +61,7 @@ class FoodAtTip:
         tip = self.model.fk(self.joint_map.to_angles(ticks))[-1]
         return float(np.linalg.norm(tip - self.food_at) - self.model.radii[-1] - self.radius)
 
-    def _on_goal(self, servo: EmulatedServo, t: float, ticks: int, accepted: bool) -> None:
+    def _on_goal(self, servo: BodyServo, t: float, ticks: int, accepted: bool) -> None:
         if self._hook is not None:
             self._hook(servo, t, ticks, accepted)
         if not accepted:

@@ -17,8 +17,9 @@ What the e-manual says and this model does (where it is not obvious):
   A new goal mid-move re-plans from the present position and velocity.
   Time-based profile (bit 2 = 1): Profile Velocity is the total time and Profile Acceleration
   the acceleration time in ms (at most half the total), planned when the goal changes.
-- Moving (122) is 1 while the profile runs; Moving Status (123) bit 0 in-position, bit 1
-  profile ongoing, bits 4-5 the profile type (11 trapezoid, 10 triangle, 01 rectangle, 00 step).
+- Moving (122) is 1 while the profile runs; Moving Status (123) bit 0 in-position,
+  bit 1 profile ongoing, bits 4-5 the profile type (11 trapezoid, 10 triangle, 01 rectangle,
+  00 step).
 - The present position follows the trajectory exactly (an ideal position loop); the Present
   Current/Load/PWM are plausible figures from acceleration, speed and an external torque.
 - Torque off: the motor is free; :meth:`EmulatedServo.push_to` moves the horn from outside
@@ -34,7 +35,6 @@ What the e-manual says and this model does (where it is not obvious):
 - An external torque above stall torque (``servo.external_torque_nm``, set by a test or a
   scene) held for ``OVERLOAD_AFTER_S`` latches Overload. Homing Offset (20) shifts Present
   Position (present = actual + offset).
-- ``partner``: a 2X body's other axis (`sim.dual_axis`); ``grip``: see `sim.grip`.
 - Indirect Data n reads and writes the byte at Indirect Address n (writes without the range
   checks). Drive Mode's reverse bit, current and PWM control are not modelled: in current
   and PWM modes the horn holds still.
@@ -60,8 +60,6 @@ from trunkbot.hardware.control_table import (
     value_to_baud,
 )
 from trunkbot.sim.clock import Clock, VirtualClock
-from trunkbot.sim.dual_axis import share_with_partner
-from trunkbot.sim.grip import NO_GRIP, Grip
 from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.plant import Plant
 from trunkbot.sim.protocol import ErrorCode
@@ -122,8 +120,6 @@ class EmulatedServo:
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
         self.on_goal: GoalHook | None = None  # called for every Goal Position received
-        self.partner: EmulatedServo | None = None  # the other axis of a 2X body (dual_axis)
-        self.grip: Grip = NO_GRIP  # what lies between a gripper's fingers (sim.grip)
         # None: the ideal position loop below; or what turns the profile into motion (physics)
         self.plant: Plant | None = None
         self.registered: tuple[int, bytes] | None = None  # REG_WRITE waiting for ACTION
@@ -299,7 +295,6 @@ class EmulatedServo:
                 if target is not None and target < self.spec.table_size:
                     self.memory[target] = b
         self._after_write(before_torque, before_mode, before_offset)
-        share_with_partner(self, address, len(data))
         return ErrorCode.NONE
 
     def reg_write(self, address: int, data: bytes) -> int:
@@ -391,8 +386,6 @@ class EmulatedServo:
             return ErrorCode.DATA_RANGE
         if reg.name == "Bus Watchdog" and value == -1:
             return ErrorCode.DATA_RANGE
-        if reg.name == "ID" and self.partner is not None and value == self.partner.id:
-            return ErrorCode.DATA_LIMIT  # the e-manual: both axes of a 2X with one ID
         if reg.name == "Torque Enable" and value == 1 and self.hardware_error_status:
             return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
         mode = new.get("Operating Mode", self.memory[self._at.operating_mode])
@@ -527,7 +520,6 @@ class EmulatedServo:
                 self._planned_goal = target
             self._pos, self._vel, self._acc = advance_to_position(
                 self._pos, self._vel, float(target), vmax, accel, dt)
-            self.grip.after_move(self, float(target))
         elif mode == OperatingMode.VELOCITY:
             goal_v = self._raw("Goal Velocity") * PULSES_PER_S_PER_VELOCITY_UNIT
             profile_a = self._raw("Profile Acceleration")
@@ -547,7 +539,7 @@ class EmulatedServo:
         return 0b11 if reaches_vmax else 0b10  # trapezoid / triangle
 
     def _moving(self) -> bool:
-        if not self.torque_on or self.grip.gripping:
+        if not self.torque_on:
             return False
         if self.memory[self._at.operating_mode] in _POSITION_MODES:
             return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
@@ -585,9 +577,7 @@ class EmulatedServo:
         self.set("Present PWM", round(pwm * 885))
         if self.spec.has("Present Current"):
             unit = self.spec.current_unit_ma or 1.0
-            current = round(load * self.spec.stall_current_a * 1000 / unit)
-            current = self.grip.current(self) if self.grip.gripping else current
-            self.set("Present Current", current)
+            self.set("Present Current", round(load * self.spec.stall_current_a * 1000 / unit))
         else:
             self.set("Present Load", round(max(-1.0, min(1.0, load)) * 1000))
         self.set("Present Input Voltage", round(self.spec.rated_voltage_v * 10))
