@@ -80,7 +80,7 @@ HEAVY = """
 name: too-heavy
 geometry: {root_radius_m: 0.16, taper: 5.0, length_per_radius: 0.5}
 joints: {count: 20}
-mass: {structure_kg_per_m: 30.0}
+mass: {structure_kg_per_m: 20.0}
 """
 
 
