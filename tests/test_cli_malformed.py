@@ -95,6 +95,9 @@ CASES = [
     # check
     "check --port {NOPORT}", "check --port {DIR}", "check --port {TXT}",
     "check --port {NOPORT} --config {CSV}", "check",
+    # size
+    "size --models bogus", "size --food pizza", "size --write {DIR}", "size --config {DIR}",
+    "size --scenes-only --grid-only",
     # virtual-bus (a malformed one must not start serving)
     "virtual-bus --baud x", "virtual-bus --baud 12345", "virtual-bus --ids a-b",
     "virtual-bus --ids 1-1000", "virtual-bus --ids 5-1", "virtual-bus --firmware -1",

@@ -209,9 +209,12 @@ def test_a_ten_times_heavier_cabbage_is_not_eaten(tmp_path):
     assert not food["eaten"]
     assert food["fate"] in ("slipped", "dropped", "untouched")
     assert not out["ok"]
-    # moved only by contacts: a cabbage the trunk never lifted is still on the table
-    if food["fate"] in ("slipped", "untouched"):
+    # moved only by contacts: a cabbage the trunk never lifted is on the table, or (pushed by
+    # the sized default trunk's stronger servos) fell off it, never higher
+    if food["fate"] == "untouched":
         assert food["final_m"][2] == pytest.approx(-0.58, abs=0.005)
+    if food["fate"] == "slipped":
+        assert food["final_m"][2] <= -0.58 + 0.005
 
 
 def pushed_food(tmp_path: Path, pitch_goal_deg: float) -> float:
