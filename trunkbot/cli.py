@@ -92,7 +92,7 @@ def _run(args: argparse.Namespace) -> int:
             raise
         message = _output.describe(exc, dry_run=bool(getattr(args, "dry_run", False)))
         if args.json:
-            _output.failure_json(message, exc.exit_code, getattr(exc, "reason", None))
+            _output.failure_json(message, exc.exit_code, exc)
         print(f"trunkbot {args.command}: error: {message}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:

@@ -44,13 +44,14 @@ def emit_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
-def failure_json(message: str, exit_code: int, reason: str | None = None) -> None:
+def failure_json(message: str, exit_code: int, exc: BaseException | None = None) -> None:
     """With --json, a failure is still one JSON object on stdout (unless one was printed);
-    a refusal with a machine-readable ``reason`` (PlanError.reason) carries it."""
+    a planning refusal adds its machine-readable ``reason`` and what was ``tried``."""
     if not _session.emitted:
         out: dict[str, Any] = {"ok": False, "error": message, "exit_code": exit_code}
-        if reason is not None:
-            out["reason"] = reason
+        if exc is not None and hasattr(exc, "reason"):
+            out["reason"] = getattr(exc, "reason", None)
+            out["tried"] = list(getattr(exc, "tried", []))
         emit_json(out)
 
 
