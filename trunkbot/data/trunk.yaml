@@ -52,16 +52,16 @@ servos:
   - {joint:  2, role: pitch, id:  6, model: XM430-W350}
   - {joint:  3, role: head,  id:  7, model: XM540-W270}
   - {joint:  3, role: pitch, id:  8, model: XM430-W350}
-  - {joint:  4, role: head,  id:  9, model: XM430-W350}
-  - {joint:  4, role: pitch, id: 10, model: XL430-W250}
+  - {joint:  4, role: head,  id:  9, model: XM540-W270}
+  - {joint:  4, role: pitch, id: 10, model: XM430-W350}
   - {joint:  5, role: head,  id: 11, model: XM430-W350}
-  - {joint:  5, role: pitch, id: 12, model: XL430-W250}
+  - {joint:  5, role: pitch, id: 12, model: XM430-W350}
   - {joint:  6, role: head,  id: 13, model: XM430-W350}
-  - {joint:  6, role: pitch, id: 14, model: XC330-M288}
+  - {joint:  6, role: pitch, id: 14, model: XM430-W350}
   - {joint:  7, role: head,  id: 15, model: XM430-W350}
-  - {joint:  7, role: pitch, id: 16, model: XC330-M288}
+  - {joint:  7, role: pitch, id: 16, model: XL430-W250}
   - {joint:  8, role: head,  id: 17, model: XM430-W350}
-  - {joint:  8, role: pitch, id: 18, model: XC330-M288}
+  - {joint:  8, role: pitch, id: 18, model: XL430-W250}
   - {joint:  9, role: head,  id: 19, model: XM430-W350}
   - {joint:  9, role: pitch, id: 20, model: XC330-M288}
   - {joint: 10, role: head,  id: 21, model: XM430-W350}
@@ -81,9 +81,9 @@ servos:
   - {joint: 17, role: head,  id: 35, model: XL330-M288}
   - {joint: 17, role: pitch, id: 36, model: XL330-M288}
   - {joint: 18, role: head,  id: 37, model: XL330-M288}
-  - {joint: 18, role: pitch, id: 38, model: XC330-M288}
+  - {joint: 18, role: pitch, id: 38, model: XL330-M288}
   - {joint: 19, role: head,  id: 39, model: XL330-M288}
-  - {joint: 19, role: pitch, id: 40, model: XC330-M288}
+  - {joint: 19, role: pitch, id: 40, model: XL330-M288}
 
 # The pinch's end effector: an XL330-M288 at the tip in current-based position mode. It closes
 # until Goal Current (the grip force) or until fully closed (nothing between the fingers).
