@@ -94,7 +94,9 @@ def test_every_kind_on_both_sides(kind, x, y, z):
     for t in [0.0, *(s.start_s + s.duration_s for s in plan.scenes)]:
         k = int(np.argmin(np.abs(traj.times - t)))
         near = v[max(0, k - 1):k + 1]
-        assert np.abs(near).max() < 0.02 * velocity_limits().min()
+        # each servo within 2 % of its own limit (the root's XM540-W270 is 3.5x slower than
+        # the tip's XL330-M288: one global figure would hold the tip to the root's speed)
+        assert np.all(np.abs(near) < 0.02 * velocity_limits()[None])
     # no flesh sphere inside the table (top at the food's bottom, edge 3 cm in front of it)
     top, edge = z - food.radius_m, x - food.radius_m - 0.03
     grasp_t = plan.scenes[0].start_s + plan.scenes[0].duration_s
