@@ -292,7 +292,8 @@ def test_planning_head_and_gripper_keys_are_read():
 
     from trunkbot.config import parse_config
 
-    base = {k: v for k, v in yaml.safe_load(TRUNK).items() if k != "gripper"}
+    base = {k: v for k, v in yaml.safe_load(TRUNK).items()
+            if k not in ("gripper", "head", "planning")}  # the shipped trunk has them
     cfg = parse_config({**base, "gripper": GRIPPER, "planning": {"clearance_m": 0.02},
                         "head": {"spheres": [{"center_m": [-0.1, 0, -0.1], "radius_m": 0.1}]}},
                        "t.yaml")
