@@ -66,10 +66,12 @@ def recording(tmp_path_factory) -> Path:
             s = min((dr.clock.now() - t0) / 1.5, 1.0)
             for sid, ticks in zip(jm.ids, jm.to_ticks(hand_pose(s)), strict=True):
                 dr.chain.push_to(int(sid), float(ticks))
+            dr.chain.push_to(CFG.gripper.id, 2048 + 20 * 4096 / 360 * s)  # fingers opened
 
-        with MotionWriter(path, MotionMeta.for_trunk(CFG, "record", rate_hz=50)) as writer:
+        meta = MotionMeta.for_trunk(CFG, "record", rate_hz=50)
+        with MotionWriter(path, meta, gripper_column=True) as writer:
             rec = record_by_hand(dr.bus, jm, dr.clock, writer, rate_hz=50, duration_s=2.0,
-                                 stop=StopRequest(), on_sample=hand)
+                                 stop=StopRequest(), on_sample=hand, gripper=CFG.gripper)
     assert rec.stopped is None and rec.samples >= 90
     return path
 
@@ -123,6 +125,9 @@ def test_recording_keeps_every_sample_of_the_hand_motion(recording):
     assert np.degrees(np.abs(traj.angles[-1] - hand_pose(1.0))).max() < 0.2
     head_tip = traj.angles[:, -1, 0]
     assert np.all(np.diff(head_tip) >= -math.radians(0.1))  # the hand only curled it
+    # the tip gripper is recorded too (its column, in degrees)
+    assert traj.gripper is not None
+    assert math.degrees(traj.gripper[-1]) == pytest.approx(20.0, abs=0.2)
 
 
 def test_a_recording_replays_to_the_same_motion(recording, tmp_path):

@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("trunkbot.commands.calibrate", "record servo offsets with the trunk straight"),
     "export": ("trunkbot.commands.export", "write the trunk (and a scene) as MJCF or URDF"),
     "check": ("trunkbot.commands.check", "the configured chain against what answers on a port"),
+    "size": ("trunkbot.commands.size", "the lightest servos that hold the feeding workspace"),
 }
 
 

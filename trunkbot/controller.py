@@ -31,12 +31,13 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from trunkbot.brake import JointBrake, PathBrake, brake_for
-from trunkbot.errors import BusError, PortFailure
+from trunkbot.errors import BusError, PortFailure, TrunkbotError
+from trunkbot.gripper import GripperMissed
 from trunkbot.hardware.faults import ServoFault
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.hardware.ticks import RAD_PER_TICK
@@ -129,6 +130,7 @@ class RunReport:
     safety: SafetyCounts
     ease_in_s: float = 0.0
     fault: BusError | None = None  # the bus error that stopped it (its ``next_command``)
+    gripper_missed: bool = False  # the tip gripper closed on nothing: the feed stopped
 
 
 class _HealthLog:
@@ -222,6 +224,9 @@ class Controller:
     stop: StopRequest = field(default_factory=StopRequest)
     on_cycle: Callable[[float, np.ndarray, str], None] | None = None  # (t, present, phase)
     on_progress: Callable[[str, float, float, float], None] | None = None
+    # The tip gripper (trunkbot.gripper.GripperDriver): started before the motion, stepped
+    # every cycle with the trajectory's own time; True from step() holds the trajectory.
+    gripper: Any = None
 
     # -- public ---------------------------------------------------------------------------
 
@@ -242,6 +247,9 @@ class Controller:
         plan = lead_in.then(trajectory) if lead_in.duration_s > 0 else trajectory
         safety = SafetyStage(self.joint_map, self.max_speed_rad_s, self.max_accel_rad_s2)
         safety.reset(present)
+        self._grip_offset = lead_in.duration_s
+        if self.gripper is not None:
+            self.gripper.start()
         report = self._loop(plan, safety)
         report.ease_in_s = lead_in.duration_s
         return report
@@ -275,6 +283,8 @@ class Controller:
         brake: PathBrake | JointBrake | None = None
         brake_k = 0  # the cycle the brake began
         present = safety.previous
+        held_s = 0.0  # how long the trajectory has waited for the gripper
+        gripper_missed = False
 
         while True:
             deadline = t0 + (k + 1) * dt
@@ -283,16 +293,17 @@ class Controller:
             if self.stop.is_set() and brake is None:
                 interrupted = True
                 health.events.append((t, "stop", self.stop.reason or "stop requested"))
-                brake, brake_k = self._brake(plan, t, safety, dt), k
+                brake, brake_k = self._brake(plan, t - held_s, safety, dt), k
             if brake is not None:
                 goal, at_rest = brake.goal((k - brake_k + 1) * dt)
                 phase = "stopping"
             else:
-                if t > plan.end_s + 1e-9:
+                tp = t - held_s  # the trajectory's time
+                if tp > plan.end_s + 1e-9:
                     break
-                goal = plan.sample(min(t, plan.end_s))
+                goal = plan.sample(min(tp, plan.end_s))
                 at_rest = False
-                phase = plan.phase_at(t) or ""
+                phase = plan.phase_at(tp) or ""
             safe, ticks = safety.limit(goal, dt, t)
             gap = self.clock.now() - last_write
             stats.max_gap_ms = max(stats.max_gap_ms, gap * 1000.0)
@@ -338,7 +349,7 @@ class Controller:
                 silent = isinstance(exc, ServoFault) and not exc.hardware_error
                 if brake is None and isinstance(exc, ServoFault) and not silent:
                     stopped, fault = str(exc), exc  # a hardware error: brake the others
-                    brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
+                    brake, brake_k = self._brake(plan, t - held_s + dt, safety, dt), k + 1
                 elif brake is None:
                     # The bus has retried already; a loss shorter than the timeout (a servo
                     # unplugged and back, a burst of noise) is ridden out.
@@ -349,7 +360,7 @@ class Controller:
                                    f"s: {exc}")
                         fault, silence = exc, True
                         # the goals still get through (a Sync Write needs no reply): brake
-                        brake, brake_k = self._brake(plan, t + dt, safety, dt), k + 1
+                        brake, brake_k = self._brake(plan, t - held_s + dt, safety, dt), k + 1
             finally:  # the time the bus took since the last goal got through
                 bus_time = (self.clock.now() - last_write if wrote else
                             bus_time + self.clock.now() - call_start)
@@ -357,6 +368,17 @@ class Controller:
                 why = self._tracking_fault(tracking, safe, present, t)
                 if why:
                     stopped = why
+                    self._hold(present)
+                    break
+            if self.gripper is not None and brake is None:
+                try:
+                    # not on a health step's cycle: a 40-servo cycle has no room for both
+                    if k % s.health_every == 0:
+                        held_s += dt if self.gripper.waiting else 0.0
+                    elif self.gripper.step(tp - self._grip_offset, t):
+                        held_s += dt
+                except TrunkbotError as exc:  # GripperMissed, or the gripper's bus failed
+                    stopped, gripper_missed = str(exc), isinstance(exc, GripperMissed)
                     self._hold(present)
                     break
             elapsed = self.clock.now() - cycle_start
@@ -405,7 +427,8 @@ class Controller:
             health.events.append((rec_t[-1] if rec_t else 0.0, "fault", stopped))
         health.fill(telemetry)
         return RunReport(completed=stopped is None, stopped=stopped, interrupted=interrupted,
-                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault)
+                         telemetry=telemetry, loop=stats, safety=safety.counts, fault=fault,
+                         gripper_missed=gripper_missed)
 
     # -- pieces ---------------------------------------------------------------------------
 

@@ -27,6 +27,7 @@ from trunkbot.controller import (
 )
 from trunkbot.dry_run import dry_run_bus
 from trunkbot.errors import BusError, NextCommand, UsageError
+from trunkbot.gripper import GripperDriver, close_ends, gripper_track
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
@@ -66,6 +67,8 @@ class Execution:
     bus_stats: dict[str, int]
     chain: Chain | None = None  # the emulated chain (dry runs), for tests and checks
     warnings: list[str] = field(default_factory=list)
+    gripper_checks: list[dict[str, object]] | None = None  # every close: angle, current, result
+    gripper_track: tuple[np.ndarray, np.ndarray] | None = None  # (run times s, finger gaps m)
     physics: dict[str, object] | None = None  # what the physics did (dry runs with physics)
     physics_world: object = None  # the PhysicsWorld itself (its monitor has the food's path)
 
@@ -127,11 +130,15 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
                    record: str | Path | None = None, source: str = "feed",
                    on_progress: Progress | None = None, stop: StopRequest | None = None,
                    dry_run_start: np.ndarray | None = None,
-                   physics_scene: object = None) -> Execution:
+                   on_chain: Callable[[Chain], None] | None = None,
+                   check_grip: bool = False, physics_scene: object = None) -> Execution:
     """Ease in, play ``trajectory`` at the bus rate and hold; record present poses if asked.
 
-    ``physics_scene`` (a `trunkbot.sim.physics.PhysicsScene`): what lies around the MuJoCo
-    trunk when ``target.physics``.
+    With a gripper channel and ``cfg.gripper`` the tip gripper plays along (`trunkbot.gripper`);
+    ``check_grip`` (a feed) waits at each close and stops the run if it gripped nothing (a
+    replay only plays the channel). ``on_chain`` is called with a dry run's emulated chain
+    before anything moves. ``physics_scene`` (a `trunkbot.sim.physics.PhysicsScene`): what
+    lies around the MuJoCo trunk when ``target.physics``.
     """
     stop = stop if stop is not None else StopRequest()
     settings = ControllerSettings(
@@ -151,11 +158,18 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
     servos = open_servos(cfg, target, dry_run_start, physics_scene)
     with stop_on_signals(stop), servos as (bus, clock, chain, world), \
             (writer if writer is not None else contextlib.nullcontext()):
+        if on_chain is not None and chain is not None:
+            on_chain(chain)
+        gripper = None
+        if cfg.gripper is not None and trajectory.gripper is not None:
+            ends = close_ends(trajectory, cfg.gripper) if check_grip else []
+            gripper = GripperDriver(bus, cfg.gripper, trajectory, ends, clock)
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
             max_speed_rad_s=speed, max_accel_rad_s2=accel, settings=settings, stop=stop,
             on_cycle=(lambda t, q, ph: writer.write(t, q, ph)) if writer is not None else None,
-            on_progress=on_progress if trajectory.duration_s > 1.0 else None)
+            on_progress=on_progress if trajectory.duration_s > 1.0 else None,
+            gripper=gripper)
         over_budget = bus.budget().warning(settings.rate_hz)
         if over_budget:
             log.warning("%s", over_budget)
@@ -165,5 +179,7 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         warnings = list(bus.warnings) + ([over_budget] if over_budget else [])
         return Execution(report=report, bus_stats=bus.stats.as_dict(), chain=chain,
                          warnings=warnings,
+                         gripper_checks=None if gripper is None else list(gripper.checks),
+                         gripper_track=gripper_track(gripper),
                          physics=world.report() if world is not None else None,
                          physics_world=world)

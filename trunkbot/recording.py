@@ -12,11 +12,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from trunkbot.config import GripperConfig
 from trunkbot.controller import LoopClock, StopRequest
 from trunkbot.errors import BusError
+from trunkbot.gripper import to_deg
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionWriter
+
+GRIPPER_EVERY = 5  # samples between reads of the gripper (one more round trip each)
 
 
 @dataclass
@@ -32,16 +36,21 @@ class RecordingReport:
 def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, writer: MotionWriter,
                    *, rate_hz: float, duration_s: float | None, stop: StopRequest,
                    on_sample: Callable[[int, float], None] | None = None,
-                   limits_rad: np.ndarray | None = None) -> RecordingReport:
+                   limits_rad: np.ndarray | None = None,
+                   gripper: GripperConfig | None = None) -> RecordingReport:
     """Torque off, then one sample per ``1 / rate_hz`` until ``duration_s`` or ``stop``.
 
     ``limits_rad`` (N, 2, 2): what replay will accept (the config's); a sample beyond them is
-    kept as taught and reported once per joint axis in ``beyond_limits``.
+    kept as taught and reported once per joint axis in ``beyond_limits``. With ``gripper`` its
+    torque is off too and its angle goes into the writer's gripper column.
     """
     bus.torque_off()
+    if gripper is not None:
+        bus.add_servo(gripper.id, gripper.model, "the gripper")
+        bus.write_register(gripper.id, "Torque Enable", 0)
     dt = 1.0 / rate_hz
     t0 = clock.now()
-    k = missed = 0
+    k = missed = slot = 0
     why: str | None = None
     lim = joint_map.limits_rad if limits_rad is None else np.asarray(limits_rad)
     seen: set[tuple[int, int]] = set()
@@ -56,12 +65,16 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
             break
         try:
             angles = joint_map.to_angles(bus.read_present())
+            # stamped when the trunk was read: a loop that falls behind must not squeeze the
+            # motion (the gripper's read after it must not shift the trunk's time either)
+            stamp = clock.now() - t0
+            grip = None  # an empty cell: the reader interpolates between the ones read
+            if gripper is not None and k % GRIPPER_EVERY == 0:
+                grip = math.radians(to_deg(bus.read_register(gripper.id, "Present Position")))
         except BusError as exc:
             why = f"{exc} (the {k} samples so far are kept)"
             break
-        # stamped when it was read: a loop that falls behind must not squeeze the motion
-        stamp = clock.now() - t0
-        writer.write(stamp, angles)
+        writer.write(stamp, angles, gripper=grip)
         first = stamp if k == 0 else first
         last = stamp
         for j, axis in zip(*np.nonzero((angles < lim[..., 0]) | (angles > lim[..., 1])),
@@ -73,13 +86,16 @@ def record_by_hand(bus: DynamixelBus, joint_map: JointMap, clock: LoopClock, wri
                               f"(t={stamp:.2f} s), beyond its limits {math.degrees(lo):.1f}.."
                               f"{math.degrees(hi):.1f}°: replay will refuse the file there")
         k += 1
+        slot += 1
         if on_sample is not None:
             on_sample(k, stamp)
-        wait = t0 + k * dt - clock.now()
-        if wait > 0:
-            clock.sleep(wait)
-        else:
+        now = clock.now()
+        if t0 + slot * dt <= now:
+            # behind: wait for the next slot instead of reading again at once; samples much
+            # closer together than the rate make one tick's step look like a jump to replay
             missed += 1
+            slot = math.floor((now - t0) / dt) + 1
+        clock.sleep(t0 + slot * dt - now)
     return RecordingReport(samples=k, duration_s=last - first if k else 0.0, stopped=why,
                            missed=missed,
                            beyond_limits=beyond)

@@ -2,17 +2,18 @@
 
 Segment i (P_i → P_(i+1)) carries joint i's two servos and its share of frame and skin
 (``mass.structure_kg_per_m``), lumped at the segment's middle; ``mass.segments_kg`` replaces
-that estimate. Food held by the trunk is a point mass at its centre. The torque that joint i's
+that estimate. A gripper (``gripper.mass_kg``) is a point mass at the tip P_N.
+Food held by the trunk is a point mass at its centre. The torque that joint i's
 head (or pitch) servo must hold is the moment of everything beyond P_i about that servo's axis:
 
     τ = a · Σ_k (c_k − P_i) × (m_k g)        (g = (0, 0, −9.81) m/s²)
 
-It is compared with the model's stall torque (`trunkbot.hardware.control_table`; the table
-below is the fallback for models it does not list). Static only: inertia is not counted. The
-straight thesis trunk has about 0.8 kg·m² about its root, so at the root's acceleration limit
-(~6 rad/s²) inertia could add up to ~5 N·m for a moment — a dynamic check (or a lower
-``motion_limits.acceleration_dps2``) is left for later; ``mass.max_load_fraction`` < 1 is
-only some room for it.
+It is compared with the model's stall torque; servo masses and stall torques both come from
+the shared servo data (`trunkbot.hardware.control_table`, the e-manual's figures). Static
+only: inertia is not counted. A trunk's inertia about its root at the root's acceleration
+limit can add a few N·m for a moment; a dynamic check (or a lower
+``motion_limits.acceleration_dps2``) is left for later, and ``mass.max_load_fraction`` < 1
+is only some room for it.
 """
 
 from __future__ import annotations
@@ -27,20 +28,16 @@ from trunkbot.model import TrunkModel
 
 G = np.array([0.0, 0.0, -9.81])  # m/s²
 
-# Servo masses (e-manual "Weight"); the control table carries no masses.
-SERVO_MASS_KG = {
-    "XL430-W250": 0.0572,
-    "XM430-W350": 0.082,
-    "XM430-W210": 0.082,
-    "XL330-M288": 0.018,
-    "XC330-M288": 0.023,
-}
-DEFAULT_SERVO_MASS_KG = 0.082  # unknown model: assume an X430-sized servo
-
 
 def stall_torque_nm(model: str) -> float:
-    """The model's stall torque (N·m), from the control table (the config knows the model)."""
+    """Stall torque (N·m) at the rated voltage, from the shared servo data."""
     return float(control_table.model(model).stall_torque_nm)
+
+
+def servo_mass_kg(model: str) -> float:
+    """What one configured servo (one id) weighs: the e-manual's Weight, halved for each axis
+    of a dual-axis body."""
+    return float(control_table.model(model).mass_per_axis_kg)
 
 
 def segment_masses(config: TrunkConfig) -> np.ndarray:
@@ -49,8 +46,14 @@ def segment_masses(config: TrunkConfig) -> np.ndarray:
         return np.array(config.mass.segments_kg, dtype=float)
     m = config.mass.structure_kg_per_m * np.asarray(config.lengths_m, dtype=float)
     for s in config.servos:
-        m[s.joint] += SERVO_MASS_KG.get(s.model, DEFAULT_SERVO_MASS_KG)
+        m[s.joint] += servo_mass_kg(s.model)
     return m
+
+
+def tip_mass_kg(config: TrunkConfig) -> float:
+    """What the tip P_N carries besides food: the gripper (servo and fingers), if any."""
+    gripper = getattr(config, "gripper", None)
+    return float(gripper.mass_kg) if gripper is not None else 0.0
 
 
 def stall_torques(config: TrunkConfig) -> np.ndarray:
@@ -62,10 +65,12 @@ def stall_torques(config: TrunkConfig) -> np.ndarray:
 
 
 def gravity_torques(model: TrunkModel, angles: np.ndarray, masses: np.ndarray,
-                    payload_kg: float = 0.0, payload_at: np.ndarray | None = None) -> np.ndarray:
+                    payload_kg: float = 0.0, payload_at: np.ndarray | None = None,
+                    tip_kg: float = 0.0) -> np.ndarray:
     """(N, 2) N·m: the gravity torque each head/pitch servo holds in pose ``angles`` (N, 2).
 
-    ``payload_at`` (3,) m is the held food's centre (beyond every joint).
+    ``payload_at`` (3,) m is the held food's centre (beyond every joint); ``tip_kg`` sits at
+    the tip P_N (a gripper).
     """
     pose = model.pose(angles)
     p = pose.points
@@ -79,6 +84,10 @@ def gravity_torques(model: TrunkModel, angles: np.ndarray, masses: np.ndarray,
         fp = payload_kg * G
         m_suffix = m_suffix + np.cross(payload_at, fp)
         f_suffix = f_suffix + fp
+    if tip_kg > 0:
+        ft = tip_kg * G
+        m_suffix = m_suffix + np.cross(p[-1], ft)
+        f_suffix = f_suffix + ft
     moment = m_suffix - np.cross(p[:-1], f_suffix)  # (N, 3) about each P_i
     return np.stack([np.sum(moment * pose.head_axes, axis=1),
                      np.sum(moment * pose.pitch_axes, axis=1)], axis=1)
@@ -107,14 +116,16 @@ def worst_load(model: TrunkModel, times: np.ndarray, angles: np.ndarray,
     """Scan poses (T, N, 2) at ``times`` (T,); payload (T,) kg at (T, 3) m (0 = none)."""
     masses = segment_masses(model.config)
     stall = stall_torques(model.config)
+    tip = tip_mass_kg(model.config)
     best = None
     for k in range(len(times)):
         pk = 0.0 if payload_kg is None else float(payload_kg[k])
         pa = None if payload_at is None else payload_at[k]
-        frac = np.abs(gravity_torques(model, angles[k], masses, pk, pa)) / stall
+        tau_all = gravity_torques(model, angles[k], masses, pk, pa, tip)
+        frac = np.abs(tau_all) / stall
         j, r = np.unravel_index(int(np.argmax(frac)), frac.shape)
         if best is None or frac[j, r] > best[0]:
-            tau = gravity_torques(model, angles[k], masses, pk, pa)[j, r]
+            tau = tau_all[j, r]
             best = (float(frac[j, r]), int(j), int(r), float(times[k]), float(tau))
     assert best is not None
     f, j, r, t, tau = best

@@ -125,6 +125,7 @@ def execution_summary(ex: Execution, dry_run: bool = False) -> dict[str, object]
                 "reboots": ex.bus_stats.get("reboots", 0),
                 "bytes_per_cycle": ex.bus_stats.get("bytes_per_cycle", 0)},
         "warnings": ex.warnings,
+        "gripper": ex.gripper_checks,
         **({"physics": ex.physics} if ex.physics is not None else {}),
     }
 
@@ -132,4 +133,6 @@ def execution_summary(ex: Execution, dry_run: bool = False) -> dict[str, object]
 def exit_code(ex: Execution) -> int:
     if ex.report.interrupted:
         return ExitCode.INTERRUPTED
+    if ex.report.gripper_missed:  # the tip gripper closed on nothing: not eaten
+        return ExitCode.NOT_EATEN
     return ExitCode.OK if ex.report.completed else ExitCode.STOPPED

@@ -30,10 +30,12 @@ from trunkbot.commands._motion_args import (
     target_from,
 )
 from trunkbot.commands._output import emit_json
-from trunkbot.commands.plan import add_plan_arguments, make_meal, make_plan
+from trunkbot.commands.plan import add_plan_arguments, make_meal, make_plan, plan_json
 from trunkbot.config import load_config
 from trunkbot.errors import ExitCode, UsageError
 from trunkbot.execute import fault_plan, run_trajectory
+from trunkbot.sim.chain import Chain
+from trunkbot.sim.gripper import FoodAtTip
 from trunkbot.sim.world import SceneSpec, simulate
 
 
@@ -55,13 +57,19 @@ def run(args: argparse.Namespace) -> int:
         print("trunkbot feed: note: on a --port this motion would be refused (the servo load "
               "above); a dry run only warns", file=sys.stderr)
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
+    on_chain = None
+    if trunk.config.gripper is not None:
+        def on_chain(chain: Chain) -> None:  # the food between the fingers if the tip is at it
+            FoodAtTip(chain, trunk.model, trunk.config.gripper, plan.food_start_m,
+                      plan.food.radius_m)
     ex = run_trajectory(trunk.config, plan.trajectory, target, record=args.record,
                         source=f"feed {plan.food.kind}", on_progress=progress_printer(args),
-                        dry_run_start=plan.trajectory.angles[0],
+                        dry_run_start=plan.trajectory.angles[0], on_chain=on_chain,
+                        check_grip=True,
                         physics_scene=physics_scene(args, plan) if target.physics else None)
     scene = _scene_of(trunk.model, plan)
     played = ex.executed()
-    world = simulate(trunk.model, played.times, played.angles, scene)
+    world = simulate(trunk.model, played.times, played.angles, scene, ex.gripper_track)
     drawn = world
     if ex.physics_world is not None:  # draw the food where the physics put it
         track = ex.physics_world.monitor.food_track(played.times)
@@ -85,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         executed["reached_mouth"] = bool(food["eaten"])
         ok = ex.report.completed and food["eaten"]
     if args.json:
-        out = plan.to_json()
+        out = plan_json(trunk, plan)
         out.update({"target": target.describe(), "executed": executed, "render": args.render,
                     "plot": args.plot, "record": args.record, "ok": ok})
         emit_json(out)

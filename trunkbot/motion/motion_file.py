@@ -11,7 +11,8 @@ Format (version 1)::
 - line 2 is ``#`` and one JSON object (`MotionMeta`): joint count, joint names, units, rate,
   source, the trunk's fingerprint (`TrunkConfig.fingerprint`), creation time (UTC, ISO 8601);
 - line 3 is the header: ``t_s``, then ``<joint>_head_deg,<joint>_pitch_deg`` for each joint in
-  order; more columns may follow (``phase`` is the one trunkbot writes and reads);
+  order; more columns may follow (trunkbot writes and reads ``gripper_deg``, the tip
+  gripper's angle, and ``phase``; a file without ``gripper_deg`` has no gripper channel);
 - then one row per sample, times strictly increasing.
 
 `MotionWriter` writes and flushes row by row, so a write that is interrupted (power, Ctrl-C)
@@ -47,6 +48,7 @@ from trunkbot.schema._base import validate
 MAGIC = "# trunkbot motion v1"
 UNITS = {"t": "s", "angles": "deg"}
 PHASE_COLUMN = "phase"
+GRIPPER_COLUMN = "gripper_deg"
 
 
 def joint_names(n: int) -> list[str]:
@@ -131,7 +133,8 @@ class MotionWriter:
     """
 
     def __init__(self, path: str | Path, meta: MotionMeta, *, fsync: bool = False,
-                 phase_column: bool = True, fsync_every_s: float = FSYNC_EVERY_S) -> None:
+                 phase_column: bool = True, gripper_column: bool = False,
+                 fsync_every_s: float = FSYNC_EVERY_S) -> None:
         self.path = Path(path)
         self.meta = meta
         self.fsync = fsync
@@ -139,6 +142,7 @@ class MotionWriter:
         self.fsyncs = 0  # how many times the file was forced to the disk
         self._synced_at = -math.inf
         self.phase_column = phase_column
+        self.gripper_column = gripper_column
         self.rows = 0
         self._last_t: float | None = None
         self._fh: IO[str] | None = None
@@ -167,12 +171,15 @@ class MotionWriter:
         except OSError as e:
             raise ConfigError(f"{self.path}: cannot write the motion file ({e.strerror})"
                               ) from None
-        header = self.meta.columns + ([PHASE_COLUMN] if self.phase_column else [])
+        header = (self.meta.columns + ([GRIPPER_COLUMN] if self.gripper_column else [])
+                  + ([PHASE_COLUMN] if self.phase_column else []))
         self._fh.write(f"{MAGIC}\n# {self.meta.json_line()}\n{','.join(header)}\n")
         self._flush()
 
-    def write(self, t: float, angles: np.ndarray, phase: str | None = None) -> None:
-        """Append one sample: time ``t`` s, ``angles`` (N, 2) rad."""
+    def write(self, t: float, angles: np.ndarray, phase: str | None = None,
+              gripper: float | None = None) -> None:
+        """Append one sample: time ``t`` s, ``angles`` (N, 2) rad, ``gripper`` rad (with a
+        gripper column; None there writes an empty cell: the gripper left as it is)."""
         if self._fh is None:
             raise RuntimeError("MotionWriter is not open (use it in a with block)")
         a = np.asarray(angles, dtype=float)
@@ -186,6 +193,10 @@ class MotionWriter:
             raise ValueError(f"times must increase: {t} s after {self._last_t} s")
         t = float(stamp)
         cells = [stamp, *(f"{v:.6f}" for v in np.degrees(a).ravel())]
+        if self.gripper_column:
+            if gripper is not None and not math.isfinite(gripper):
+                raise ValueError(f"sample at t={t}: the gripper angle must be finite")
+            cells.append("" if gripper is None else f"{math.degrees(gripper):.6f}")
         if self.phase_column:
             name = phase or ""
             if any(c in name for c in ",\n\r\""):
@@ -197,8 +208,10 @@ class MotionWriter:
         self.rows += 1
 
     def write_trajectory(self, traj: Trajectory) -> None:
-        for t, a in zip(traj.times, traj.angles, strict=True):
-            self.write(float(t), a, traj.phase_at(float(t)))
+        grip = traj.gripper if self.gripper_column else None
+        for k, (t, a) in enumerate(zip(traj.times, traj.angles, strict=True)):
+            self.write(float(t), a, traj.phase_at(float(t)),
+                       None if grip is None else float(grip[k]))
 
     def _flush(self) -> None:
         assert self._fh is not None
@@ -227,7 +240,7 @@ class MotionWriter:
 
 def write_motion(path: str | Path, meta: MotionMeta, traj: Trajectory) -> Path:
     """Write a whole trajectory (phases in the ``phase`` column)."""
-    with MotionWriter(path, meta) as w:
+    with MotionWriter(path, meta, gripper_column=traj.gripper is not None) as w:
         w.write_trajectory(traj)
     return Path(path)
 
@@ -246,7 +259,7 @@ MAX_META_CHARS = 64 * 1024  # line 2: a few hundred characters in practice
 # Columns after the angles that trunkbot reads, by name: "text" columns are kept as strings,
 # "number" columns must hold finite numbers (add one here and in `_trajectory`). Other columns
 # may follow and are ignored.
-EXTRA_COLUMNS: dict[str, str] = {PHASE_COLUMN: "text"}
+EXTRA_COLUMNS: dict[str, str] = {PHASE_COLUMN: "text", GRIPPER_COLUMN: "number"}
 
 
 def _meta_from_json(text: str, fail: Any, source: str) -> MotionMeta:
@@ -418,7 +431,19 @@ def _trajectory(times: np.ndarray, angles: np.ndarray, texts: dict[str, list[str
                 numbers: dict[str, list[float]]) -> Trajectory:
     """The Trajectory from the parsed columns (the place to map a new extra column)."""
     names = texts.get(PHASE_COLUMN, [""] * times.size)
-    return Trajectory(times, angles, phases_from_names(times, names))
+    grip = numbers.get(GRIPPER_COLUMN)
+    channel = None if grip is None else _gripper_channel(times, grip)
+    return Trajectory(times, angles, phases_from_names(times, names), channel)
+
+
+def _gripper_channel(times: np.ndarray, degrees: list[float]) -> np.ndarray | None:
+    """Radians; empty cells between given angles are interpolated, before the first or after
+    the last they take that one; a column empty throughout is no channel at all."""
+    g = np.array(degrees)
+    known = np.isfinite(g)
+    if not known.any():
+        return None
+    return np.radians(np.interp(times, times[known], g[known], left=g[known][0]))
 
 
 def cell_repr(v: float) -> str:

@@ -33,7 +33,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from trunkbot.hardware.control_table import model
+from trunkbot.sim.body import BodyServo
 from trunkbot.sim.clock import Clock, VirtualClock
+from trunkbot.sim.dual_axis import pair_dual_axis
 from trunkbot.sim.faults import (
     FAULT_SYNTAX,
     HARDWARE_ERROR_NAMES,
@@ -107,10 +109,15 @@ class Chain:
                     faults: FaultPlan | None = None,
                     firmware: int | Mapping[int, int] | None = None,
                     positions: Mapping[int, int] | None = None) -> Chain:
-        """Exactly the configured trunk: ``cfg.servos`` (ids, models) at ``cfg.bus.baud``,
+        """Exactly the configured trunk: ``cfg.servos`` (ids, models) and the gripper's at
+        ``cfg.bus.baud``,
         with the Return Delay Time of ``cfg.bus.return_delay_us`` when it gives one."""
         bus = getattr(cfg, "bus", None)
-        chain = cls.from_servo_map(cfg.servos, baud=getattr(bus, "baud", 1_000_000), clock=clock,
+        servo_map: list[Any] = list(cfg.servos)
+        gripper = getattr(cfg, "gripper", None)
+        if gripper is not None:  # the tip gripper answers on the same bus
+            servo_map.append((gripper.id, gripper.model))
+        chain = cls.from_servo_map(servo_map, baud=getattr(bus, "baud", 1_000_000), clock=clock,
                                    firmware=firmware, faults=faults, positions=positions)
         delay_us = getattr(bus, "return_delay_us", None)
         if delay_us is not None:
@@ -137,8 +144,9 @@ class Chain:
             seen.add(servo_id)
             fw = firmware.get(servo_id) if isinstance(firmware, Mapping) else firmware
             pos = positions.get(servo_id, 2048) if positions else 2048
-            servos.append(EmulatedServo(model(model_name), servo_id, clock=clock, baud=baud,
+            servos.append(BodyServo(model(model_name), servo_id, clock=clock, baud=baud,
                                         firmware=fw, position=pos))
+        pair_dual_axis(servos)
         return cls(servos, clock=clock, faults=faults)
 
     # ------------------------------------------------------------------ lookups / helpers
