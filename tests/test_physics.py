@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
 
 from trunkbot.behaviors.foods import data_path
@@ -198,11 +199,11 @@ def test_servos_too_weak_for_their_trunk_sag_and_stop(tmp_path):
 
 def test_a_ten_times_heavier_cabbage_is_not_eaten(tmp_path):
     scene = tmp_path / "heavy.yaml"
-    text = (data_path("scenes", "table.yaml")).read_text()
-    scene.write_text(text.replace("{kind: cabbage, position_m: [0.18, -0.12, -0.580]}",
-                                  "{kind: cabbage, position_m: [0.18, -0.12, -0.580], "
-                                  "mass_kg: 4.0}"))
-    assert "mass_kg: 4.0" in scene.read_text()
+    spec = yaml.safe_load(data_path("scenes", "table.yaml").read_text())
+    cabbage = next(item for item in spec["items"] if item["kind"] == "cabbage")
+    cabbage["mass_kg"] = 4.0  # the book's cabbage is 0.4 kg
+    scene.write_text(yaml.safe_dump(spec))
+    z0 = cabbage["position_m"][2]
     code, out, err = _feed(["cabbage", "--scene", str(scene)], tmp_path)
     assert code in (5, 6), err
     food = out["executed"]["physics"]["food"]
@@ -212,7 +213,7 @@ def test_a_ten_times_heavier_cabbage_is_not_eaten(tmp_path):
     # moved only by contacts: a cabbage the trunk never lifted is on the table, or (pushed by
     # the sized default trunk's stronger servos) fell off it, never higher
     if food["fate"] == "untouched":
-        assert food["final_m"][2] == pytest.approx(-0.58, abs=0.005)
+        assert food["final_m"][2] == pytest.approx(z0, abs=0.005)
     if food["fate"] == "slipped":
         assert food["final_m"][2] <= -0.58 + 0.005
 

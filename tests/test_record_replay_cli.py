@@ -301,21 +301,26 @@ def test_a_recording_that_falls_behind_keeps_the_real_sample_times(tmp_path):
 
 
 def test_a_file_that_accelerates_too_hard_is_slowed_down_and_says_where(tmp_path):
-    # j0 head flips ±0.6° every 10 ms (about 24,000°/s² against the 345°/s² allowed)
+    # j0 head flips ±0.3° every 10 ms: 60°/s, within the root servo's speed, but about
+    # 12,000°/s², far above the few hundred °/s² the config allows
     from trunkbot.motion.motion_file import MotionMeta, MotionWriter
+    from trunkbot.motion.timing import joint_limits
+
+    allowed = math.degrees(joint_limits(CFG).acceleration[0, 0])
 
     path = tmp_path / "flip.csv"
     with MotionWriter(path, MotionMeta.for_trunk(CFG, "test", rate_hz=100)) as w:
         for k in range(101):
             q = np.zeros((N, 2))
-            q[0, 0] = math.radians(10.0 + (0.6 if k % 2 else -0.6) * (20 <= k <= 80))
+            q[0, 0] = math.radians(10.0 + (0.3 if k % 2 else -0.3) * (20 <= k <= 80))
             w.write(k * 0.01, q)
     res = trunkbot_cli("replay", str(path), "--dry-run", "--json")
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert out["speed"] < 0.2  # slowed until the flips fit the acceleration limit
     warning = next(line for line in res.stderr.splitlines() if "warning" in line)
-    assert "joint 0 head" in warning and "from t=0.19 s" in warning and "345°/s²" in warning
+    assert "joint 0 head" in warning and "from t=0.19 s" in warning
+    assert f"{allowed:.0f}°/s²" in warning
     assert f"--speed {out['speed']:g}" in warning
     assert out["executed"]["completed"]
 
