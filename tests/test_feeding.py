@@ -189,11 +189,16 @@ def test_json_report_fields():
     assert out["min_clearance_m"] >= 0
 
 
-def test_refusals_say_why_and_the_reachable_range():
-    with pytest.raises(PlanError, match=r"out of reach.*reachable: grasp points within 0\.81 m"):
+def test_refusals_say_why_and_what_was_tried():
+    # beyond the trunk's length plus its flesh and the food's radius: refused at once
+    with pytest.raises(PlanError, match=r"out of reach: .* beyond the trunk's length 0\.828 m") \
+            as beyond:
         plan_feed(MODEL, "nut", np.array([0.9, 0.0, -0.6]))
-    with pytest.raises(PlanError, match=r"out of reach for a wrap.*within about"):
+    assert beyond.value.reason == "out_of_reach"
+    # a wrap whose every layout the search would try is beyond the trunk's length
+    with pytest.raises(PlanError, match=r"out of reach for a wrap: no wrap layout") as wrap:
         plan_feed(MODEL, "cabbage", np.array([0.45, 0.1, -0.6]))
+    assert wrap.value.reason == "out_of_reach" and wrap.value.tried
     with pytest.raises(UsageError, match="unknown food 'pizza'"):
         plan_feed(MODEL, "pizza", np.array([0.2, 0.0, -0.6]))
     scene = load_scene("table")
@@ -201,6 +206,15 @@ def test_refusals_say_why_and_the_reachable_range():
         "nut", np.array([0.3, 0.0, -0.7])),))
     with pytest.raises(UsageError, match="below the table"):
         plan_feed(MODEL, "nut", scene=low)
+
+
+def test_food_beyond_the_old_distance_rule_plans_when_a_grasp_pose_exists():
+    """0.98 L from the root was once refused unsearched; the oracle (tests/oracle) finds a pinch
+    pose for this banana 0.812 m from P0 (0.98 L = 0.811 m; the table at its bottom)."""
+    pos = np.array([0.248321, -0.206934, -0.744964])
+    assert np.linalg.norm(pos - MODEL.base_position) > 0.98 * MODEL.lengths.sum()
+    plan = planned("banana", *pos)
+    assert plan.grasp == "pinch" and plan.min_clearance_m >= 0
 
 
 def test_the_default_trunk_cannot_hold_itself_and_the_plan_says_so():

@@ -48,7 +48,7 @@ from trunkbot.motion.trajectory import Trajectory
 from trunkbot.planning import checks, keyframe_route, phases
 from trunkbot.planning import timing as ptiming
 from trunkbot.planning.checks import velocity_reversals
-from trunkbot.planning.ik_poses import carried_positions, holding_frame
+from trunkbot.planning.ik_poses import WRAP_GAP_TRIES, carried_positions, holding_frame
 from trunkbot.planning.route import SCENES, Request, Route
 
 __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
@@ -57,7 +57,6 @@ __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
 MOUTH_MODES = ("keyframes", "ik")
 LOAD_CHECKS = ("refuse", "warn", "off")
 PLANNERS = ("optimise", "keyframes")
-REACH_MARGIN = 0.98  # grasp points farther than this fraction of the trunk's reach are refused
 TABLE_TOL_M = 0.001  # the resting trunk may come this close to the table (the pre-check)
 LOAD_SAMPLE_EVERY = 5  # the load check looks at every 5th sample (slow motions: ample)
 
@@ -157,9 +156,11 @@ def reach_of(model: TrunkModel) -> float:
 
 def reachable_range(model: TrunkModel, grasp: str = "pinch") -> str:
     p0 = model.base_position
-    reach = REACH_MARGIN * reach_of(model)
-    text = (f"reachable: grasp points within {reach:.2f} m of the trunk's root P0 "
-            f"({p0[0]:.2f}, {p0[1]:.2f}, {p0[2]:.2f}), lowest z {p0[2] - reach:.2f} m")
+    reach = reach_of(model) + float(model.radii[-1] if grasp == "pinch" else model.radii.max())
+    text = (f"reachable at most: food whose nearest point is within {reach:.2f} m (the "
+            f"trunk's length and its flesh) of its root P0 ({p0[0]:.2f}, {p0[1]:.2f}, "
+            f"{p0[2]:.2f}); nearer food is refused only when the grasp-pose search finds no "
+            f"pose")
     if grasp == "wrap":
         k1 = g.wrap_points(model.n)[0]
         arm = float(model.lengths[:k1].sum())
@@ -168,8 +169,32 @@ def reachable_range(model: TrunkModel, grasp: str = "pinch") -> str:
     return text
 
 
+def _check_wrap_reach(model: TrunkModel, food: Food, position: np.ndarray, table: Any,
+                      wrap_gap_m: float) -> None:
+    """Refuse a wrap the grasp-pose search cannot reach: the search only tries the wrap goals
+    of `ik_poses.plan_wrap` (its gaps WRAP_GAP_TRIES, each with the default table gap and the
+    optimising planner's); when every one has a goal point farther from P0 than the trunk is
+    long up to that point, no pose can meet them, and searching would only take seconds."""
+    gap = model.config.planning.clearance_m + phases.TABLE_GAP_M
+    why = ""
+    for factor in WRAP_GAP_TRIES:
+        for table_gap in (None, gap):
+            goals = g.wrap_goals(model, position, food.radius_m, g.side_of(position), table,
+                                 wrap_gap_m * factor, table_gap)
+            why = ik.out_of_reach(model, [ik.Goal(q.point, q.position) for q in goals])
+            if not why:
+                return
+    raise PlanError(f"the {food.kind} at {np.round(position, 3).tolist()} is out of reach "
+                    f"for a wrap: no wrap layout the search would try has its goals within "
+                    f"the trunk's length ({why}); {reachable_range(model, 'wrap')}",
+                    reason="out_of_reach",
+                    tried=[f"each goal's distance along the trunk, for the {len(WRAP_GAP_TRIES)}"
+                           f" wrap gaps and 2 table gaps the grasp-pose search tries"])
+
+
 def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Scene,
-                  rest: np.ndarray, grasp: str, approach_m: float) -> None:
+                  rest: np.ndarray, grasp: str, approach_m: float,
+                  wrap_gap_m: float = 0.004) -> None:
     """Refuse, before anything moves, what cannot be fed (UsageError: bad input, exit 2;
     PlanError: cannot be planned, exit 3)."""
     if not np.all(np.isfinite(position)):
@@ -183,26 +208,24 @@ def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Sc
                          f"{table.top_z_m:.3f} m (put its centre at z >= "
                          f"{table.top_z_m + food.radius_m:.3f})")
     p0 = model.base_position
-    # The farthest point the grasp needs: pinch from above needs the approach point too.
-    need = position + np.array([0.0, 0.0, food.radius_m + model.radii[-1]])
-    if grasp == "pinch":
-        need = need + np.array([0.0, 0.0, approach_m])
+    # A conservative bound only (hopeless cases stay fast): no point of the trunk is farther
+    # from P0 than its length L, and the grasping flesh (a pinch: the tip's) reaches its
+    # radius beyond, so food whose centre is farther than L + flesh + food radius cannot be
+    # grasped at all. Everything nearer goes to the planner's grasp-pose search, which decides.
     dist = float(np.linalg.norm(position - p0))
-    far = float(np.linalg.norm(need - p0))
-    limit = REACH_MARGIN * reach_of(model)
-    if dist > limit or far > limit:
+    flesh = float(model.radii[-1] if grasp == "pinch" else model.radii.max())
+    limit = reach_of(model) + flesh + food.radius_m
+    if dist > limit:
         raise PlanError(f"the {food.kind} at {np.round(position, 3).tolist()} is out of reach: "
-                        f"{max(dist, far):.3f} m from the root for a {grasp} grasp; "
-                        f"{reachable_range(model, grasp)}", reason="out_of_reach",
-                        tried=["the distance from the root against the trunk's length"])
+                        f"its centre is {dist:.3f} m from the root, beyond the trunk's length "
+                        f"{reach_of(model):.3f} m plus its flesh {flesh:.3f} m and "
+                        f"the food's radius {food.radius_m:.3f} m; "
+                        f"{reachable_range(model, grasp)}",
+                        reason="out_of_reach",
+                        tried=[f"the distance from the root ({dist:.3f} m) against the trunk's "
+                               f"length plus flesh and food radius ({limit:.3f} m)"])
     if grasp == "wrap":
-        goals = g.wrap_goals(model, position, food.radius_m, g.side_of(position), table)
-        why = ik.out_of_reach(model, [ik.Goal(q.point, q.position) for q in goals])
-        if why:
-            raise PlanError(f"the {food.kind} at {np.round(position, 3).tolist()} is out of "
-                            f"reach for a wrap ({why}); {reachable_range(model, 'wrap')}",
-                            reason="out_of_reach",
-                            tried=["each wrap goal's distance along the trunk"])
+        _check_wrap_reach(model, food, position, table, wrap_gap_m)
     pts = model.fk(rest)
     clear = table.clearance(pts, model.radii)
     if clear.min() < -TABLE_TOL_M:
@@ -342,7 +365,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     seq = keys.sequence(sequence)
     rest = keys.rest_pose(model)
     dist = foods.distances
-    check_request(model, food, position, scene, rest, grasp, dist.approach_m)
+    check_request(model, food, position, scene, rest, grasp, dist.approach_m, dist.wrap_gap_m)
     others = (_others(scene, kind, position, foods) if opt.others is None else
               [(k, np.asarray(p, float), foods.food(k).radius_m) for k, p in opt.others])
     req = Request(model, food, position, scene, grasp, side, seq, keys, rest, mouth,
@@ -365,10 +388,16 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         # with another solver than dls, dls is what to try; with dls, where the trunk reaches
         hint = (f"try --method {ik.DEFAULT_METHOD} (this used --method {opt.method})"
                 if opt.method != ik.DEFAULT_METHOD else reachable_range(model, grasp))
+        # what the grasp-pose search tried: its IK starts, and why the last one failed
+        starts = [t.split(":")[0].removeprefix("grasp from ") for t in route.tried
+                  if t.startswith("grasp from ")]
+        searched = (f"; tried the {grasp}-pose IK from {len(starts)} starts "
+                    f"({', '.join(starts)})" if starts else "")
         last = f" (last: {route.tried[-1]})" if route.tried else ""
         raise PlanError(f"cannot grasp the {food.kind} at {where}: no grasp pose clear of "
                         f"everything by {model.config.planning.clearance_m * 1000:.0f} mm "
-                        f"found{last}; {hint}", reason="out_of_reach", tried=route.tried)
+                        f"found{searched}{last}; {hint}", reason="out_of_reach",
+                        tried=route.tried)
     q_mouth = route.q_mouth
     food_in_mouth = carried_positions(model, q_mouth[None], route.hold, route.offset)[0]
     mouth_error = float(np.linalg.norm(food_in_mouth - mouth))
