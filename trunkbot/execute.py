@@ -30,8 +30,8 @@ from trunkbot.errors import BusError, NextCommand, UsageError
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
-from trunkbot.motion.timing import joint_limits
 from trunkbot.motion.trajectory import Trajectory
+from trunkbot.safety import stage_limits
 from trunkbot.sim.chain import Chain
 from trunkbot.sim.clock import Clock, RealClock
 from trunkbot.sim.faults import FaultPlan, parse_fault_spec
@@ -50,6 +50,7 @@ class Target:
     port: str | None = None
     realtime: bool = False
     faults: tuple[str, ...] = ()  # emulator fault specs (dry runs only)
+    release_torque: bool = False  # bring-up may let a holding chain go (EEPROM to rewrite)
     physics: bool = False  # dry run: the servos drive a MuJoCo trunk (trunkbot.sim.physics)
 
     def describe(self) -> str:
@@ -115,7 +116,7 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
             raise BusError(f"{bus.port_name}: the chain does not match {cfg.source}: "
                            f"{'; '.join(report.problems[:3])}",
                            next_command=NextCommand("check", bus.port_name, lead="see it with"))
-        bus.configure()
+        bus.configure(release_torque=target.release_torque)
         bus.torque_on_safely()
         yield bus, RealClock(), None, None
     finally:
@@ -141,7 +142,7 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
         comm_timeout_s=cfg.bus.comm_timeout_ms / 1000.0,
         tracking_limit_rad=math.radians(cfg.motion_limits.tracking_error_deg),
         tracking_window_s=cfg.motion_limits.tracking_window_s)
-    speed = joint_limits(cfg).velocity
+    speed, accel = stage_limits(cfg)
     writer = None
     if record is not None:
         writer = MotionWriter(record, MotionMeta.for_trunk(cfg, source, rate_hz=cfg.bus.rate_hz))
@@ -152,7 +153,7 @@ def run_trajectory(cfg: TrunkConfig, trajectory: Trajectory, target: Target, *,
             (writer if writer is not None else contextlib.nullcontext()):
         controller = Controller(
             bus=bus, joint_map=JointMap.from_config(cfg), clock=clock,
-            max_speed_rad_s=np.asarray(speed), settings=settings, stop=stop,
+            max_speed_rad_s=speed, max_accel_rad_s2=accel, settings=settings, stop=stop,
             on_cycle=(lambda t, q, ph: writer.write(t, q, ph)) if writer is not None else None,
             on_progress=on_progress if trajectory.duration_s > 1.0 else None)
         over_budget = bus.budget().warning(settings.rate_hz)

@@ -22,6 +22,9 @@ def add_target_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fault", metavar="SPEC", action="append", default=[],
                    help="dry run only: inject an emulator fault, e.g. drop:3, unplug:7@2.0, "
                         "overload:12@1.5 (see 'trunkbot virtual-bus --help')")
+    p.add_argument("--release-torque", action="store_true",
+                   help="let bring-up switch torque off on a chain that holds a pose, where "
+                        "its EEPROM settings must be rewritten (support the trunk first)")
     p.add_argument("--physics", action="store_true",
                    help="dry run only: the emulated servos drive a MuJoCo model of the trunk "
                         "(and the scene) with the firmware's position loop (needs "
@@ -77,7 +80,8 @@ def target_from(args: argparse.Namespace) -> Target:
     if physics and args.realtime:
         raise UsageError("--physics runs in virtual time; leave out --realtime")
     return Target(dry_run=bool(args.dry_run), port=args.port, realtime=bool(args.realtime),
-                  faults=tuple(args.fault), physics=physics)
+                  faults=tuple(args.fault), physics=physics,
+                  release_torque=bool(args.release_torque))
 
 
 def progress_printer(args: argparse.Namespace) -> Progress | None:
@@ -111,7 +115,9 @@ def execution_summary(ex: Execution, dry_run: bool = False) -> dict[str, object]
         "duration_s": round(float(r.telemetry.t_s[-1]) if r.telemetry.t_s.size else 0.0, 3),
         "limit_violations": r.safety.position_clamps,
         "speed_clamps": r.safety.speed_clamps,
+        "acceleration_clamps": r.safety.acceleration_clamps,
         "first_violation": r.safety.first_violation,
+        "first_dynamics_violation": r.safety.first_dynamics_violation,
         "loop": r.loop.as_dict(),
         "bus": {"retries": ex.bus_stats.get("retries", 0),
                 "timeouts": ex.bus_stats.get("timeouts", 0),

@@ -37,8 +37,10 @@ from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.faults import (
     FAULT_SYNTAX,
     HARDWARE_ERROR_NAMES,
+    LINE_FAULTS,
     FaultPlan,
     FaultSpecError,
+    ScheduledFault,
     parse_fault_spec,
 )
 from trunkbot.sim.protocol import (
@@ -193,6 +195,8 @@ class Chain:
             if event.done or event.at_s > now:
                 continue
             event.done = True
+            if event.kind in LINE_FAULTS:
+                self._start_line_fault(event)
             for i in event.ids:
                 try:
                     s = self.servo(i)
@@ -206,6 +210,19 @@ class Chain:
                         s.reboot()
                 else:
                     s.raise_hardware_error(HARDWARE_ERROR_NAMES[event.kind])
+
+    def _start_line_fault(self, event: ScheduledFault) -> None:
+        f = self.faults
+        if event.kind == "drop":
+            f.drop_next += int(event.value)
+        elif event.kind == "drop-rate":
+            f.drop_rate = event.value
+        elif event.kind == "corrupt":
+            f.corrupt_next += int(event.value)
+        elif event.kind == "corrupt-rate":
+            f.corrupt_rate = event.value
+        else:
+            f.latency_s = event.value
 
     # ------------------------------------------------------------------ the bus
     def receive(self, data: bytes, client_baud: int | None = None, *,

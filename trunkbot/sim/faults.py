@@ -1,7 +1,8 @@
 """Faults of the emulated chain: what a bad cable or a tired servo does, on a schedule.
 
 A :class:`FaultPlan` drops or corrupts status packets (per servo, a count or a rate), delays
-replies, and at chain times unplugs/replugs servos or latches hardware errors.
+replies, and at chain times unplugs/replugs servos, latches hardware errors or starts any of
+the line faults (``drop:20@5``: twenty replies lost from 5 s on).
 ``parse_fault_spec`` reads the ``--fault SPEC`` syntax of ``virtual-bus``, ``feed`` and
 ``replay`` (``FAULT_SYNTAX``).
 """
@@ -37,6 +38,7 @@ class ScheduledFault:
     ids: tuple[int, ...]
     done: bool = False
     spec: str = ""  # the --fault SPEC it came from, for messages
+    value: float = 0.0  # line faults (drop, corrupt, latency-ms, ...): their argument
 
 
 @dataclass
@@ -97,10 +99,11 @@ class FaultPlan:
 
 
 FAULT_SYNTAX = (
-    "drop:N | drop-rate:P | corrupt:N | corrupt-rate:P | latency-ms:MS | seed:N | "
-    "unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
+    "drop:N[@S] | drop-rate:P[@S] | corrupt:N[@S] | corrupt-rate:P[@S] | latency-ms:MS[@S] | "
+    "seed:N | unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
     "(IDS like 7 or 3,5 or 1-4; @S = seconds after start)"
 )
+LINE_FAULTS = ("drop", "drop-rate", "corrupt", "corrupt-rate", "latency-ms")
 
 
 def _parse_ids(text: str, spec: str) -> tuple[int, ...]:
@@ -131,7 +134,20 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
     try:
         if not sep or not arg:
             raise ValueError(spec)
-        if kind == "drop":
+        if kind in LINE_FAULTS and "@" in arg:
+            # from S seconds after the start: parsed into a plan of its own, applied then
+            value_text, _, at = arg.partition("@")
+            try:
+                later = parse_fault_spec(f"{kind}:{value_text}")
+            except FaultSpecError as exc:  # name the SPEC as it was given
+                raise FaultSpecError(str(exc).replace(f"{kind}:{value_text}", spec.strip(), 1)
+                                     ) from None
+            value = {"drop": later.drop_next, "drop-rate": later.drop_rate,
+                     "corrupt": later.corrupt_next, "corrupt-rate": later.corrupt_rate,
+                     "latency-ms": later.latency_s}[kind]
+            plan.scheduled.append(ScheduledFault(_at_seconds(at, spec), kind, (),
+                                                 spec=spec.strip(), value=float(value)))
+        elif kind == "drop":
             plan.drop_next += _count(arg, spec)
         elif kind == "drop-rate":
             plan.drop_rate = _probability(arg, spec)
@@ -150,10 +166,7 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
             plan._rng = None
         elif kind in ("unplug", "replug", *HARDWARE_ERROR_NAMES):
             ids_text, _, at = arg.partition("@")
-            at_s = float(at) if at else 0.0
-            if not 0.0 <= at_s < math.inf:
-                raise FaultSpecError(f"--fault {spec}: @S is seconds after the start, 0 or "
-                                     f"more; use {FAULT_SYNTAX}")
+            at_s = _at_seconds(at, spec) if at else 0.0
             plan.scheduled.append(ScheduledFault(at_s, kind, _parse_ids(ids_text, spec),
                                                  spec=spec.strip()))
         else:
@@ -163,6 +176,14 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
     except ValueError:
         raise FaultSpecError(f"cannot read fault {spec!r}; use {FAULT_SYNTAX}") from None
     return plan
+
+
+def _at_seconds(text: str, spec: str) -> float:
+    at_s = float(text)
+    if not 0.0 <= at_s < math.inf:
+        raise FaultSpecError(f"--fault {spec}: @S is seconds after the start, 0 or more; use "
+                             f"{FAULT_SYNTAX}")
+    return at_s
 
 
 def _probability(text: str, spec: str) -> float:
