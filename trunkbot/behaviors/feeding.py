@@ -72,7 +72,10 @@ class KeyPose:
 
 
 @dataclass(frozen=True)
-class SceneReport:
+class PhaseReport:
+    """One of the plan's three scenes (rest->food, food->mouth, mouth->rest): when, and whether
+    its IK converged. The simulator's own report of a run is sim.world.SceneReport."""
+
     name: str
     start_s: float
     duration_s: float
@@ -89,7 +92,7 @@ class FeedPlan:
     grasp: str
     side: str
     mouth_mode: str
-    scenes: list[SceneReport]
+    scenes: list[PhaseReport]
     key_poses: list[KeyPose]
     grasp_error_m: float
     mouth_error_m: float
@@ -414,7 +417,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     traj = Trajectory.concatenate(parts)
     traj = Trajectory(traj.times, np.clip(traj.angles, model.lower(), model.upper()),
                       checks.merge_phases(traj.phases))
-    scene_reports = [SceneReport(p.name, p.start_s, p.duration_s, ok) for p, ok in
+    scene_reports = [PhaseReport(p.name, p.start_s, p.duration_s, ok) for p, ok in
                      zip(traj.phases, (route.reach_ok, route.mouth_ok,
                                        route.mouth_ok if opt.mouth == "ik" else True),
                          strict=True)]

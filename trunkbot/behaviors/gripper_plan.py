@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from trunkbot.behaviors.feeding import FeedPlan, KeyPose, SceneReport
+from trunkbot.behaviors.feeding import FeedPlan, KeyPose, PhaseReport
 from trunkbot.config import GripperConfig
 from trunkbot.motion.trajectory import Phase, Trajectory
 
@@ -65,7 +65,7 @@ def _insert_dwell(plan: FeedPlan, t: float, dwell_s: float, rate_hz: float) -> F
 
     phases = tuple(Phase(p.name, shift(p.start_s), p.end_s + dwell_s if p.end_s >= t - 1e-12
                          else p.end_s) for p in traj.phases)
-    scenes = [SceneReport(s.name, shift(s.start_s),
+    scenes = [PhaseReport(s.name, shift(s.start_s),
                           s.duration_s + (dwell_s if s.start_s <= t <= s.start_s + s.duration_s
                                           else 0.0), s.converged) for s in plan.scenes]
     keys = [replace(kp, t_s=shift(kp.t_s)) for kp in plan.key_poses]
