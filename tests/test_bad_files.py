@@ -144,6 +144,13 @@ def test_bad_foods_files(tmp_path, text, words):
     assert words in loader_refuses(load_foods, write(tmp_path, "foods.yaml", text))
 
 
+def test_a_key_with_a_line_break_is_named_on_one_line(tmp_path):
+    # found by the fuzz test: the key's own line break split the error in two
+    path = write(tmp_path, "foods.yaml", 'defaults: {"lift\\nm": 0.1}\nfoods: {}\n')
+    message = loader_refuses(load_foods, path)
+    assert "\n" not in message and "lift\\nm" in message and "unknown key" in message
+
+
 # --------------------------------------------------------------------------- keyframes
 
 

@@ -221,11 +221,19 @@ def one_line(exc: ValidationError, root: type[BaseModel], source: str, what: str
     return f"{source}: {path}: {msg}" if path else f"{source}: {msg}"
 
 
+def printable(line: str) -> str:
+    """``line`` with control characters escaped (``\\n``): a key or value from the file that
+    holds a line break must not split the one-line error."""
+    if line.isprintable():
+        return line
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
+
+
 def validate(model: type[Strict], raw: Any, source: str, what: str) -> Any:
     """``raw`` (a parsed YAML/JSON document) checked against ``model``; ConfigError otherwise."""
     try:
         return model.model_validate(raw)
     except ValidationError as exc:
-        raise ConfigError(one_line(exc, model, source, what)) from None
+        raise ConfigError(printable(one_line(exc, model, source, what))) from None
     except RecursionError:
         raise ConfigError(f"{source}: nested too deeply to be a {what}") from None
