@@ -180,6 +180,34 @@ def test_bring_up_never_lets_a_holding_chain_go_unless_asked(tmp_path, monkeypat
         assert all(s.torque_on for s in chain.servos)
 
 
+def test_check_apply_keeps_a_holding_chain_holding_unless_asked(tmp_path, monkeypatch):
+    monkeypatch.setenv("TRUNKBOT_LOCK_DIR", str(tmp_path))
+    chain = emulated_chain(CFG, RealClock())
+    with open_virtual_bus(chain) as vbus:
+        with open_servos(CFG, Target(dry_run=False, port=vbus.port)):
+            pass  # a motion ended: the trunk holds
+        offs = torque_offs(chain)
+        with chain.lock:
+            chain.servo(9).set("Return Delay Time", 77)
+
+        def check(*extra: str) -> subprocess.CompletedProcess:
+            return subprocess.run([sys.executable, "-m", "trunkbot", "check", "--port",
+                                   vbus.port, "--config", str(PROTO), "--apply", *extra],
+                                  capture_output=True, text=True, timeout=120)
+
+        refused = check()
+        assert refused.returncode == 4, refused.stderr
+        assert "--release-torque" in refused.stderr and "Traceback" not in refused.stderr
+        assert offs == [] and all(s.torque_on for s in chain.servos)
+        assert "[--release-torque]" in subprocess.run(  # the flag the advice names exists
+            [sys.executable, "-m", "trunkbot", "check", "--help"], capture_output=True,
+            text=True, timeout=60).stdout
+        done = check("--release-torque")
+        assert done.returncode in (0, 1), done.stderr
+        with chain.lock:
+            assert chain.servo(9).get("Return Delay Time") == CFG.bus.return_delay_us // 2
+
+
 # -- signals -------------------------------------------------------------------------------
 
 

@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--apply", action="store_true",
                         help="write the settings that differ (torque goes off), then check "
                              "again")
+    parser.add_argument("--release-torque", action="store_true",
+                        help="with --apply: switch torque off on a chain that holds a pose to "
+                             "write its EEPROM settings (support the trunk first)")
     parser.add_argument("--reboot", action="store_true",
                         help="reboot the servos with a latched hardware error (clears it; "
                              "torque stays off), then check again")
@@ -99,7 +102,8 @@ def _expired_watchdogs(bus: DynamixelBus, report: ChainReport) -> list[str]:
             f"clears it"]
 
 
-def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False
+def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False,
+            release_torque: bool = False
             ) -> dict[str, Any]:
     report = bus.survey()
     bus.fast_sync_read = report.fast_sync_read
@@ -114,7 +118,9 @@ def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False
     expired = _expired_watchdogs(bus, report)
     applied = False
     if apply and (diffs or expired) and report.ok:
-        bus.configure()  # the EEPROM settings, and the RAM ones (Bus Watchdog 0 first)
+        # the EEPROM settings, and the RAM ones (Bus Watchdog 0 first); a chain that holds a
+        # pose is refused unless --release-torque says the trunk is supported
+        bus.configure(release_torque=release_torque)
         applied = True
         diffs = _eeprom_differences(bus, report)
         expired = _expired_watchdogs(bus, report)
@@ -262,7 +268,7 @@ def run(args: argparse.Namespace) -> int:
     bus = DynamixelBus.from_config(cfg, port=args.port)
     bus.open()
     try:
-        result = inspect(bus, cfg.bus.rate_hz, args.apply, args.reboot)
+        result = inspect(bus, cfg.bus.rate_hz, args.apply, args.reboot, args.release_torque)
         _check_gripper(bus, cfg, result)
     finally:
         bus.close(hold=True)
