@@ -17,6 +17,7 @@ range, default, description) in the schema, its conversion in `parse_config`, th
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -301,14 +302,22 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
     limits = _limits(f.joints, n)
     servos = _servos(f, n)
     calibration = None
+    gripper = None if f.gripper is None else GripperConfig(**f.gripper.model_dump())
     if f.calibration is not None:
-        from trunkbot.hardware.calibration import apply_calibration
+        from trunkbot.hardware.calibration import apply_calibration, read_gripper_calibration
 
         calib = Path(f.calibration)
         if not calib.is_absolute():
             calib = (base_dir or Path.cwd()) / calib
         calibration = str(calib)
         servos = apply_calibration(calib, servos, source)
+        taught = read_gripper_calibration(calib)
+        if taught is not None:
+            if gripper is None or taught.id != gripper.id:
+                raise ConfigError(f"{calib}: gripper.id: servo {taught.id} is not the gripper "
+                                  f"of {source}: calibrate again with this config")
+            gripper = dataclasses.replace(gripper, open_deg=taught.open_deg,
+                                          closed_deg=taught.closed_deg)
 
     limits = tighter_with_servo_ranges(limits, servos, source)
     for arr in (lengths, radii, base_position, mouth, limits):
@@ -326,7 +335,7 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
         motion_limits=MotionLimits(**ml.model_dump()),
         planning=PlanningConfig(clearance_m=f.planning.clearance_m),
         head=_head(f.head),
-        gripper=None if f.gripper is None else GripperConfig(**f.gripper.model_dump()),
+        gripper=gripper,
     )
 
 

@@ -28,6 +28,7 @@ from trunkbot.controller import (
 from trunkbot.dry_run import dry_run_bus
 from trunkbot.errors import BusError, NextCommand, UsageError
 from trunkbot.gripper import GripperDriver, close_ends, gripper_track
+from trunkbot.gripper import attach as attach_gripper
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
@@ -109,6 +110,8 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
             physics = physics_scene if physics_scene is not None else PhysicsScene()
         with dry_run_bus(cfg, realtime=target.realtime, faults=faults,
                          start_angles=dry_run_start, physics=physics) as dr:
+            if cfg.gripper is not None:
+                attach_gripper(dr.bus, cfg.gripper)
             yield dr.bus, dr.clock, dr.chain, dr.physics
         return
     bus = DynamixelBus.from_config(cfg, port=target.port)
@@ -119,6 +122,8 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
             raise BusError(f"{bus.port_name}: the chain does not match {cfg.source}: "
                            f"{'; '.join(report.problems[:3])}",
                            next_command=NextCommand("check", bus.port_name, lead="see it with"))
+        if cfg.gripper is not None:  # before the trunk takes torque: nothing half started
+            attach_gripper(bus, cfg.gripper)
         bus.configure(release_torque=target.release_torque)
         bus.torque_on_safely()
         yield bus, RealClock(), None, None

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from trunkbot.config import GripperConfig
-from trunkbot.errors import TrunkbotError
+from trunkbot.errors import BusError, NextCommand, TrunkbotError
 from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN, OperatingMode
 from trunkbot.hardware.control_table import model as servo_model
 from trunkbot.motion.trajectory import Trajectory
@@ -48,6 +48,41 @@ def to_deg(ticks: int) -> float:
     return (ticks - CENTER_TICK) * 360.0 / TICKS_PER_TURN
 
 
+def attach(bus: Any, cfg: GripperConfig) -> None:
+    """The gripper on ``bus`` (its model's table, its name in messages), checked to answer with
+    its model before anything moves: a BusError naming it otherwise (exit 4)."""
+    bus.add_servo(cfg.id, cfg.model, "the gripper")
+    info = bus.ping(cfg.id)
+    port = bus.port_name
+    if info is None:
+        raise BusError(f"{port}: the gripper (servo {cfg.id}, {cfg.model}) does not answer: "
+                       f"check its cable at the tip and its id, or remove the config's "
+                       f"gripper: section for a trunk without one",
+                       next_command=NextCommand("scan", port, lead="find it with"))
+    if info.model_name != cfg.model:
+        raise BusError(f"{port}: servo {cfg.id}, the gripper, is "
+                       f"{info.model_name or f'model {info.model_number}'}, the config says "
+                       f"{cfg.model}: fix gripper.model or the servo's id",
+                       next_command=NextCommand("check", port, lead="see it with"))
+
+
+def use_config_frame(bus: Any, cfg: GripperConfig) -> list[str]:
+    """Torque off on the gripper, then Drive Mode and Homing Offset 0 where they are not (its
+    angles in the config, 0 at tick 2048, are the horn's own: a Homing Offset left by Dynamixel
+    Wizard would shift them, a reversed Drive Mode swap open and closed). Returns a note per
+    register changed."""
+    sid = cfg.id
+    bus.write_register(sid, "Torque Enable", 0)
+    notes = []
+    for name in ("Drive Mode", "Homing Offset"):
+        was = bus.read_register(sid, name)
+        if was != 0:
+            bus.write_register(sid, name, 0)
+            notes.append(f"servo {sid} (the gripper): had {name} {was}, now 0 (its angles "
+                         f"are in the config)")
+    return notes
+
+
 class GripperDriver:
     """Drives ``cfg`` on ``bus`` along ``trajectory.gripper``; ``close_ends`` (s) are the
     trajectory times at which a close must have gripped something."""
@@ -69,10 +104,12 @@ class GripperDriver:
         self._t_run = 0.0
 
     def start(self) -> None:
-        """Operating Mode 5, Goal Current, torque on, fingers to the channel's first angle."""
+        """Operating Mode 5, Goal Current, torque on, fingers to the channel's first angle
+        (after `use_config_frame`: the config's angles are the horn's)."""
         sid = self.cfg.id
         self.bus.add_servo(sid, self.cfg.model, "the gripper")
-        self.bus.write_register(sid, "Torque Enable", 0)
+        for note in use_config_frame(self.bus, self.cfg):
+            log.warning("%s", note)
         self.bus.write_register(sid, "Operating Mode", int(OperatingMode.CURRENT_BASED_POSITION))
         unit = self.spec.current_unit_ma or 1.0
         self.bus.write_register(sid, "Goal Current", max(1, round(self.cfg.goal_current_ma / unit)))

@@ -8,6 +8,12 @@ servo's direction). With ``--range`` (or ``--range-seconds S``) the person then 
 joint through its whole range and the extremes become the servo's min/max ticks. The values
 are shown and, after a yes (or ``--yes``), written to a calibration file that the config
 refers to with ``calibration: FILE``. Torque stays off at the end.
+
+With a tip gripper in the config (``gripper:``) its torque goes off too, its Drive Mode and
+Homing Offset are set to 0, and (with prompts, not with ``--yes``) the person closes its fingers
+until they touch, presses Enter, opens them fully and presses Enter: the two angles become the
+gripper's ``closed_deg`` and ``open_deg`` in the calibration file. Fingers that did not move
+keep the config's angles.
 """
 
 from __future__ import annotations
@@ -25,8 +31,11 @@ from trunkbot.commands._output import emit_json
 from trunkbot.config import TrunkConfig, default_config_path, load_config
 from trunkbot.errors import ExitCode, UsageError
 from trunkbot.files import check_output
+from trunkbot.gripper import attach as attach_gripper
+from trunkbot.gripper import to_deg
+from trunkbot.gripper import use_config_frame as gripper_frame
 from trunkbot.hardware.bus import DynamixelBus
-from trunkbot.hardware.calibration import ServoCalibration, write_calibration
+from trunkbot.hardware.calibration import GripperCalibration, ServoCalibration, write_calibration
 from trunkbot.hardware.control_table import CENTER_TICK, TICKS_PER_TURN
 
 SAMPLE_PERIOD_S = 0.01
@@ -37,6 +46,9 @@ QUARTER_TURN = 1024
 # joint's travel, and the usual cause is a horn pushed onto its spline a tooth or two off.
 LARGE_OFFSET_TICKS = 171
 MAX_RANGE_SECONDS = 600.0
+# Fingers taught closer together than this (degrees of the gripper's horn) did not move: a
+# gripper's close-to-open travel is tens of degrees (the shipped one's is 90°).
+GRIPPER_MIN_TRAVEL_DEG = 10.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,6 +70,41 @@ def _ask(question: str) -> str | None:
     sys.stderr.flush()
     line = sys.stdin.readline()
     return None if line == "" else line.strip()
+
+
+def teach_gripper(bus: DynamixelBus, cfg: TrunkConfig) -> dict[str, float] | None:
+    """The gripper's angles (degrees) with its fingers touching and open, as the person holds
+    them; None at EOF (nothing taught)."""
+    g = cfg.gripper
+    assert g is not None
+    angles = {}
+    for key, what in (("closed_deg", "Close the gripper's fingers until they touch"),
+                      ("open_deg", f"Open them fully ({g.opening_m * 1000:.0f} mm apart)")):
+        if _ask(f"{what}, then press Enter... ") is None:
+            return None
+        angles[key] = round(to_deg(bus.read_register(g.id, "Present Position")), 1)
+    return angles
+
+
+def gripper_result(cfg: TrunkConfig, present_deg: float, taught: dict[str, float] | None
+                   ) -> tuple[GripperCalibration | None, dict[str, object], list[str]]:
+    """(what goes into the file, the JSON row, warnings) for the taught angles."""
+    g = cfg.gripper
+    assert g is not None
+    row: dict[str, object] = {"id": g.id, "model": g.model, "present_deg": present_deg,
+                              "closed_deg": g.closed_deg, "open_deg": g.open_deg,
+                              "old_closed_deg": g.closed_deg, "old_open_deg": g.open_deg,
+                              "taught": False}
+    if taught is None:
+        return None, row, [f"servo {g.id} (the gripper): its open and closed angles stay as "
+                           f"configured (they are taught at the prompts; --yes skips them)"]
+    travel = abs(taught["open_deg"] - taught["closed_deg"])
+    if travel < GRIPPER_MIN_TRAVEL_DEG:
+        return None, row, [f"servo {g.id} (the gripper) moved {travel:.1f}° between closed "
+                           f"and open (less than {GRIPPER_MIN_TRAVEL_DEG:g}°): its angles stay "
+                           f"as configured; calibrate again, closing and opening its fingers"]
+    row.update(taught, taught=True)
+    return GripperCalibration(g.id, taught["closed_deg"], taught["open_deg"]), row, []
 
 
 def default_output(cfg: TrunkConfig, config_arg: str | None) -> Path:
@@ -108,13 +155,22 @@ def run(args: argparse.Namespace) -> int:
     bus.open()
     try:
         bus.verify_chain()
-        for note in bus.use_config_frame():  # torque off; readings in the config's frame
+        frame_notes = bus.use_config_frame()  # torque off; readings in the config's frame
+        if cfg.gripper is not None:
+            attach_gripper(bus, cfg.gripper)
+            frame_notes += gripper_frame(bus, cfg.gripper)
+        for note in frame_notes:
             print(f"trunkbot calibrate: note: {note}", file=sys.stderr)
         if not args.yes:
             answer = _ask("Torque is off. Hold the trunk straight, then press Enter... ")
             if answer is None:
                 raise UsageError("no answer on stdin; nothing written (use --yes to script)")
         straight = bus.read_present()
+        taught = None
+        if cfg.gripper is not None:
+            grip_now = round(to_deg(bus.read_register(cfg.gripper.id, "Present Position")), 1)
+            if not args.yes:
+                taught = teach_gripper(bus, cfg)
         lo = hi = None
         if want_range:
             lo, hi = record_range(bus, args.range_seconds)
@@ -145,6 +201,10 @@ def run(args: argparse.Namespace) -> int:
                              f"limits stay as configured")
         entries.append(ServoCalibration(s.id, s.joint, s.role, offset, lo_k, hi_k))
 
+    grip_entry, grip_row = None, None
+    if cfg.gripper is not None:
+        grip_entry, grip_row, grip_notes = gripper_result(cfg, grip_now, taught)
+        notes += grip_notes
     rows = [{"id": e.id, "joint": e.joint, "role": e.role, "present": int(straight[k]),
              "offset_ticks": e.offset_ticks, "old_offset_ticks": cfg.servos[k].offset_ticks,
              "min_ticks": e.min_ticks, "max_ticks": e.max_ticks}
@@ -160,19 +220,24 @@ def run(args: argparse.Namespace) -> int:
                         for key in ("min_ticks", "max_ticks")]
                 line += f" {ends[0]:>5} {ends[1]:>5}"
             print(line)
+        if grip_row is not None:
+            print(f"{grip_row['id']:>3} {'tip':>5} {'grip':<5} {grip_row['present_deg']:>6.1f}° "
+                  f"closed {grip_row['closed_deg']:g}° (was {grip_row['old_closed_deg']:g}°), "
+                  f"open {grip_row['open_deg']:g}° (was {grip_row['old_open_deg']:g}°)")
     for note in notes:
         print(f"trunkbot calibrate: warning: {note}", file=sys.stderr)
 
     write = args.yes
     if not write:
-        answer = _ask(f"Write these {len(entries)} servos to {out}? [y/N] ")
+        what = f"{len(entries)} servos" + (" and the gripper" if grip_entry else "")
+        answer = _ask(f"Write these {what} to {out}? [y/N] ")
         write = answer is not None and answer.lower() in ("y", "yes")
     if write:
-        write_calibration(out, cfg.name, entries)
+        write_calibration(out, cfg.name, entries, grip_entry)
     referenced = cfg.calibration is not None and Path(cfg.calibration).resolve() == out.resolve()
     if args.json:
         emit_json({"written": bool(write), "file": str(out), "referenced_by_config": referenced,
-                   "servos": rows, "warnings": notes})
+                   "servos": rows, "gripper": grip_row, "warnings": notes})
     elif write:
         print(f"wrote {out}", file=sys.stderr)
     if write and not referenced:

@@ -243,9 +243,12 @@ def _count(problems: list[str]) -> str:
     return f"{len(problems)} problem{'' if len(problems) == 1 else 's'}"
 
 
-def _check_gripper(bus: DynamixelBus, cfg: Any, result: dict[str, Any]) -> None:
-    """The tip gripper (``cfg.gripper``) answers with its model: ``result["gripper"]``, and a
-    problem (not ready) when it does not."""
+def _check_gripper(bus: DynamixelBus, cfg: Any, args: argparse.Namespace,
+                   result: dict[str, Any]) -> None:
+    """The tip gripper (``cfg.gripper``): it answers with its model, has no hardware error
+    latched (``--reboot`` clears one) and Drive Mode and Homing Offset 0 (its angles are the
+    config's; ``--apply`` writes them with its torque off). ``result["gripper"]``, and a
+    problem (not ready) for each thing that is wrong."""
     g = cfg.gripper
     if g is None:
         result["gripper"] = None
@@ -254,13 +257,49 @@ def _check_gripper(bus: DynamixelBus, cfg: Any, result: dict[str, Any]) -> None:
     info = bus.ping(g.id)
     found = None if info is None else info.model_name
     status = "missing" if info is None else ("ok" if found == g.model else "wrong_model")
-    result["gripper"] = {"id": g.id, "model": g.model, "found_model": found, "status": status}
+    row: dict[str, Any] = {"id": g.id, "model": g.model, "found_model": found,
+                           "firmware": None, "status": status, "hardware_errors": [],
+                           "settings_differ": {}, "rebooted": False}
+    result["gripper"] = row
+    problems = result["problems"]
     if status == "missing":
-        result["problems"].append(f"{bus.label(g.id)} ({g.model}) does not answer: check its "
-                                  f"cable at the tip and its id")
+        problems.append(f"servo {g.id} (the gripper, {g.model}) does not answer: check its "
+                        f"cable at the tip and its id")
     elif status == "wrong_model":
-        result["problems"].append(f"{bus.label(g.id)} is {found}, the config says {g.model}")
-    result["ready"] = not result["problems"]
+        problems.append(f"{bus.label(g.id)} is {found}, the config says {g.model}")
+    if status != "ok":
+        result["ready"] = not problems
+        return
+    row["firmware"] = bus.read_register(g.id, "Firmware Version")
+    bits = bus.read_register(g.id, "Hardware Error Status")
+    if bits and args.reboot:
+        bus.reboot(g.id)
+        row["rebooted"] = True
+        result["rebooted"].append(g.id)
+        bits = bus.read_register(g.id, "Hardware Error Status")
+    if bits:
+        row["status"] = "hardware_error"
+        row["hardware_errors"] = decode_hardware_error(bits)
+        problems.append(f"{bus.label(g.id)}: {', '.join(decode_hardware_error(bits))} latched "
+                        f"(Hardware Error Status {bits}); {hardware_error_advice(bits)}; "
+                        f"clear it with 'trunkbot check --port {bus.port_name} --reboot'")
+    differ = {name: bus.read_register(g.id, name) for name in ("Drive Mode", "Homing Offset")}
+    differ = {name: v for name, v in differ.items() if v != 0}
+    if differ and args.apply:
+        if bus.read_register(g.id, "Torque Enable") and not args.release_torque:
+            problems.append(f"{bus.label(g.id)}: its torque is on (it may hold something): "
+                            f"settings not written; add --release-torque to let it go")
+        else:
+            bus.write_register(g.id, "Torque Enable", 0)
+            for name in differ:
+                bus.write_register(g.id, name, 0)
+            result["applied"] = True
+            differ = {}
+    row["settings_differ"] = {name: {"servo": v, "config": 0} for name, v in differ.items()}
+    for name, v in differ.items():
+        problems.append(f"{bus.label(g.id)}: {name} is {v}, trunkbot needs 0 (its angles are "
+                        f"the config's); --apply writes it")
+    result["ready"] = not problems
 
 
 def run(args: argparse.Namespace) -> int:
@@ -269,7 +308,7 @@ def run(args: argparse.Namespace) -> int:
     bus.open()
     try:
         result = inspect(bus, cfg.bus.rate_hz, args.apply, args.reboot, args.release_torque)
-        _check_gripper(bus, cfg, result)
+        _check_gripper(bus, cfg, args, result)
     finally:
         bus.close(hold=True)
     result["problem_summary"] = _grouped_problems(result)  # the lines the text output lists

@@ -11,6 +11,8 @@ from trunkbot.config import load_config
 from trunkbot.controller import StopRequest, stop_on_signals
 from trunkbot.errors import ExitCode, UsageError
 from trunkbot.files import check_output
+from trunkbot.gripper import attach as attach_gripper
+from trunkbot.gripper import use_config_frame as gripper_frame
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.motion_file import MotionMeta, MotionWriter
@@ -53,7 +55,11 @@ def run(args: argparse.Namespace) -> int:
         if not report.ok:
             raise UsageError(f"{bus.port_name}: the chain does not match {cfg.source}: "
                              f"{'; '.join(report.problems[:3])}")
-        for note in bus.use_config_frame():  # torque off; positions as replay reads them
+        notes = bus.use_config_frame()  # torque off; positions as replay reads them
+        if cfg.gripper is not None:  # its angle goes into the gripper column
+            attach_gripper(bus, cfg.gripper)
+            notes += gripper_frame(bus, cfg.gripper)
+        for note in notes:
             print(f"trunkbot record: note: {note}", file=sys.stderr)
         if not args.json:
             until = f"for {duration:g} s" if duration else "until Ctrl-C"

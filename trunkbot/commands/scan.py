@@ -2,7 +2,9 @@
 
 Without ``--port`` it lists the serial ports that look like Dynamixel adapters. With
 ``--port`` it broadcasts a PING at the config's baud, at ``--baud B``, or at every X-series
-baud with ``--all-bauds`` (servos fresh out of the box answer at 57600 as id 1).
+baud with ``--all-bauds`` (servos fresh out of the box answer at 57600 as id 1). Each servo
+found is named by its part in the config (``joint 3 head``, ``gripper``), and the config's
+servos that did not answer, the tip gripper's included, are listed as missing.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import argparse
 import sys
 
 from trunkbot.commands._output import emit_json
-from trunkbot.config import SERVO_BAUDS, load_config
+from trunkbot.config import SERVO_BAUDS, TrunkConfig, load_config
 from trunkbot.errors import BusError, ExitCode, UsageError
 from trunkbot.hardware.adapters import serial_ports
 from trunkbot.hardware.bus import DynamixelBus, ServoInfo
@@ -67,6 +69,14 @@ def scan_port(port: str, bauds: list[int]
     return found, skipped, garbled
 
 
+def config_parts(cfg: TrunkConfig) -> dict[int, tuple[str, str]]:
+    """id -> (part, model) of every servo the config names: "joint 3 head", "gripper"."""
+    parts = {s.id: (f"joint {s.joint} {s.role}", s.model) for s in cfg.servos}
+    if cfg.gripper is not None:
+        parts[cfg.gripper.id] = ("gripper", cfg.gripper.model)
+    return parts
+
+
 def _list_ports(args: argparse.Namespace) -> int:
     ports = serial_ports()
     adapters = [p for p in ports if p.adapter]
@@ -96,18 +106,29 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     ids = [s.id for s, _ in found]
     duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    cfg = load_config(args.config)
+    parts = config_parts(cfg)
     rows = [{"id": s.id, "model": s.model_name, "model_number": s.model_number,
-             "firmware": s.firmware, "baud": baud} for s, baud in found]
+             "firmware": s.firmware, "baud": baud,
+             "part": parts[s.id][0] if s.id in parts else None} for s, baud in found]
+    missing = [{"id": i, "part": part, "model": model} for i, (part, model) in
+               sorted(parts.items()) if i not in ids]
     if args.json:
         emit_json({"port": args.port, "bauds": [b for b in bauds if b not in skipped],
                    "skipped_bauds": skipped, "servos": rows, "duplicate_ids": duplicates,
-                   "garbled_bauds": garbled})
+                   "garbled_bauds": garbled, "config": cfg.name, "missing": missing})
     else:
         if rows:
-            print(f"{'id':>3}  {'model':<12} {'number':>6}  {'firmware':>8}  {'baud':>8}")
+            print(f"{'id':>3}  {'model':<12} {'number':>6}  {'firmware':>8}  {'baud':>8}  part")
         for r in rows:
             print(f"{r['id']:>3}  {r['model'] or 'unknown':<12} {r['model_number']:>6}  "
-                  f"{r['firmware']:>8}  {r['baud']:>8}")
+                  f"{r['firmware']:>8}  {r['baud']:>8}  {r['part'] or '-'}")
+    if found and missing:
+        names = ", ".join(f"{m['id']} ({m['part']})" for m in missing[:6])
+        more = f" and {len(missing) - 6} more" if len(missing) > 6 else ""
+        print(f"trunkbot scan: warning: {len(missing)} servo(s) of {cfg.name} did not answer: "
+              f"{names}{more}; check their cables and ids"
+              + ("" if args.all_bauds else ", or try --all-bauds"), file=sys.stderr)
     for i in duplicates:
         print(f"trunkbot scan: warning: {ids.count(i)} servos answer as id {i}: connect them "
               f"one at a time and give each its id with 'trunkbot assign-id --port "

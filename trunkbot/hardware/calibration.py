@@ -9,10 +9,13 @@
       - {id: 1, joint: 0, role: head, offset_ticks: 12}
       - {id: 2, joint: 0, role: pitch, offset_ticks: -31, min_ticks: 1290, max_ticks: 2810}
 
+      gripper: {id: 41, closed_deg: -31.2, open_deg: 58.9}
+
 ``offset_ticks`` is the present position with the trunk held straight, minus 2048 (so the
 straight pose is 0 rad whatever the servo's direction). ``min_ticks``/``max_ticks``, when given,
 replace the servo's limits from the config. A servo missing from the file keeps its config
-values.
+values. ``gripper`` (optional): the tip gripper's angles with its fingers touching and open, as
+taught; they replace the config's ``gripper.closed_deg``/``open_deg``.
 """
 
 from __future__ import annotations
@@ -56,6 +59,13 @@ class ServoCalibration:
     max_ticks: int | None = None
 
 
+@dataclasses.dataclass(frozen=True)
+class GripperCalibration:
+    id: int
+    closed_deg: float
+    open_deg: float
+
+
 def _fail(source: str, path: str, message: str) -> ConfigError:
     return ConfigError(f"{source}: {path}: {message}" if path else f"{source}: {message}")
 
@@ -63,16 +73,27 @@ def _fail(source: str, path: str, message: str) -> ConfigError:
 def read_calibration(path: Path) -> list[ServoCalibration]:
     """Parse a calibration file; errors name the file and the key path. It is read like every
     other file (`trunkbot.files`): a pipe or a device is refused, not waited on."""
+    doc = _read(path)
+    return [ServoCalibration(id=e.id, joint=-1 if e.joint is None else e.joint,
+                             role=e.role or "", offset_ticks=e.offset_ticks,
+                             min_ticks=e.min_ticks, max_ticks=e.max_ticks)
+            for e in doc.servos]
+
+
+def read_gripper_calibration(path: Path) -> GripperCalibration | None:
+    """The file's taught gripper angles, or None when it has none."""
+    g = _read(path).gripper
+    return None if g is None else GripperCalibration(g.id, g.closed_deg, g.open_deg)
+
+
+def _read(path: Path) -> CalibrationFile:
     source = str(path)
     if not Path(path).exists():
         raise ConfigError(f"{source}: no such calibration file (run 'trunkbot calibrate', or "
                           f"fix the config's calibration key)")
     raw = files.load_yaml(path, "calibration file", source)
-    doc = validate(CalibrationFile, raw, source, "calibration file")
-    return [ServoCalibration(id=e.id, joint=-1 if e.joint is None else e.joint,
-                             role=e.role or "", offset_ticks=e.offset_ticks,
-                             min_ticks=e.min_ticks, max_ticks=e.max_ticks)
-            for e in doc.servos]
+    doc: CalibrationFile = validate(CalibrationFile, raw, source, "calibration file")
+    return doc
 
 
 def apply_calibration(path: Path, servos: Sequence[S], config_source: str) -> tuple[S, ...]:
@@ -97,7 +118,8 @@ def apply_calibration(path: Path, servos: Sequence[S], config_source: str) -> tu
     return tuple(updated[s.id] for s in servos)
 
 
-def write_calibration(path: Path, trunk_name: str, entries: Sequence[ServoCalibration]) -> None:
+def write_calibration(path: Path, trunk_name: str, entries: Sequence[ServoCalibration],
+                      gripper: GripperCalibration | None = None) -> None:
     """Write a calibration file (one flow-style line per servo, so it reads like a table)."""
     lines = [f"# trunkbot calibration of {trunk_name}",
              "# offset_ticks: present position with the trunk held straight, minus 2048.",
@@ -108,4 +130,7 @@ def write_calibration(path: Path, trunk_name: str, entries: Sequence[ServoCalibr
         if e.min_ticks is not None and e.max_ticks is not None:
             fields += [f"min_ticks: {e.min_ticks}", f"max_ticks: {e.max_ticks}"]
         lines.append("  - {" + ", ".join(fields) + "}")
+    if gripper is not None:
+        lines.append(f"gripper: {{id: {gripper.id}, closed_deg: {gripper.closed_deg:.1f}, "
+                     f"open_deg: {gripper.open_deg:.1f}}}")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -28,10 +28,26 @@ class CalibratedServo(Strict):
         return self
 
 
+class CalibratedGripper(Strict):
+    id: int = Field(ge=0, le=252, description="the config's gripper.id")
+    open_deg: float = Field(ge=-180, le=180, description="servo angle with the fingers open")
+    closed_deg: float = Field(ge=-180, le=180, description="servo angle with the fingers "
+                              "touching")
+
+    @model_validator(mode="after")
+    def _apart(self) -> CalibratedGripper:
+        if abs(self.open_deg - self.closed_deg) < 1.0:
+            raise At("", "open_deg and closed_deg are the same angle: calibrate the gripper "
+                         "again, closing and then opening its fingers")
+        return self
+
+
 class CalibrationFile(Strict):
     trunk: Name = Field(None, description="the trunk's name (informative)")
     servos: list[CalibratedServo] = Field(max_length=253, description="one entry per servo; "
                                           "a servo not listed keeps its config values")
+    gripper: CalibratedGripper | None = Field(None, description="the tip gripper's taught "
+                                              "angles; without it the config's are kept")
 
     @model_validator(mode="after")
     def _unique(self) -> CalibrationFile:
