@@ -20,6 +20,7 @@ from trunkbot.behaviors.workspace import Placement, Workspace, default_placement
 from trunkbot.cli import main
 from trunkbot.config import load_config, parse_config
 from trunkbot.errors import PlanError
+from trunkbot.hardware.control_table import MODELS
 from trunkbot.model import TrunkModel
 
 
@@ -66,6 +67,22 @@ def test_no_servo_holds_a_very_heavy_food() -> None:
     with pytest.raises(PlanError, match=r"joint 0.*19\.\d\d N·m.*XM540-W270.*would help") as e:
         size_servos(cfg, model, ws)
     assert e.value.reason == "unsafe_load"
+
+
+def test_a_joint_stays_on_one_supply_unless_mixing_is_allowed() -> None:
+    # 1.0 kg at 0.1 m: 0.98 N·m, beyond an XC330's 0.93. The lightest pair that holds is an
+    # XL430-W250 (1.4 N·m, 12 V) on the loaded axis with an 18 g XL330-M288 (5 V) on the
+    # other: 9.81 (0.1 + 0.0752 x 0.05) = 1.018 N·m, 73 %. A joint on one supply takes a
+    # 2XL430-W250 body (98.2 g, both axes 1.4 N·m at 12 V): 9.81 (0.1 + 0.0982 x 0.05)
+    # = 1.029 N·m, 74 %; an XL430 pair (114.4 g) and a 2XC430 (102 g) are heavier.
+    cfg, model, ws = _one_joint(1.0)
+    mixed = size_servos(cfg, model, ws, one_supply_per_joint=False)
+    assert sorted(a.model for a in mixed.axes) == ["XL330-M288", "XL430-W250"]
+    one = size_servos(cfg, model, ws)
+    assert [a.model for a in one.axes] == ["2XL430-W250", "2XL430-W250"]
+    loaded = max(one.axes, key=lambda a: a.torque_nm)
+    assert loaded.torque_nm == pytest.approx(9.81 * (1.0 * 0.1 + 0.0982 * 0.05), rel=1e-6)
+    assert len(one.supplies) == 1 and one.supplies[0].voltage_v == 11.1  # its rated voltage
 
 
 def test_x330_and_x430_need_two_supplies() -> None:
@@ -134,3 +151,9 @@ def test_default_trunk_is_sized_to_hold_itself() -> None:
     assert np.allclose(cfg.lengths_m, cfg.radii_m[:-1] / 2)
     assert math.degrees(cfg.base_tilt_rad) == pytest.approx(25.0)
     assert cfg.gripper is not None and cfg.gripper.model == "XL330-M288"
+    # each joint's two servos run on one supply: their e-manual input ranges overlap
+    for j in range(cfg.n_joints):
+        head, pitch = (MODELS[s.model] for s in cfg.servos if s.joint == j)
+        lo = max(head.input_voltage_v[0], pitch.input_voltage_v[0])
+        hi = min(head.input_voltage_v[1], pitch.input_voltage_v[1])
+        assert lo <= hi, f"joint {j}: {head.name} and {pitch.name} need different supplies"

@@ -11,8 +11,12 @@ and the torque is linear in the mass the candidate pair adds to segment i,
 A pair holds when both servos stay at or below ``mass.max_load_fraction`` of their stall torque
 in every sample of the workspace (`trunkbot.behaviors.workspace`). Candidates are every pair of
 single-axis catalogue models (head, pitch), and every dual-axis model as both axes; the
-lightest pair that holds wins (ties: the larger margin). Figures (mass, stall torque at the
-rated voltage, currents, input voltage) are the shared servo data's, from the e-manual.
+lightest pair that holds wins (ties: the larger margin). By default both servos of a joint
+run on one supply (their input-voltage ranges overlap): a joint's two servos share one cable
+and one supply run along the trunk, and a joint that mixes a 5 V X330 with a 12 V X430/X540
+would need both supplies brought to it (``one_supply_per_joint=False`` allows that). Figures
+(mass, stall torque at the rated voltage, currents, input voltage) are the shared servo data's,
+from the e-manual.
 """
 
 from __future__ import annotations
@@ -70,10 +74,18 @@ class Sizing:
         return float(np.sum(self.segment_mass_kg)) + self.tip_mass_kg
 
 
-def _pairs(catalogue: list[str]) -> list[tuple[ModelSpec, ModelSpec, float]]:
+def share_supply(a: ModelSpec, b: ModelSpec) -> bool:
+    """Whether one supply can feed both models (their input-voltage ranges overlap)."""
+    return max(a.input_voltage_v[0], b.input_voltage_v[0]) <= min(a.input_voltage_v[1],
+                                                                 b.input_voltage_v[1])
+
+
+def _pairs(catalogue: list[str], one_supply_per_joint: bool = True
+           ) -> list[tuple[ModelSpec, ModelSpec, float]]:
     specs = [MODELS[m] for m in catalogue]
     single = [s for s in specs if s.axes == 1]
-    pairs = [(h, p, h.mass_per_axis_kg + p.mass_per_axis_kg) for h in single for p in single]
+    pairs = [(h, p, h.mass_per_axis_kg + p.mass_per_axis_kg) for h in single for p in single
+             if share_supply(h, p) or not one_supply_per_joint]
     pairs += [(d, d, d.mass_kg) for d in specs if d.axes == 2]
     return sorted(pairs, key=lambda t: t[2])
 
@@ -86,8 +98,9 @@ def _geometry(model: TrunkModel, ws: Workspace) -> tuple[np.ndarray, np.ndarray,
 
 
 def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
-                catalogue: list[str] | None = None) -> Sizing:
+                catalogue: list[str] | None = None, one_supply_per_joint: bool = True) -> Sizing:
     """Choose every joint's servos (tip to root); PlanError (exit 3) when none holds a joint.
+    ``one_supply_per_joint``: a joint's head and pitch servos can share one supply.
 
     The gripper (``config.gripper``: its mass at the tip P_N, its servo on a supply) counts.
     """
@@ -104,7 +117,7 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
         raise PlanError("no feed of the workspace could be planned, so there is nothing to "
                         "size against; check that the foods are within reach of this trunk",
                         reason="out_of_reach")
-    pairs = _pairs(names)
+    pairs = _pairs(names, one_supply_per_joint)
     limit = config.mass.max_load_fraction
     n = config.n_joints
     structure = config.mass.structure_kg_per_m * np.asarray(config.lengths_m, dtype=float)

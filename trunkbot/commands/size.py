@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="size for this food only (repeatable; default: every food)")
     p.add_argument("--scenes-only", action="store_true",
                    help="only the built-in scenes, not the grid of placements (faster)")
+    p.add_argument("--mixed-joints", action="store_true",
+                   help="let one joint mix servos that need different supplies (a 5 V X330 "
+                        "with a 12 V X430/X540); default: each joint on one supply")
     p.add_argument("--grid-only", action="store_true",
                    help="only the grid of placements (for a trunk too short for the scenes)")
 
@@ -66,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     if args.grid_only:
         placements = [p for p in placements if p.scene is None]
     ws = sample_workspace(trunk.model, placements, foods)
-    sizing = size_servos(trunk.config, trunk.model, ws, catalogue)
+    sizing = size_servos(trunk.config, trunk.model, ws, catalogue,
+                         one_supply_per_joint=not args.mixed_joints)
     if args.write:
         _write(args, trunk.config, sizing)
     out = report(trunk.config, sizing, ws, catalogue)
