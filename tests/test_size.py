@@ -85,6 +85,24 @@ def test_a_joint_stays_on_one_supply_unless_mixing_is_allowed() -> None:
     assert len(one.supplies) == 1 and one.supplies[0].voltage_v == 11.1  # its rated voltage
 
 
+def test_servos_that_fit_their_segment_come_first() -> None:
+    # 3.4 kg at the end of a 30 mm bone: 9.81 x 3.4 x 0.03 = 1.0 N·m, beyond an XC330's 0.93.
+    # On one supply the lightest that holds is a 2XL430-W250 (98.2 g), but its 36 mm body
+    # does not fit the 30 mm bone; two XL430-W250 side by side (28.5 mm, 114.4 g) do.
+    raw = {"geometry": {"segments": [{"length_m": 0.03, "radius_m": 0.06}],
+                        "tip_radius_m": 0.06},
+           "base": {"tilt_deg": 90.0}, "mass": {"structure_kg_per_m": 0.0},
+           "servos": [{"joint": 0, "role": "head", "id": 1},
+                      {"joint": 0, "role": "pitch", "id": 2}]}
+    cfg = parse_config(raw, "short.yaml")
+    model = TrunkModel(cfg)
+    ws = Workspace(np.zeros((1, 1, 2)), np.array([3.4]), np.array([[0.03, 0.0, 0.0]]),
+                   np.zeros(1), np.zeros(1, dtype=int), [Placement("nut", scene="x")])
+    assert [a.model for a in size_servos(cfg, model, ws).axes] == ["XL430-W250"] * 2
+    lightest = size_servos(cfg, model, ws, fit_segments=False)
+    assert [a.model for a in lightest.axes] == ["2XL430-W250"] * 2
+
+
 def test_x330_and_x430_need_two_supplies() -> None:
     cfg, model, ws = _one_joint(0.5)
     chosen = list(size_servos(cfg, model, ws).axes)

@@ -14,7 +14,10 @@ single-axis catalogue models (head, pitch), and every dual-axis model as both ax
 lightest pair that holds wins (ties: the larger margin). By default both servos of a joint
 run on one supply (their input-voltage ranges overlap): a joint's two servos share one cable
 and one supply run along the trunk, and a joint that mixes a 5 V X330 with a 12 V X430/X540
-would need both supplies brought to it (``one_supply_per_joint=False`` allows that). Figures
+would need both supplies brought to it (``one_supply_per_joint=False`` allows that). Among the
+pairs that hold, those whose bodies fit the segment (`trunkbot.behaviors.fit`: the bone long
+enough for the pair's e-manual sizes, the flesh wide enough) come first; where none fits, the
+one that needs the least extra bone length. Figures
 (mass, stall torque at the rated voltage, currents, input voltage) are the shared servo data's,
 from the e-manual.
 """
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trunkbot.behaviors.fit import TOO_WIDE, joint_fit
 from trunkbot.behaviors.load import G
 from trunkbot.behaviors.load import tip_mass_kg as tip_mass
 from trunkbot.behaviors.workspace import Workspace
@@ -98,9 +102,11 @@ def _geometry(model: TrunkModel, ws: Workspace) -> tuple[np.ndarray, np.ndarray,
 
 
 def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
-                catalogue: list[str] | None = None, one_supply_per_joint: bool = True) -> Sizing:
+                catalogue: list[str] | None = None, one_supply_per_joint: bool = True,
+                fit_segments: bool = True) -> Sizing:
     """Choose every joint's servos (tip to root); PlanError (exit 3) when none holds a joint.
     ``one_supply_per_joint``: a joint's head and pitch servos can share one supply.
+    ``fit_segments``: prefer pairs whose bodies fit the segment (`trunkbot.behaviors.fit`).
 
     The gripper (``config.gripper``: its mass at the tip P_N, its servo on a supply) counts.
     """
@@ -137,19 +143,21 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
         base = [np.sum(beyond * a, axis=1) + structure[i] * np.sum(arm * a, axis=1)
                 for a in axes]
         per_kg = [np.sum(arm * a, axis=1) for a in axes]
-        pick = None
+        flesh = 2 * float(min(config.radii_m[i], config.radii_m[i + 1]))
+        holding = []
         for head, pitch, added in pairs:
             tau = [base[r] + added * per_kg[r] for r in range(2)]
             frac = [np.abs(tau[0]) / head.stall_torque_nm, np.abs(tau[1]) / pitch.stall_torque_nm]
             worst = max(float(frac[0].max()), float(frac[1].max()))
-            if worst <= limit and (pick is None or (added <= pick[2] + 1e-12
-                                                    and worst < pick[3])):
-                pick = (head, pitch, added, worst, tau, frac)
-            if pick is not None and added > pick[2] + 1e-12:
-                break
-        if pick is None:
+            if worst <= limit:
+                fit = joint_fit(i, float(config.lengths_m[i]), flesh, head.name, pitch.name)
+                # fitting first (or the least too short), then the lightest, then the margin
+                rank = ((fit.arrangement == TOO_WIDE, round(fit.short_mm, 3))
+                        if fit_segments else (False, 0.0))
+                holding.append((rank, added, worst, head, pitch, tau, frac))
+        if not holding:
             raise _refusal(config, i, pairs, base, per_kg, limit)
-        head, pitch, added, _, tau, frac = pick
+        _, added, _, head, pitch, tau, frac = min(holding, key=lambda h: h[:3])
         masses[i] = structure[i] + added
         for r, spec in enumerate((head, pitch)):
             s = int(np.argmax(frac[r]))

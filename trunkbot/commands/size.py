@@ -17,6 +17,7 @@ from typing import Any
 
 import yaml
 
+from trunkbot.behaviors.fit import trunk_fit
 from trunkbot.behaviors.foods import load_foods
 from trunkbot.behaviors.sizing import Sizing, default_catalogue, size_servos
 from trunkbot.behaviors.workspace import Workspace, default_placements, sample_workspace
@@ -39,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mixed-joints", action="store_true",
                    help="let one joint mix servos that need different supplies (a 5 V X330 "
                         "with a 12 V X430/X540); default: each joint on one supply")
+    p.add_argument("--ignore-fit", action="store_true",
+                   help="choose the lightest servos even where they do not fit their segment "
+                        "(default: servos that fit first)")
     p.add_argument("--grid-only", action="store_true",
                    help="only the grid of placements (for a trunk too short for the scenes)")
 
@@ -70,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
         placements = [p for p in placements if p.scene is None]
     ws = sample_workspace(trunk.model, placements, foods)
     sizing = size_servos(trunk.config, trunk.model, ws, catalogue,
-                         one_supply_per_joint=not args.mixed_joints)
+                         one_supply_per_joint=not args.mixed_joints,
+                         fit_segments=not args.ignore_fit)
     if args.write:
         _write(args, trunk.config, sizing)
     out = report(trunk.config, sizing, ws, catalogue)
@@ -86,10 +91,14 @@ def report(config: Any, sizing: Sizing, ws: Workspace, catalogue: list[str]) -> 
     """The JSON of `size`: per joint and axis, the whole trunk, the supplies."""
     by_slot = {(s.joint, s.role): s for s in config.servos}
     joints: list[dict[str, Any]] = []
+    models = [(h.model, p.model) for h, p in zip(sizing.axes[::2], sizing.axes[1::2],
+                                                 strict=True)]
+    fits = trunk_fit(config, models)
     for a in sizing.axes:
         if a.role == "head":
             joints.append({"joint": a.joint,
-                           "segment_mass_kg": round(float(sizing.segment_mass_kg[a.joint]), 4)})
+                           "segment_mass_kg": round(float(sizing.segment_mass_kg[a.joint]), 4),
+                           "fit": fits[a.joint].as_dict()})
         joints[-1][a.role] = {
             "id": by_slot[(a.joint, a.role)].id, "model": a.model,
             "mass_kg": round(a.mass_kg, 4), "worst_load_fraction": round(a.worst_load_fraction, 4),
@@ -121,7 +130,18 @@ def report(config: Any, sizing: Sizing, ws: Workspace, catalogue: list[str]) -> 
         "total_mass_kg": round(sizing.total_mass_kg, 4),
         "worst_load_fraction": round(max(a.worst_load_fraction for a in sizing.axes), 4),
         "supplies": supplies, "supply_note": note,
+        "fit_note": fit_note(fits),
     }
+
+
+def fit_note(fits: list[Any]) -> str:
+    """One line: every pair fits its segment, or which joints are too short by how much."""
+    short = [f for f in fits if not f.fits]
+    if not short:
+        return "every joint's servos fit its segment"
+    return "servos longer than their segment: " + "; ".join(
+        f"joint {f.joint} {f.bone_mm:.1f} mm, needs {f.needs_mm:.1f} ({f.arrangement})"
+        for f in short) + " (docs/building.md)"
 
 
 def _write(args: argparse.Namespace, config: Any, sizing: Sizing) -> None:
@@ -168,5 +188,6 @@ def _print(out: dict[str, Any], written: str | None) -> None:
               f"peak {s['peak_current_a']:.2f} A static, {s['stall_current_a']:.1f} A if all "
               f"stall")
     print(out["supply_note"])
+    print(out["fit_note"])
     if written:
         print(f"config: {written}", file=sys.stdout)

@@ -40,8 +40,8 @@ joints:
 # Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose:
 # the lightest model per joint and axis that holds the feeding workspace (the shipped scenes and
 # a grid of placements, food and gripper included) at <= 80 % of its stall torque, both servos
-# of a joint on one supply. X540/X430 (joints 0-13) run at 12 V, X330 (joints 14-19 and the
-# gripper) at 5 V: two supplies (docs/building.md).
+# of a joint on one supply, bodies that fit their segment first. X540/X430 (joints 0-13) run at
+# 12 V, X330 (joints 14-19 and the gripper) at 5 V: two supplies (docs/building.md).
 # Each entry may also set direction (1/-1), offset_ticks, min_ticks, max_ticks (0..4095).
 servo_defaults: {direction: 1, offset_ticks: 0, min_ticks: 0, max_ticks: 4095}
 servos:
@@ -67,12 +67,12 @@ servos:
   - {joint:  9, role: pitch, id: 20, model: XL430-W250}
   - {joint: 10, role: head,  id: 21, model: XM430-W350}
   - {joint: 10, role: pitch, id: 22, model: XL430-W250}
-  - {joint: 11, role: head,  id: 23, model: 2XC430-W250}
-  - {joint: 11, role: pitch, id: 24, model: 2XC430-W250}
-  - {joint: 12, role: head,  id: 25, model: 2XL430-W250}
-  - {joint: 12, role: pitch, id: 26, model: 2XL430-W250}
-  - {joint: 13, role: head,  id: 27, model: 2XL430-W250}
-  - {joint: 13, role: pitch, id: 28, model: 2XL430-W250}
+  - {joint: 11, role: head,  id: 23, model: XM430-W350}
+  - {joint: 11, role: pitch, id: 24, model: XL430-W250}
+  - {joint: 12, role: head,  id: 25, model: XL430-W250}
+  - {joint: 12, role: pitch, id: 26, model: XL430-W250}
+  - {joint: 13, role: head,  id: 27, model: XL430-W250}
+  - {joint: 13, role: pitch, id: 28, model: XL430-W250}
   - {joint: 14, role: head,  id: 29, model: XC330-M288}
   - {joint: 14, role: pitch, id: 30, model: XL330-M288}
   - {joint: 15, role: head,  id: 31, model: XC330-M288}
