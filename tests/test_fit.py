@@ -42,3 +42,16 @@ def test_the_default_trunk_fits_but_for_three_bones() -> None:
     assert short == {13: round(28.5 - bone[13], 1), 18: round(20.0 - bone[18], 1),
                      19: round(20.0 - bone[19], 1)}
     assert all(f.arrangement == SIDE_BY_SIDE for f in fits)
+
+
+def test_the_built_trunk_is_the_thesis_trunk_with_three_bones_at_their_servos_size() -> None:
+    import numpy as np
+
+    thesis, built = load_config(), load_config("trunk-built")
+    stretched = {13: 28.5, 18: 20.0, 19: 20.0}
+    for i in range(thesis.n_joints):
+        want = stretched.get(i, 80.0 * 0.2 ** (i / 20))
+        assert built.lengths_m[i] * 1000 == pytest.approx(want, abs=0.01), i
+    assert np.allclose(built.radii_m, thesis.radii_m, atol=1e-5)
+    assert built.base_tilt_rad == thesis.base_tilt_rad and built.gripper == thesis.gripper
+    assert all(f.fits for f in trunk_fit(built))

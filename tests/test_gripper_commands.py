@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -212,23 +213,39 @@ def test_record_refuses_without_the_gripper(tmp_path, capsys) -> None:
 
 
 @pytest.fixture
-def closing_file(tmp_path) -> Path:
+def patient_config(tmp_path) -> Path:
+    """The default trunk with a 2 s Bus Watchdog and a 3 s communication timeout: a replay in
+    real time on the pty must not stop because a loaded machine delayed a cycle (what is
+    tested here is the gripper, not the watchdog)."""
+    doc = yaml.safe_load(default_config_path().read_text())
+    doc["bus"].update(watchdog_ms=2000, comm_timeout_ms=3000)
+    path = tmp_path / "patient.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.fixture
+def closing_file(tmp_path, patient_config) -> Path:
     """2 s of the straight trunk while the gripper closes from 0° to closed_deg."""
+    cfg = load_config(patient_config)
     t = np.linspace(0.0, 2.0, 201)
     s = np.clip(t / 1.0, 0.0, 1.0)
     grip = math.radians(GRIP.closed_deg) * (3 * s**2 - 2 * s**3)
-    traj = Trajectory(t, np.zeros((t.size, CFG.n_joints, 2)), (), grip)
+    traj = Trajectory(t, np.zeros((t.size, cfg.n_joints, 2)), (), grip)
     return write_motion(tmp_path / "close.csv",
-                        MotionMeta.for_trunk(CFG, "test", rate_hz=CFG.bus.rate_hz), traj)
+                        MotionMeta.for_trunk(cfg, "test", rate_hz=cfg.bus.rate_hz), traj)
 
 
-def test_replay_drives_the_gripper_in_current_based_position_mode(closing_file, capsys) -> None:
+def test_replay_drives_the_gripper_in_current_based_position_mode(closing_file, patient_config
+                                                                  ) -> None:
     c = chain(clock=RealClock())
     assert c.servo(41).write(HOMING_OFFSET, (300).to_bytes(4, "little")) == 0
-    with open_virtual_bus(c) as vb:
-        r = cli(capsys, "replay", str(closing_file), "--port", vb.port, "--no-progress",
-                "--json")
-    assert r.code == 0, r.err
+    with open_virtual_bus(c) as vb:  # the command in its own process, as a user runs it
+        r = subprocess.run([sys.executable, "-m", "trunkbot", "replay", str(closing_file),
+                            "--config", str(patient_config), "--port", vb.port,
+                            "--no-progress", "--json"], capture_output=True, text=True,
+                           timeout=300)
+    assert r.returncode == 0, r.stderr
     grip = c.servo(41)
     assert grip.get("Operating Mode") == 5
     assert grip.get("Goal Current") == round(GRIP.goal_current_ma)  # XL330: 1 mA per unit
@@ -236,10 +253,12 @@ def test_replay_drives_the_gripper_in_current_based_position_mode(closing_file, 
     assert degrees(grip.get("Goal Position")) == pytest.approx(GRIP.closed_deg, abs=0.1)
 
 
-def test_replay_refuses_before_torque_without_the_gripper(closing_file, capsys) -> None:
+def test_replay_refuses_before_torque_without_the_gripper(closing_file, patient_config,
+                                                         capsys) -> None:
     c = chain(with_gripper=False, clock=RealClock())
     with open_virtual_bus(c) as vb:
-        r = cli(capsys, "replay", str(closing_file), "--port", vb.port, "--no-progress")
+        r = cli(capsys, "replay", str(closing_file), "--config", str(patient_config), "--port",
+                vb.port, "--no-progress")
     assert r.code == 4
     assert "the gripper (servo 41, XL330-M288) does not answer" in r.err
     assert not any(s.torque_on for s in c.servos)  # it refused before anything took torque

@@ -11,6 +11,7 @@ Exit codes: 0 sized, 2 bad input, 3 a joint no catalogue servo can hold.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ import yaml
 from trunkbot.behaviors.fit import trunk_fit
 from trunkbot.behaviors.foods import load_foods
 from trunkbot.behaviors.sizing import Sizing, default_catalogue, size_servos
-from trunkbot.behaviors.workspace import Workspace, default_placements, sample_workspace
+from trunkbot.behaviors.workspace import Placement, Workspace, default_placements, sample_workspace
 from trunkbot.commands._output import emit_json
 from trunkbot.config import default_config_path
 from trunkbot.errors import UsageError
@@ -37,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="size for this food only (repeatable; default: every food)")
     p.add_argument("--scenes-only", action="store_true",
                    help="only the built-in scenes, not the grid of placements (faster)")
+    p.add_argument("--at", nargs=4, action="append", metavar=("KIND", "X", "Y", "Z"),
+                   help="also size for KIND at (X, Y, Z) m, the food's centre on a table at "
+                        "its bottom (repeatable, e.g. a placement the load check refused)")
     p.add_argument("--mixed-joints", action="store_true",
                    help="let one joint mix servos that need different supplies (a 5 V X330 "
                         "with a 12 V X430/X540); default: each joint on one supply")
@@ -58,6 +62,28 @@ def _catalogue(text: str | None) -> list[str]:
     return names
 
 
+MAX_EXTRA_PLACEMENTS = 500
+
+
+def _extra_placements(at: list[list[str]], foods: Any) -> list[Placement]:
+    """The ``--at KIND X Y Z`` placements, checked: a known kind, finite metres."""
+    if len(at) > MAX_EXTRA_PLACEMENTS:
+        raise UsageError(f"--at is given {len(at)} times: at most {MAX_EXTRA_PLACEMENTS}")
+    out = []
+    for kind, *xyz in at:
+        foods.food(kind)  # unknown kinds: exit 2
+        try:
+            pos = tuple(float(v) for v in xyz)
+        except ValueError:
+            raise UsageError(f"--at {kind} {' '.join(xyz)}: give X Y Z in metres, e.g. --at "
+                             f"nut 0.33 -0.21 -0.37") from None
+        if not all(math.isfinite(v) and abs(v) <= 10.0 for v in pos):
+            raise UsageError(f"--at {kind} {' '.join(xyz)}: X Y Z must be finite metres "
+                             f"within 10 m of the root")
+        out.append(Placement(kind, position_m=(pos[0], pos[1], pos[2])))
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     if args.write is not None:
         check_output(args.write, "trunk configuration (--write)", (".yaml", ".yml"))
@@ -72,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
                                     trunk_length_m=float(sum(trunk.config.lengths_m)))
     if args.grid_only:
         placements = [p for p in placements if p.scene is None]
+    placements += _extra_placements(args.at or [], foods)
     ws = sample_workspace(trunk.model, placements, foods)
     sizing = size_servos(trunk.config, trunk.model, ws, catalogue,
                          one_supply_per_joint=not args.mixed_joints,

@@ -1,0 +1,254 @@
+"""Does the default trunk plan and feed, with the default load check, everywhere it should?
+
+    nice .venv/bin/python benchmarks/feed_port.py                 # scenes + 1/8 of the benchmark
+    nice .venv/bin/python benchmarks/feed_port.py --every 1       # every in-reach placement
+    nice .venv/bin/python benchmarks/feed_port.py --via dry-run   # virtual time, no pty
+    nice .venv/bin/python benchmarks/feed_port.py --limit 3       # a smoke run
+
+For every item of every built-in scene, and for the feeding benchmark's placements
+(`benchmarks/feeding.py`'s generator, the default trunk's) that are within reach — the
+independent oracle (tests/oracle/) finds a grasp pose there, read from its cache
+benchmarks/results/feeding-grasp-poses.json — it runs, as a user would:
+
+1. ``trunkbot plan FOOD (--scene S | --at X Y Z) --load-check refuse --json``;
+2. if that plans: ``trunkbot feed ... --port PTY --json`` against ``trunkbot virtual-bus
+   --grip-width W`` (the emulated chain on a pseudo-terminal, an object of the food's width
+   between the gripper's fingers at every close; a new emulator per feed, the trunk at power-up),
+   or with ``--via dry-run`` ``trunkbot feed ... --dry-run`` (the same SDK code, the emulator
+   in virtual time).
+
+and tallies pass/fail by reason: a load-check refusal (``unsafe_load``) is this trunk's sizing;
+every other planner refusal (``out_of_reach``, ``no_path``, ...) is planner coverage (issue 9)
+and is tallied apart; a feed that plans but does not eat is listed with its exit code and why.
+Writes benchmarks/results/feed-port.md and feed-port.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+import feeding  # noqa: E402  (the benchmark's placement generator)
+from feeding_report import key_of  # noqa: E402
+from machine import describe  # noqa: E402
+
+from trunkbot.behaviors.foods import builtin_scenes, load_foods, load_scene  # noqa: E402
+
+RESULTS = HERE / "results"
+CLI = [sys.executable, "-m", "trunkbot"]
+COVERAGE = "coverage (issue 9)"
+
+
+def benchmark_placements(every: int) -> tuple[list[dict], int, int]:
+    """(in-reach placements of the default trunk, how many the benchmark has, how many the
+    seeded 1/``every`` sample kept), chosen exactly as ``feeding.py --every K`` chooses."""
+    todo = [p for t in feeding.TRUNKS
+            for p in feeding.placements(t, feeding._spec(t).length, quick=False)]
+    if every > 1:
+        pick = np.random.default_rng(feeding.RANDOM_SEED).permutation(len(todo))
+        chosen = set(pick[: len(todo) // every].tolist())
+        todo = [p for k, p in enumerate(todo) if k in chosen or p["stable"]]
+    todo = [p for p in todo if p["trunk"] == "thesis"]
+    cache = json.loads(feeding.CACHE.read_text())
+    if cache.get("oracle") != feeding.oracle_version():
+        raise SystemExit(f"{feeding.CACHE}: made by another oracle version; run "
+                         f"benchmarks/feeding.py first to refresh it")
+    rows = cache["rows"]
+    unknown = [p for p in todo if key_of(p) not in rows]
+    if unknown:
+        raise SystemExit(f"{len(unknown)} placements are not in {feeding.CACHE} (e.g. "
+                         f"{key_of(unknown[0])}); run benchmarks/feeding.py --every {every}")
+    reach = [p for p in todo if rows[key_of(p)]["exists"]]
+    return reach, len(todo), len(reach)
+
+
+def scene_placements() -> list[dict]:
+    out = []
+    for path in builtin_scenes():
+        for kind in dict.fromkeys(it.kind for it in load_scene(path).items):
+            out.append({"food": kind, "scene": path.stem, "set": "scene"})
+    return out
+
+
+def where(p: dict) -> list[str]:
+    return ["--scene", p["scene"]] if "scene" in p else ["--at", *(f"{v:.6f}" for v in p["pos"])]
+
+
+def describe_placement(p: dict) -> str:
+    at = p["scene"] if "scene" in p else "(" + ", ".join(f"{v:.3f}" for v in p["pos"]) + ")"
+    return f"{p['food']} {at}"
+
+
+def run_json(argv: list[str], timeout: float) -> tuple[int, dict, str]:
+    r = subprocess.run(CLI + argv, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    try:
+        out = json.loads(r.stdout) if r.stdout.strip() else {}
+    except json.JSONDecodeError:
+        out = {}
+    return r.returncode, out, r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""
+
+
+def virtual_bus(width_m: float | None) -> tuple[subprocess.Popen, str]:
+    argv = CLI + ["virtual-bus"] + ([] if width_m is None else ["--grip-width", f"{width_m}"])
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            cwd=ROOT)
+    assert proc.stdout is not None
+    port = proc.stdout.readline().strip()
+    if not port:
+        proc.kill()
+        raise SystemExit("trunkbot virtual-bus printed no port")
+    return proc, port
+
+
+def stop(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def one(p: dict, via: str, foods) -> dict:
+    food = foods.food(p["food"])
+    row = {"placement": describe_placement(p), "set": p["set"], "food": p["food"],
+           "grasp": food.grasp}
+    t0 = time.monotonic()
+    code, plan, err = run_json(["plan", p["food"], *where(p), "--load-check", "refuse",
+                                "--json"], timeout=600)
+    row["plan_s"] = round(time.monotonic() - t0, 1)
+    row["plan_exit"] = code
+    if code != 0:
+        reason = plan.get("reason") or f"exit {code}"
+        row.update(result="load" if reason == "unsafe_load" else COVERAGE, reason=reason,
+                   why=plan.get("error") or err)
+        return row
+    row["worst_load_margin"] = plan.get("worst_load_margin")
+    t0 = time.monotonic()
+    if via == "port":
+        width = 2 * food.radius_m if food.grasp == "pinch" else None
+        proc, port = virtual_bus(width)
+        try:
+            code, fed, err = run_json(["feed", p["food"], *where(p), "--port", port,
+                                       "--no-progress", "--json"], timeout=900)
+        finally:
+            stop(proc)
+    else:
+        code, fed, err = run_json(["feed", p["food"], *where(p), "--dry-run", "--no-progress",
+                                   "--json"], timeout=900)
+    row["feed_s"] = round(time.monotonic() - t0, 1)
+    row["feed_exit"] = code
+    ex = fed.get("executed") or {}
+    if code == 0 and fed.get("ok"):
+        row.update(result="pass", reason="eaten")
+    else:
+        row.update(result="feed failed", reason=f"exit {code}",
+                   why=ex.get("stopped") or fed.get("error") or err,
+                   grasped=ex.get("grasped"), reached_mouth=ex.get("reached_mouth"))
+    return row
+
+
+def report(rows: list[dict], meta: dict) -> str:
+    lines = ["# Plan and feed the default trunk with the default load check (issue 10)", "",
+             f"`{meta['command']}` — {meta['date']}, commit {meta['commit']}.", "",
+             f"Machine: {meta['machine']}", "",
+             f"Feeds {meta['via_text']}. Placements: every item of the {meta['scenes']} built-in "
+             f"scenes, and the feeding benchmark's placements for the default trunk "
+             f"(`benchmarks/feeding.py`'s generator; {meta['sample_text']}) where the oracle "
+             f"finds a grasp pose: {meta['in_reach']} of {meta['sampled']}.", "",
+             "| set | placements | plan and feed pass | load-check refusal | planner coverage "
+             "refusal (issue 9) | plans, feed fails |", "|---|---|---|---|---|---|"]
+    for name in ("scene", "grid", "random", "all"):
+        sub = [r for r in rows if name == "all" or r["set"] == name]
+        if not sub:
+            continue
+        c = Counter(r["result"] for r in sub)
+        lines.append(f"| {name} | {len(sub)} | {c['pass']} | {c['load']} | {c[COVERAGE]} | "
+                     f"{c['feed failed']} |")
+    margins = [r["worst_load_margin"] for r in rows if r.get("worst_load_margin") is not None]
+    if margins:
+        lines += ["", f"worst_load_margin over the {len(margins)} plans: max {max(margins):.3f}, "
+                      f"median {float(np.median(margins)):.3f} (the load check refuses above "
+                      f"0.8)."]
+    by_reason = Counter((r["result"], r["reason"]) for r in rows if r["result"] != "pass")
+    if by_reason:
+        lines += ["", "Refusals and failures by reason:", "", "| kind | reason | count |",
+                  "|---|---|---|"]
+        lines += [f"| {k} | `{why}` | {n} |" for (k, why), n in sorted(by_reason.items())]
+        lines += ["", "| placement | grasp | kind | reason | message |", "|---|---|---|---|---|"]
+        for r in rows:
+            if r["result"] != "pass":
+                why = (r.get("why") or "").replace("|", "/")[:160]
+                lines.append(f"| {r['placement']} | {r['grasp']} | {r['result']} | "
+                             f"`{r['reason']}` | {why} |")
+    plan_s = [r["plan_s"] for r in rows]
+    feed_s = [r["feed_s"] for r in rows if "feed_s" in r]
+    lines += ["", f"Wall time: plan median {float(np.median(plan_s)):.1f} s"
+                  + (f", feed median {float(np.median(feed_s)):.1f} s" if feed_s else "")
+                  + f"; whole run {meta['wall_min']:.1f} min.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--every", type=int, default=8, metavar="K",
+                    help="a seeded 1/K of the benchmark's placements, as feeding.py --every K "
+                         "(default 8; 1: all)")
+    ap.add_argument("--via", choices=("port", "dry-run"), default="port")
+    ap.add_argument("--limit", type=int, default=None, help="only the first N placements")
+    ap.add_argument("--out", type=Path, default=RESULTS / "feed-port.md")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    foods = load_foods()
+    every = max(1, args.every)
+    bench, sampled, in_reach = benchmark_placements(every)
+    todo = scene_placements() + bench
+    if args.limit is not None:
+        todo = todo[: args.limit]
+    start = time.monotonic()
+    rows = []
+    for k, p in enumerate(todo):
+        row = one(p, args.via, foods)
+        rows.append(row)
+        print(f"[{k + 1}/{len(todo)}] {row['placement']}: {row['result']} ({row['reason']})",
+              file=sys.stderr, flush=True)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, cwd=ROOT).stdout.strip()
+    meta = {"command": "nice .venv/bin/python benchmarks/feed_port.py"
+                       + ("" if every == 8 else f" --every {every}")
+                       + ("" if args.via == "port" else f" --via {args.via}")
+                       + ("" if args.limit is None else f" --limit {args.limit}"),
+            "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "commit": commit, "machine": describe("dynamixel-sdk"),
+            "via_text": ("over a port: `trunkbot feed --port` against `trunkbot virtual-bus` "
+                         "(the emulated chain on a pty, real time, the real SDK)"
+                         if args.via == "port" else
+                         "as dry runs: `trunkbot feed --dry-run` (the same SDK code; the "
+                         "emulator in virtual time)"),
+            "sample_text": ("all of them" if every == 1 else
+                            f"the seeded 1/{every} sample `feeding.py --every {every}` takes"),
+            "scenes": len(builtin_scenes()), "sampled": sampled, "in_reach": in_reach,
+            "wall_min": (time.monotonic() - start) / 60}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(report(rows, meta))
+    args.out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    print(args.out.read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
