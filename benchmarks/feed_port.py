@@ -126,6 +126,7 @@ def stop(proc: subprocess.Popen) -> None:
 def one(p: dict, via: str, foods) -> dict:
     food = foods.food(p["food"])
     row = {"placement": describe_placement(p), "set": p["set"], "food": p["food"],
+           "scene": p.get("scene"), "pos": p.get("pos"),
            "grasp": food.grasp}
     t0 = time.monotonic()
     code, plan, err = run_json(["plan", p["food"], *where(p), "--load-check", "refuse",

@@ -49,10 +49,28 @@ def chain(with_gripper: bool = True, clock=None) -> Chain:
                                 clock=clock or VirtualClock())
 
 
+PATIENT: list[str] = []  # the patient config's path (set by the fixture below)
+
+
 def cli(capsys: pytest.CaptureFixture[str], *argv: str) -> SimpleNamespace:
-    code = main(list(argv))
+    """``trunkbot ARGV`` with the patient config (unless ARGV gives one)."""
+    extra = [] if "--config" in argv else ["--config", *PATIENT]
+    code = main([*argv, *extra])
     out, err = capsys.readouterr()
     return SimpleNamespace(code=code, out=out, err=err)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def patient_config(tmp_path_factory) -> Path:
+    """The default trunk with 10 retries, a 2 s Bus Watchdog and a 3 s communication timeout:
+    the pty server is a thread that a loaded machine can starve for longer than the SDK waits
+    for a reply, or than a cycle may take (what is tested here is the gripper, not the bus)."""
+    doc = yaml.safe_load(default_config_path().read_text())
+    doc["bus"].update(retries=10, watchdog_ms=2000, comm_timeout_ms=3000)
+    path = tmp_path_factory.mktemp("config") / "patient.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    PATIENT[:] = [str(path)]
+    return path
 
 
 def test_the_default_trunk_has_the_gripper_these_tests_assume() -> None:
@@ -213,18 +231,6 @@ def test_record_refuses_without_the_gripper(tmp_path, capsys) -> None:
 
 
 @pytest.fixture
-def patient_config(tmp_path) -> Path:
-    """The default trunk with a 2 s Bus Watchdog and a 3 s communication timeout: a replay in
-    real time on the pty must not stop because a loaded machine delayed a cycle (what is
-    tested here is the gripper, not the watchdog)."""
-    doc = yaml.safe_load(default_config_path().read_text())
-    doc["bus"].update(watchdog_ms=2000, comm_timeout_ms=3000)
-    path = tmp_path / "patient.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
-
-
-@pytest.fixture
 def closing_file(tmp_path, patient_config) -> Path:
     """2 s of the straight trunk while the gripper closes from 0° to closed_deg."""
     cfg = load_config(patient_config)
@@ -257,8 +263,7 @@ def test_replay_refuses_before_torque_without_the_gripper(closing_file, patient_
                                                          capsys) -> None:
     c = chain(with_gripper=False, clock=RealClock())
     with open_virtual_bus(c) as vb:
-        r = cli(capsys, "replay", str(closing_file), "--config", str(patient_config), "--port",
-                vb.port, "--no-progress")
+        r = cli(capsys, "replay", str(closing_file), "--port", vb.port, "--no-progress")
     assert r.code == 4
     assert "the gripper (servo 41, XL330-M288) does not answer" in r.err
     assert not any(s.torque_on for s in c.servos)  # it refused before anything took torque

@@ -175,3 +175,21 @@ def test_default_trunk_is_sized_to_hold_itself() -> None:
         lo = max(head.input_voltage_v[0], pitch.input_voltage_v[0])
         hi = min(head.input_voltage_v[1], pitch.input_voltage_v[1])
         assert lo <= hi, f"joint {j}: {head.name} and {pitch.name} need different supplies"
+
+
+def test_size_takes_extra_placements(capsys) -> None:
+    code = main(["size", "--scenes-only", "--food", "nut", "--at", "nut", "0.33", "-0.21",
+                 "-0.37", "--at", "nut", "3.0", "0.0", "-3.0", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    # the three built-in scenes' nuts and the first --at; the second is 4 m away
+    assert out["placements"]["planned"] == 4
+    assert out["placements"]["refused"] == ["nut at (3.00, 0.00, -3.00) m"]
+
+
+@pytest.mark.parametrize("at", [["pear", "0.3", "0", "-0.5"], ["nut", "0.3", "x", "-0.5"],
+                                ["nut", "0.3", "0", "inf"]])
+def test_size_refuses_a_bad_placement(at, capsys) -> None:
+    assert main(["size", "--scenes-only", "--at", *at]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
