@@ -38,19 +38,20 @@ joints:
   limits: []               # per-joint overrides, e.g. {joint: 0, head_deg: [-30, 45]}
 
 # Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose:
-# the lightest model per joint and axis that holds the feeding workspace (the shipped scenes and
-# a grid of placements, food and gripper included) at <= 80 % of its stall torque, both servos
+# the lightest model per joint and axis that holds the feeding workspace (the shipped scenes, a
+# grid of placements and the 8 feeding-benchmark placements listed in docs/building.md, food and
+# gripper included) at <= 80 % of its stall torque, both servos
 # of a joint on one supply, bodies that fit their segment first. X540/X430 (joints 0-13) run at
 # 12 V, X330 (joints 14-19 and the gripper) at 5 V: two supplies (docs/building.md).
 # Each entry may also set direction (1/-1), offset_ticks, min_ticks, max_ticks (0..4095).
 servo_defaults: {direction: 1, offset_ticks: 0, min_ticks: 0, max_ticks: 4095}
 servos:
   - {joint:  0, role: head,  id:  1, model: XM540-W270}
-  - {joint:  0, role: pitch, id:  2, model: XM430-W350}
+  - {joint:  0, role: pitch, id:  2, model: XM540-W150}
   - {joint:  1, role: head,  id:  3, model: XM540-W270}
-  - {joint:  1, role: pitch, id:  4, model: XM430-W350}
+  - {joint:  1, role: pitch, id:  4, model: XM540-W150}
   - {joint:  2, role: head,  id:  5, model: XM540-W270}
-  - {joint:  2, role: pitch, id:  6, model: XM430-W350}
+  - {joint:  2, role: pitch, id:  6, model: XM540-W150}
   - {joint:  3, role: head,  id:  7, model: XM540-W270}
   - {joint:  3, role: pitch, id:  8, model: XM430-W350}
   - {joint:  4, role: head,  id:  9, model: XM540-W270}
@@ -60,7 +61,7 @@ servos:
   - {joint:  6, role: head,  id: 13, model: XM430-W350}
   - {joint:  6, role: pitch, id: 14, model: XM430-W350}
   - {joint:  7, role: head,  id: 15, model: XM430-W350}
-  - {joint:  7, role: pitch, id: 16, model: XL430-W250}
+  - {joint:  7, role: pitch, id: 16, model: XM430-W350}
   - {joint:  8, role: head,  id: 17, model: XM430-W350}
   - {joint:  8, role: pitch, id: 18, model: XL430-W250}
   - {joint:  9, role: head,  id: 19, model: XM430-W350}
