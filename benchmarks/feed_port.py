@@ -4,6 +4,7 @@
     nice .venv/bin/python benchmarks/feed_port.py --every 1       # every in-reach placement
     nice .venv/bin/python benchmarks/feed_port.py --via dry-run   # virtual time, no pty
     nice .venv/bin/python benchmarks/feed_port.py --limit 3       # a smoke run
+    nice .venv/bin/python benchmarks/feed_port.py --scenes-only --patient-bus   # pty, loaded
 
 For every item of every built-in scene, and for the feeding benchmark's placements
 (`benchmarks/feeding.py`'s generator, the default trunk's) that are within reach — the
@@ -20,6 +21,9 @@ benchmarks/results/feeding-grasp-poses.json — it runs, as a user would:
 and tallies pass/fail by reason: a load-check refusal (``unsafe_load``) is this trunk's sizing;
 every other planner refusal (``out_of_reach``, ``no_path``, ...) is planner coverage (issue 9)
 and is tallied apart; a feed that plans but does not eat is listed with its exit code and why.
+``--config F`` runs every command with that config; ``--patient-bus`` with the config's copy
+that has 10 bus retries, a 2 s Bus Watchdog and a 3 s communication timeout (for a loaded
+machine, where the emulator's pty thread can be starved past the SDK's reply timeout).
 Writes benchmarks/results/feed-port.md and feed-port.json.
 """
 
@@ -102,8 +106,9 @@ def run_json(argv: list[str], timeout: float) -> tuple[int, dict, str]:
     return r.returncode, out, r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""
 
 
-def virtual_bus(width_m: float | None) -> tuple[subprocess.Popen, str]:
-    argv = CLI + ["virtual-bus"] + ([] if width_m is None else ["--grip-width", f"{width_m}"])
+def virtual_bus(width_m: float | None, config: list[str]) -> tuple[subprocess.Popen, str]:
+    argv = CLI + ["virtual-bus", *config] + ([] if width_m is None else
+                                             ["--grip-width", f"{width_m}"])
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             cwd=ROOT)
     assert proc.stdout is not None
@@ -123,14 +128,32 @@ def stop(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
-def one(p: dict, via: str, foods) -> dict:
+def patient_config(config: str | None) -> str:
+    """A temporary copy of ``config`` with a bus that waits longer (``--patient-bus``)."""
+    import tempfile
+
+    import yaml
+
+    from trunkbot.config import default_config_path
+    from trunkbot.files import builtin, load_yaml
+
+    source = default_config_path() if config is None else (builtin("", config) or Path(config))
+    doc = load_yaml(source, "trunk configuration")
+    doc["bus"] = {**(doc.get("bus") or {}), "retries": 10, "watchdog_ms": 2000,
+                  "comm_timeout_ms": 3000}
+    out = Path(tempfile.mkdtemp(prefix="feed-port-")) / "patient.yaml"
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return str(out)
+
+
+def one(p: dict, via: str, foods, config: list[str]) -> dict:
     food = foods.food(p["food"])
     row = {"placement": describe_placement(p), "set": p["set"], "food": p["food"],
            "scene": p.get("scene"), "pos": p.get("pos"),
            "grasp": food.grasp}
     t0 = time.monotonic()
     code, plan, err = run_json(["plan", p["food"], *where(p), "--load-check", "refuse",
-                                "--json"], timeout=600)
+                                "--json", *config], timeout=600)
     row["plan_s"] = round(time.monotonic() - t0, 1)
     row["plan_exit"] = code
     if code != 0:
@@ -142,15 +165,15 @@ def one(p: dict, via: str, foods) -> dict:
     t0 = time.monotonic()
     if via == "port":
         width = 2 * food.radius_m if food.grasp == "pinch" else None
-        proc, port = virtual_bus(width)
+        proc, port = virtual_bus(width, config)
         try:
             code, fed, err = run_json(["feed", p["food"], *where(p), "--port", port,
-                                       "--no-progress", "--json"], timeout=900)
+                                       "--no-progress", "--json", *config], timeout=900)
         finally:
             stop(proc)
     else:
         code, fed, err = run_json(["feed", p["food"], *where(p), "--dry-run", "--no-progress",
-                                   "--json"], timeout=900)
+                                   "--json", *config], timeout=900)
     row["feed_s"] = round(time.monotonic() - t0, 1)
     row["feed_exit"] = code
     ex = fed.get("executed") or {}
@@ -168,9 +191,14 @@ def report(rows: list[dict], meta: dict) -> str:
              f"`{meta['command']}` — {meta['date']}, commit {meta['commit']}.", "",
              f"Machine: {meta['machine']}", "",
              f"Feeds {meta['via_text']}. Placements: every item of the {meta['scenes']} built-in "
-             f"scenes, and the feeding benchmark's placements for the default trunk "
-             f"(`benchmarks/feeding.py`'s generator; {meta['sample_text']}) where the oracle "
-             f"finds a grasp pose: {meta['in_reach']} of {meta['sampled']}.", "",
+             f"scenes" + ("." if meta["scenes_only"] else
+                          f", and the feeding benchmark's placements for the default trunk "
+                          f"(`benchmarks/feeding.py`'s generator; {meta['sample_text']}) where "
+                          f"the oracle finds a grasp pose: {meta['in_reach']} of "
+                          f"{meta['sampled']}.")
+             + ("" if meta["config"] is None else f" Config: `{meta['config']}`.")
+             + (" The bus: 10 retries, a 2 s Bus Watchdog, a 3 s communication timeout "
+                "(`--patient-bus`)." if meta["patient_bus"] else ""), "",
              "| set | placements | plan and feed pass | load-check refusal | planner coverage "
              "refusal (issue 9) | plans, feed fails |", "|---|---|---|---|---|---|"]
     for name in ("scene", "grid", "random", "all"):
@@ -211,19 +239,26 @@ def main(argv: list[str] | None = None) -> int:
                          "(default 8; 1: all)")
     ap.add_argument("--via", choices=("port", "dry-run"), default="port")
     ap.add_argument("--limit", type=int, default=None, help="only the first N placements")
+    ap.add_argument("--scenes-only", action="store_true", help="only the built-in scenes")
+    ap.add_argument("--config", default=None, help="run every command with this config")
+    ap.add_argument("--patient-bus", action="store_true",
+                    help="10 bus retries, 2 s watchdog, 3 s communication timeout")
     ap.add_argument("--out", type=Path, default=RESULTS / "feed-port.md")
     args = ap.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     foods = load_foods()
     every = max(1, args.every)
     bench, sampled, in_reach = benchmark_placements(every)
-    todo = scene_placements() + bench
+    todo = scene_placements() + ([] if args.scenes_only else bench)
+    config = [] if args.config is None else ["--config", args.config]
+    if args.patient_bus:
+        config = ["--config", patient_config(args.config)]
     if args.limit is not None:
         todo = todo[: args.limit]
     start = time.monotonic()
     rows = []
     for k, p in enumerate(todo):
-        row = one(p, args.via, foods)
+        row = one(p, args.via, foods, config)
         rows.append(row)
         print(f"[{k + 1}/{len(todo)}] {row['placement']}: {row['result']} ({row['reason']})",
               file=sys.stderr, flush=True)
@@ -232,7 +267,10 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"command": "nice .venv/bin/python benchmarks/feed_port.py"
                        + ("" if every == 8 else f" --every {every}")
                        + ("" if args.via == "port" else f" --via {args.via}")
-                       + ("" if args.limit is None else f" --limit {args.limit}"),
+                       + ("" if args.limit is None else f" --limit {args.limit}")
+                       + (" --scenes-only" if args.scenes_only else "")
+                       + ("" if args.config is None else f" --config {args.config}")
+                       + (" --patient-bus" if args.patient_bus else ""),
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "commit": commit, "machine": describe("dynamixel-sdk"),
             "via_text": ("over a port: `trunkbot feed --port` against `trunkbot virtual-bus` "
@@ -243,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
             "sample_text": ("all of them" if every == 1 else
                             f"the seeded 1/{every} sample `feeding.py --every {every}` takes"),
             "scenes": len(builtin_scenes()), "sampled": sampled, "in_reach": in_reach,
+            "scenes_only": args.scenes_only, "config": args.config,
+            "patient_bus": args.patient_bus,
             "wall_min": (time.monotonic() - start) / 60}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(report(rows, meta))
