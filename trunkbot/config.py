@@ -58,6 +58,9 @@ class ServoSpec:
     offset_ticks: int = 0
     min_ticks: int = 0
     max_ticks: int = 4095
+    # (register, value) of the position-loop gains bring-up writes (RAM, every start): the
+    # config's `gains` for this model, overridden by the servo's own; () leaves the firmware's
+    gains: tuple[tuple[str, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -286,8 +289,17 @@ def _servos(f: schema.TrunkFile, n: int) -> tuple[ServoSpec, ...]:
                        direction=pick(s.direction, d.direction),
                        offset_ticks=pick(s.offset_ticks, d.offset_ticks),
                        min_ticks=pick(s.min_ticks, d.min_ticks),
-                       max_ticks=pick(s.max_ticks, d.max_ticks)) for s in listed]
+                       max_ticks=pick(s.max_ticks, d.max_ticks),
+                       gains=_gains(f, s, pick(s.model, d.model))) for s in listed]
     return tuple(sorted(specs, key=lambda s: (s.joint, ROLES.index(s.role))))
+
+
+def _gains(f: schema.TrunkFile, s: schema.Servo, model: str) -> tuple[tuple[str, int], ...]:
+    """The gain registers of servo ``s``: its model's `gains`, then its own on top."""
+    values = f.gains[model].registers() if model in f.gains else {}
+    if s.gains is not None:
+        values.update(s.gains.registers())
+    return tuple(sorted(values.items()))
 
 
 def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkConfig:

@@ -73,6 +73,32 @@ def _eeprom_differences(bus: DynamixelBus, report: ChainReport
     return diffs
 
 
+def _gain_differences(bus: DynamixelBus, report: ChainReport
+                      ) -> list[tuple[int, str, int, int]]:
+    """(id, register, on the servo, configured) for the config's gains a servo lacks."""
+    good = {sid for sid in report.found} - {sid for sid, _, _ in report.wrong_model}
+    try:
+        return bus.gain_differences(good)
+    except BusError:
+        return []  # a servo that went silent since the survey: the next check says missing
+
+
+def _gain_warnings(gains: list[tuple[int, str, int, int]]) -> list[str]:
+    """One line per gain register that differs. Not a problem: gains are RAM, back at their
+    factory values after every power-up, and every motion command writes them at bring-up."""
+    by_register: dict[str, list[tuple[int, int, int]]] = {}
+    for sid, name, have, want in gains:
+        by_register.setdefault(name, []).append((sid, have, want))
+    out = []
+    for name, rows in by_register.items():
+        sid, have, want = rows[0]
+        more = f" (and {len(rows) - 1} more)" if len(rows) > 1 else ""
+        out.append(f"{name} differs on {len(rows)} servo(s): id {sid} has {have}, the config "
+                   f"says {want}{more}; it is RAM: every motion command writes it at bring-up, "
+                   f"--apply writes it now")
+    return out
+
+
 def _outside_limits(bus: DynamixelBus, report: ChainReport) -> list[str]:
     """Servos that sit outside their position limits: torque on would be refused there."""
     wrong = {sid for sid, _, _ in report.wrong_model}
@@ -116,14 +142,16 @@ def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False
         latched = _hardware_errors(bus, report)
     diffs = _eeprom_differences(bus, report)
     expired = _expired_watchdogs(bus, report)
+    gains = _gain_differences(bus, report)
     applied = False
-    if apply and (diffs or expired) and report.ok:
+    if apply and (diffs or expired or gains) and report.ok:
         # the EEPROM settings, and the RAM ones (Bus Watchdog 0 first); a chain that holds a
         # pose is refused unless --release-torque says the trunk is supported
         bus.configure(release_torque=release_torque)
         applied = True
         diffs = _eeprom_differences(bus, report)
         expired = _expired_watchdogs(bus, report)
+        gains = _gain_differences(bus, report)
     problems = list(report.problems)
     if not report.found:
         problems = [f"no servo answered at {bus.baud} baud: find them with 'trunkbot scan "
@@ -141,7 +169,7 @@ def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False
                         "the config; fix the servos listed above first")
     problems += _outside_limits(bus, report)
     problems += expired
-    warnings: list[str] = []
+    warnings: list[str] = _gain_warnings(gains)
     if report.found and not report.fast_sync_read:
         warnings.append("firmware without Fast Sync Read: the loop uses Sync Read (slower)")
     if bus.latency_ms is not None and bus.latency_ms > RECOMMENDED_MS:
@@ -174,6 +202,8 @@ def inspect(bus: DynamixelBus, rate_hz: float, apply: bool, reboot: bool = False
         "problems": problems, "warnings": warnings + bus.warnings,
         "settings_differences": [{"id": sid, "register": name, "servo": have, "config": want}
                                  for sid, name, have, want in diffs],
+        "gains_differ": [{"id": sid, "register": name, "servo": have, "config": want}
+                         for sid, name, have, want in gains],
         "hardware_errors": [
             {"id": sid, "joint": spec_of[sid].joint, "role": spec_of[sid].role, "bits": bits,
              "errors": decode_hardware_error(bits), "advice": hardware_error_advice(bits),

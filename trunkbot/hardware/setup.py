@@ -18,6 +18,7 @@ from trunkbot.hardware import control_table as ct
 from trunkbot.hardware.commissioning import CommissioningBus
 from trunkbot.hardware.faults import decode_hardware_error, hardware_error_advice
 from trunkbot.hardware.readings import ChainReport
+from trunkbot.schema.trunk import GAIN_REGISTERS
 
 # What configure() keeps in the EEPROM; the rest it sets in RAM at every start.
 EEPROM_SETTINGS = ("Return Delay Time", "Drive Mode", "Homing Offset", "Operating Mode",
@@ -71,7 +72,23 @@ class SetupBus(CommissioningBus):
             "Profile Acceleration": self.profile_acceleration,
             "Profile Velocity": self.profile_velocity,
             "Bus Watchdog": self.watchdog_ms // 20,
+            # the config's position-loop gains (RAM): the firmware's own where it sets none
+            **dict(self.servos[k].gains),
         }
+
+    def gain_differences(self, ids: set[int] | None = None) -> list[tuple[int, str, int, int]]:
+        """(id, register, value, configured) for every configured gain the servo (of ``ids``,
+        default all) does not hold: RAM, so a servo powered up since the last bring-up has
+        its factory gains."""
+        out = []
+        for spec in self.servos:
+            if ids is not None and spec.id not in ids:
+                continue
+            for name, want in spec.gains:
+                have = self.read_register(spec.id, name)
+                if have != want:
+                    out.append((spec.id, name, have, want))
+        return out
 
     def torque_off(self) -> None:
         """Torque off on every servo (each write acknowledged)."""
@@ -116,7 +133,8 @@ class SetupBus(CommissioningBus):
 
         EEPROM (only where the value differs): Return Delay Time, Drive Mode and Homing
         Offset (0), Operating Mode (position control), Min/Max Position Limit.
-        RAM: Profile Acceleration/Velocity, Bus Watchdog.
+        RAM: Profile Acceleration/Velocity, Bus Watchdog, and the config's position-loop
+        gains (Position P/I/D Gain, Feedforward 1st/2nd Gain; docs/configuration.md).
 
         The EEPROM is locked while torque is on, but a chain whose servos hold torque is
         holding a pose (a trunk left holding by the last run): it is never let go unless
@@ -181,6 +199,10 @@ class SetupBus(CommissioningBus):
         self.write_register(sid, "Bus Watchdog", 0)
         if values["Bus Watchdog"]:
             self.write_register(sid, "Bus Watchdog", values["Bus Watchdog"])
+        # RAM, writable with torque on: a holding chain takes its new gains without a jump
+        for name in GAIN_REGISTERS.values():
+            if name in values:
+                self.write_register(sid, name, values[name])
 
     def torque_on_safely(self) -> np.ndarray:
         """Make each present position the goal, then enable torque: nothing jumps.

@@ -140,6 +140,34 @@ def _check_model(name: str | None) -> None:
         raise At("model", f"unknown model '{name}' (known: {', '.join(sorted(models))})")
 
 
+# Position-loop gain keys -> the X-series RAM registers they set (e-manual, "Position PID Gain,
+# Feedforward 1st/2nd Gains"; each 0..16383). Bring-up writes them at every start.
+GAIN_REGISTERS = {
+    "position_p": "Position P Gain", "position_i": "Position I Gain",
+    "position_d": "Position D Gain", "feedforward_1st": "Feedforward 1st Gain",
+    "feedforward_2nd": "Feedforward 2nd Gain",
+}
+
+
+def _gain(what: str) -> object:
+    return Field(None, ge=0, le=16383, description=f"{what} (0..16383); default: the firmware's")
+
+
+class Gains(Strict):
+    """Gains for one servo class or one servo: the keys set are written, the others are left
+    at the servo's own value (the factory default after power-up)."""
+
+    position_p: int | None = _gain("Position P Gain (84), KPP = value/128")
+    position_i: int | None = _gain("Position I Gain (82), KPI = value/65536")
+    position_d: int | None = _gain("Position D Gain (80), KPD = value/16")
+    feedforward_1st: int | None = _gain("Feedforward 1st Gain (90), velocity, K = value/4")
+    feedforward_2nd: int | None = _gain("Feedforward 2nd Gain (88), acceleration, K = value/4")
+
+    def registers(self) -> dict[str, int]:
+        """register name -> value, for the keys that are set."""
+        return {GAIN_REGISTERS[k]: v for k, v in self.model_dump().items() if v is not None}
+
+
 class Servo(Strict):
     joint: int = Field(ge=0, lt=MAX_JOINTS, description="joint index (0 = root)")
     role: Literal["head", "pitch"] = Field(description="which axis it drives")
@@ -150,6 +178,8 @@ class Servo(Strict):
                                      "servo_defaults")
     min_ticks: int = Field(None, ge=0, le=4095, description="default: servo_defaults")
     max_ticks: int = Field(None, ge=0, le=4095, description="default: servo_defaults")
+    gains: Gains | None = Field(None, description="this servo's own position-loop gains; "
+                                "they win over the model's in `gains`")
 
     @model_validator(mode="after")
     def _model_known(self) -> Servo:
@@ -292,6 +322,8 @@ class TrunkFile(Strict):
     servos: list[Servo] = Field(None, max_length=2 * MAX_JOINTS, description="default: "
                                        "joint i head id 2i+1, pitch id 2i+2")
     bus: Bus = Field(default_factory=Bus)
+    gains: dict[Name, Gains] = Field(default_factory=dict, max_length=64, description="position"
+                                     "-loop gains by servo model, written at every bring-up")
     calibration: str | None = Field(None, min_length=1, max_length=4096, description="a "
                                     "calibration file, relative to this file's folder")
     mass: Mass = Field(default_factory=Mass)
@@ -336,6 +368,7 @@ class TrunkFile(Strict):
                                          f"{len(self.mass.segments_kg)}")
         self._check_servos(n)
         self._check_speed()
+        self._check_gains()
         if self.gripper is not None:
             for s in self.servos or ():
                 if s.id == self.gripper.id:
@@ -402,6 +435,13 @@ class TrunkFile(Strict):
                                                f"body): joint {s.joint}'s head and pitch must "
                                                f"both be {model} (the other is "
                                                f"{other.model or default})")
+
+    def _check_gains(self) -> None:
+        for name in self.gains:
+            try:
+                _check_model(name)
+            except At as exc:
+                raise At(f"gains.{name}", exc.message) from None
 
     def _check_speed(self) -> None:
         v = self.motion_limits.velocity_dps

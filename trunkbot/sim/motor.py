@@ -6,6 +6,11 @@ Duclusaud et al. 2024, "Better Actuator Models" (arXiv 2410.08650), model a Dyna
   X-series gains are ``KPP = P/128``, ``KPI = I/65536``, ``KDP = D/16`` (e-manual, "Position
   Control Mode"), PWM in units of 0.113 % (885 = 100 % duty). BAM's fitted ``error_gain`` for the
   XC330 (0.005755 duty per rad per unit of P) is exactly 4096/2π / 128 / 885;
+- the feedforward terms: ``KFF1st = FF1/4`` times the profile's velocity and ``KFF2nd = FF2/4``
+  times its acceleration, added to the PWM (e-manual, "Feedforward 1st/2nd Gains"; the
+  e-manual's constants include the sampling time: here, as for the D term, derivatives are per
+  millisecond, pulses/ms and pulses/ms², so FF1 ≈ 885·4/(no-load speed in pulses/ms) cancels
+  the back-EMF a move at that speed meets);
 - the motor: ``τ = (kt/R)·V·duty − (kt²/R)·ω`` at the output shaft (gear ratio folded in);
 - friction beyond Coulomb–viscous: a Stribeck static part and a part that grows with the load
   the gearbox transmits (BAM's "M6" family), plus the rotor's reflected inertia (armature).
@@ -22,10 +27,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from trunkbot.hardware.control_table import TICKS_PER_TURN, model
 
 PWM_FULL = 885  # PWM register units for 100 % duty
 PULSES_PER_RAD = TICKS_PER_TURN / (2.0 * math.pi)
+
+
+def feedforward_pwm(ff1: np.ndarray, ff2: np.ndarray, velocity_pulses_s: np.ndarray,
+                    accel_pulses_s2: np.ndarray) -> np.ndarray:
+    """The feedforward part of the firmware's PWM (register units): Feedforward 1st Gain on
+    the profile's velocity, 2nd on its acceleration, with time in ms (as the D term)."""
+    return ff1 / 4.0 * velocity_pulses_s / 1e3 + ff2 / 4.0 * accel_pulses_s2 / 1e6
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,9 @@
 their own control table and profile generator (Position Trajectory); the world turns each
 servo's profile into torque the way an X-series servo does (`trunkbot.sim.motor`, after BAM):
 
-    PWM  = KPP·e + KPI·Σe + KDP·Δe     (e = profile − present, pulses; gains from the servo's
-                                         own Position P/I/D Gain registers, read every sync)
+    PWM  = KPP·e + KPI·Σe + KDP·Δe + KFF1·v + KFF2·a
+                                        (e = profile − present, pulses; v, a the profile's;
+                                         gains from the servo's own registers, every sync)
     duty = clip(PWM, ±min(PWM Limit, |Goal PWM|)) / 885
     τ    = (kt/R)·V_in·duty − (kt²/R)·ω − friction(ω, τ)    on the joint, × the servo's direction
 
@@ -15,8 +16,9 @@ identical results. Present Position/Velocity/Current/Load/PWM/Moving/Input Volta
 simulation. Overload latches like the firmware's: output held at its PWM limit for
 ``OVERLOAD_AFTER_S`` (the emulator's figure) sets the bit and, as Shutdown says, takes torque off.
 
-What is not modelled: the firmware's feedforward gains, the velocity loop of Velocity mode (its
-profile is tracked by the position loop), current-based position mode's current limit, PWM
+Feedforward 1st/2nd Gain add the profile's velocity and acceleration to the PWM
+(`trunkbot.sim.motor.feedforward_pwm`). What is not modelled: the velocity loop of Velocity
+mode (its profile is tracked by the position loop), current-based position mode's current limit, PWM
 Slope, temperature. A joint whose servo never had torque on rests as on its stand (held by a
 large friction), so a dry run starts at its rest pose rather than from a trunk that fell
 before the bring-up; once torque has been on, torque off leaves the joint limp.
@@ -38,7 +40,7 @@ from trunkbot.export.mjcf import TIMESTEP_S, to_mjcf
 from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
-from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL
+from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
 log = logging.getLogger(__name__)
@@ -120,6 +122,8 @@ class PhysicsWorld:
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
         self._profile = np.array([s._pos for s in self.servos])
+        self._profile_v = np.zeros(len(self.servos))  # pulses/s, for the feedforward
+        self._profile_t = self.t
         self._busy = False
         self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
@@ -217,6 +221,11 @@ class PhysicsWorld:
         kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
         limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
         homing = regs[:, 5]
+        span_v = max(now - self._profile_t, 1e-9)
+        profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
+        ff = feedforward_pwm(regs[:, 6], regs[:, 7], profile_v,
+                             (profile_v - self._profile_v) / span_v)
+        self._profile_v = profile_v
         m, d, mj = self.model, self.data, self.mj
         steps = int((now - self.t) / self.dt + 1e-9)
         if steps > MAX_CATCHUP_STEPS:
@@ -239,9 +248,14 @@ class PhysicsWorld:
             present = self.centre + homing + self.direction * q * PULSES_PER_RAD
             error = goal - present
             self.integral += error * ms_per_step
-            pwm = kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+            pwm = (kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+                   + ff)
             self.last_error = error
             sat = on & (np.abs(pwm) >= limit)
+            # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated output
+            # does not integrate further in the direction that saturates it
+            wind = sat & (np.sign(error) == np.sign(pwm))
+            self.integral[wind] -= error[wind] * ms_per_step
             duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
             # the driven motor's own torque (back-EMF braking is the joint damping below,
             # integrated implicitly by MuJoCo)
@@ -261,6 +275,7 @@ class PhysicsWorld:
             self.monitor.on_step(start + (k + 1) * self.dt, goal, present, np.abs(self.torque))
         self.t = start + steps * self.dt
         self._profile = target
+        self._profile_t = now
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
             servos[i]._pos = float(self.centre[i] + homing[i]
                                    + self.direction[i] * d.qpos[self.qadr[i]] * PULSES_PER_RAD)
@@ -278,7 +293,7 @@ class PhysicsWorld:
             self.saturated_s[i] = 0.0
 
     _REGISTERS = ("Position P Gain", "Position I Gain", "Position D Gain", "PWM Limit",
-                  "Goal PWM", "Homing Offset")
+                  "Goal PWM", "Homing Offset", "Feedforward 1st Gain", "Feedforward 2nd Gain")
 
     def _read_registers(self) -> np.ndarray:
         """(S, 6): the `_REGISTERS` of every servo, straight from its memory (this runs on
