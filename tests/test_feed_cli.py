@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+import yaml
 
 from trunkbot.motion.motion_file import read_motion
 
@@ -117,8 +118,9 @@ def test_the_stall_threshold_comes_from_the_config(tmp_path):
     # motion_limits.tracking_error_deg: a user with a springy trunk may need more, a careful
     # one less; here so little that the normal lag of the servos counts as a stall
     cfg = tmp_path / "strict.yaml"
-    cfg.write_text((REPO / "trunkbot" / "data" / "trunk.yaml").read_text()
-                   + "\nmotion_limits: {tracking_error_deg: 0.01, tracking_window_s: 0.05}\n")
+    doc = yaml.safe_load((REPO / "trunkbot" / "data" / "trunk.yaml").read_text())
+    doc.setdefault("motion_limits", {}).update(tracking_error_deg=0.01, tracking_window_s=0.05)
+    cfg.write_text(yaml.safe_dump(doc))
     res = feed("nut", "--scene", "table", "--config", str(cfg))
     assert res.returncode == 5, res.stderr
     assert "tracking error" in json.loads(res.stdout)["executed"]["stopped"]
