@@ -301,18 +301,19 @@ def test_a_recording_that_falls_behind_keeps_the_real_sample_times(tmp_path):
 
 
 def test_a_file_that_accelerates_too_hard_is_slowed_down_and_says_where(tmp_path):
-    # j0 head flips ±0.3° every 10 ms: 60°/s, within the root servo's speed, but about
-    # 12,000°/s², far above the few hundred °/s² the config allows
+    # j0 head flips ±a every 10 ms: 80 % of the root servo's speed limit (±0.22° on the
+    # shipped trunk), but about 9,000°/s², far above the few hundred °/s² the config allows
     from trunkbot.motion.motion_file import MotionMeta, MotionWriter
     from trunkbot.motion.timing import joint_limits
 
     allowed = math.degrees(joint_limits(CFG).acceleration[0, 0])
+    a = 0.8 * math.degrees(joint_limits(CFG).velocity[0, 0]) * 0.01 / 2
 
     path = tmp_path / "flip.csv"
     with MotionWriter(path, MotionMeta.for_trunk(CFG, "test", rate_hz=100)) as w:
         for k in range(101):
             q = np.zeros((N, 2))
-            q[0, 0] = math.radians(10.0 + (0.3 if k % 2 else -0.3) * (20 <= k <= 80))
+            q[0, 0] = math.radians(10.0 + (a if k % 2 else -a) * (20 <= k <= 80))
             w.write(k * 0.01, q)
     res = trunkbot_cli("replay", str(path), "--dry-run", "--json")
     assert res.returncode == 0, res.stderr
