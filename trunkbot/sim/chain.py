@@ -275,7 +275,9 @@ class Chain:
             return self._status(target, ErrorCode.CRC)
         self.packets_received += 1
         for s in listeners:
-            if item.id in (BROADCAST_ID, s.id, s.get("Secondary(Shadow) ID")):
+            if s.plant is not None and s._present_stale:
+                s.plant.sync(s._t, force=True)  # every packet brings a plant up to its servos
+            if item.id in (BROADCAST_ID, s.id, s._raw("Secondary(Shadow) ID")):
                 s.note_instruction()
         handler = _HANDLERS.get(item.instruction)
         if handler is None:

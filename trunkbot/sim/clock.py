@@ -65,8 +65,7 @@ class VirtualClock:
         self.wire_time = wire_time
 
     def now(self) -> float:
-        with self._lock:
-            return self._t
+        return self._t  # one attribute read is atomic: no lock (it is read very often)
 
     def advance(self, seconds: float) -> float:
         """Move time forward by ``seconds`` (>= 0) and return the new time."""

@@ -39,6 +39,7 @@ from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
 from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL
+from trunkbot.sim.present import present_block
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
 log = logging.getLogger(__name__)
@@ -121,7 +122,12 @@ class PhysicsWorld:
         self._virtual = bool(getattr(chain.clock, "virtual", False))
         self._profile = np.array([s._pos for s in self.servos])
         self._busy = False
-        self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
+        self._layouts = {s.id: (present_block(s.spec),
+                                s.spec.register("Moving Threshold").address,
+                                s.spec.register("Goal Position").address) for s in self.servos}
+        self._voltage = [round(v * 10) for v in self.supply_v]
+        self._lists_version = -1
+        self._lists: tuple = ()
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
         self._written: dict[int, tuple] = {}
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
@@ -148,62 +154,51 @@ class PhysicsWorld:
         finally:
             self._busy = False
 
-    @staticmethod
-    def _layout_of(spec) -> dict[str, tuple[int, int, bool]]:
-        """(address, size, signed) of the Present* registers; "Present Load" is Present
-        Current on models with a current sensor (same address)."""
-        layout = {}
-        for name in ("Present Position", "Position Trajectory", "Present Velocity",
-                     "Velocity Trajectory", "Present PWM", "Present Input Voltage", "Moving",
-                     "Moving Status", "Present Temperature", "Realtime Tick",
-                     "Moving Threshold"):
-            reg = spec.register(name)
-            layout[name] = (reg.address, reg.size, reg.signed)
-        reg = spec.register("Present Current" if spec.has_current_sensor else "Present Load")
-        layout["Present Load"] = (reg.address, reg.size, True)
-        return layout
-
     def write_present(self, servo) -> None:
         """The servo's Present* registers from the simulation (its profile gives Position and
         Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
         after every write and before every read."""
         self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
         k = self._index[servo.id]
-        mem, lay = servo.memory, self._layouts[servo.id]
+        mem = servo.memory
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
         key = (self._version, servo._pos, servo._vel, mem[64])
         if self._written.get(servo.id) == key:
             return
         self._written[servo.id] = key
-        profile = round(servo._pos)
-        profile_v = round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
+        if self._lists_version != self._version:
+            self._lists = (self._pos_ticks.astype(int).tolist(),
+                           self._vel_units.astype(int).tolist(), self._loads(),
+                           np.rint(self.duty * PWM_FULL).astype(int).tolist())
+            self._lists_version = self._version
+        positions, velocities, loads, pwms = self._lists
+        block, threshold_at, goal_at = self._layouts[servo.id]
         moving = servo._moving()
-        vel = int(self._vel_units[k])
-        pos = int(self._pos_ticks[k])
-        if servo.spec.has_current_sensor:
-            unit = servo.spec.current_unit_ma or 1.0
-            load = round(self.torque[k] / self.kt[k] * 1000.0 / unit)
-        else:
-            load = round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000)
+        vel, pos = velocities[k], positions[k]
         status = 0
-        if servo.torque_on and not moving and abs(servo._raw("Goal Position") - pos) <= 1:
+        goal = int.from_bytes(mem[goal_at:goal_at + 4], "little", signed=True)
+        if servo.torque_on and not moving and abs(goal - pos) <= 1:
             status |= 0x01
         if moving:
             status |= 0x02 | (servo._profile_type << 4)
-        threshold = mem[lay["Moving Threshold"][0]] | (mem[lay["Moving Threshold"][0] + 1] << 8)
-        values = {
-            "Present Position": pos, "Position Trajectory": profile,
-            "Present Velocity": vel, "Velocity Trajectory": profile_v,
-            "Present PWM": round(self.duty[k] * PWM_FULL), "Present Load": load,
-            "Present Input Voltage": round(self.supply_v[k] * 10),
-            "Moving": 1 if moving or abs(vel) > threshold else 0, "Moving Status": status,
-            "Present Temperature": round(servo.temperature_c),
-            "Realtime Tick": int(servo.clock.now() * 1000) % 32768,
-        }
-        for name, v in values.items():
-            a, size, signed = lay[name]
-            mem[a:a + size] = int(v).to_bytes(size, "little", signed=signed)
+        threshold = mem[threshold_at] | (mem[threshold_at + 1] << 8)
+        block.pack_into(
+            mem, int(servo.clock.now() * 1000) % 32768,
+            1 if moving or abs(vel) > threshold else 0, status, pwms[k], loads[k], vel, pos,
+            round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT), round(servo._pos),
+            self._voltage[k], round(servo.temperature_c))
+
+    def _loads(self) -> list[int]:
+        """Present Current (its units) or Present Load (0.1 %) of every servo, now."""
+        out = []
+        for k, s in enumerate(self.servos):
+            if s.spec.has_current_sensor:
+                unit = s.spec.current_unit_ma or 1.0
+                out.append(round(self.torque[k] / self.kt[k] * 1000.0 / unit))
+            else:
+                out.append(round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000))
+        return out
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, now: float) -> None:
@@ -228,37 +223,44 @@ class PhysicsWorld:
             steps = MAX_CATCHUP_STEPS
         start, span = self.t, max(now - self.t, 1e-12)
         previous = self._profile
+        delta = target - previous
         self.integral[~on] = 0.0
         stand = ~self.ever_on
         ms_per_step = self.dt * 1000.0
+        # constant over the batch (bitwise the same as computing them at every step; the
+        # direction is ±1, so direction·q·P and q·(direction·P) round alike)
+        base = self.centre + homing
+        scale = self.direction * PULSES_PER_RAD
+        drive = self.k_volt * self.supply_v
+        emf = np.where(on, self.k_emf * self.direction, 0.0)
+        m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
+        qadr, dof, dt = self.qadr, self.dof, self.dt
         for k in range(steps):
-            frac = ((k + 1) * self.dt) / span
-            goal = previous + (target - previous) * min(1.0, frac)
-            q = d.qpos[self.qadr]
-            w = d.qvel[self.dof]
-            present = self.centre + homing + self.direction * q * PULSES_PER_RAD
+            frac = ((k + 1) * dt) / span
+            goal = previous + delta * min(1.0, frac)
+            q = d.qpos[qadr]
+            w = d.qvel[dof]
+            present = base + scale * q
             error = goal - present
             self.integral += error * ms_per_step
             pwm = kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
             self.last_error = error
             sat = on & (np.abs(pwm) >= limit)
             duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
-            # the driven motor's own torque (back-EMF braking is the joint damping below,
+            # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
-            torque = self.k_volt * self.supply_v * duty
-            speed = np.abs(w)
-            friction = (self.coulomb + self.static * np.exp(-(speed / self.stribeck) ** 2)
+            torque = drive * duty
+            friction = (self.coulomb + self.static * np.exp(-(np.abs(w) / self.stribeck) ** 2)
                         + self.load_fric * np.abs(torque))
-            m.dof_frictionloss[self.dof] = np.where(stand, _STAND_FRICTION_NM, friction)
-            m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
-            d.qfrc_applied[self.dof] = self.direction * torque
+            m.dof_frictionloss[dof] = np.where(stand, _STAND_FRICTION_NM, friction)
+            d.qfrc_applied[dof] = self.direction * torque
             mj.mj_step(m, d)
             self.monitor.hold()
-            self.saturated_s = np.where(sat, self.saturated_s + self.dt, 0.0)
+            self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
             # what the current sensor sees: drive minus back-EMF
-            self.torque = torque - np.where(on, self.k_emf * self.direction * w, 0.0)
+            self.torque = torque - emf * w
             self.duty = duty
-            self.monitor.on_step(start + (k + 1) * self.dt, goal, present, np.abs(self.torque))
+            self.monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
         self.t = start + steps * self.dt
         self._profile = target
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn

@@ -62,6 +62,7 @@ from trunkbot.hardware.control_table import (
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.plant import Plant
+from trunkbot.sim.present import present_block
 from trunkbot.sim.protocol import ErrorCode
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
@@ -78,6 +79,7 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 OVERLOAD_AFTER_S = 1.0
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
+
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,11 @@ class EmulatedServo:
         self.firmware = spec.firmware_default if firmware is None else firmware
         self.memory = bytearray(spec.table_size)
         self._at = _Addresses.of(spec)
+        # (address, end, signed, size) by name: `_raw`/`set` run tens of thousands of times a
+        # second, and the Register objects' lookup and decode cost most of that
+        self._fields = {r.name: (r.address, r.end, r.signed, r.size) for r in spec.registers}
+        self._present = present_block(spec)
+        self._covering: dict[tuple[int, int], tuple[list[Register], int]] = {}
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -158,13 +165,22 @@ class EmulatedServo:
         return self._raw(name)
 
     def _raw(self, name: str) -> int:
-        reg = self.spec.register(name)
-        return reg.decode(bytes(self.memory[reg.address: reg.end]))
+        try:
+            a, e, signed, _ = self._fields[name]
+        except KeyError:
+            self.spec.register(name)  # the KeyError that names the model
+            raise
+        return int.from_bytes(self.memory[a:e], "little", signed=signed)
 
     def set(self, name: str, value: int) -> None:
         """Store ``value`` in register ``name`` without any check (the firmware's own writes)."""
-        reg = self.spec.register(name)
-        self.memory[reg.address: reg.end] = reg.encode(int(value))
+        try:
+            a, e, signed, size = self._fields[name]
+        except KeyError:
+            self.spec.register(name)
+            raise
+        value = int(value)
+        self.memory[a:e] = value.to_bytes(size, "little", signed=signed and value < 0)
 
     def value(self, name: str) -> int:
         """Value of register ``name`` as a READ would return it now (motion updated)."""
@@ -287,7 +303,9 @@ class EmulatedServo:
             return error
         before_torque = self.torque_on
         before_mode = self.memory[self._at.operating_mode]
-        before_offset = self._raw("Homing Offset")
+        offset_at = self._fields["Homing Offset"]
+        touches_offset = address < offset_at[1] and address + len(data) > offset_at[0]
+        before_offset = self._raw("Homing Offset") if touches_offset else None
         self.memory[address: address + len(data)] = data
         if self._indirect:
             for i, b in enumerate(data):
@@ -360,6 +378,13 @@ class EmulatedServo:
 
     # ------------------------------------------------------------------ checks
     def _registers_covering(self, address: int, length: int) -> tuple[list[Register], int]:
+        key = (address, length)  # a function of the model's table only: looked up once
+        found = self._covering.get(key)
+        if found is None:
+            found = self._covering[key] = self._find_registers(address, length)
+        return found
+
+    def _find_registers(self, address: int, length: int) -> tuple[list[Register], int]:
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return [], ErrorCode.ACCESS
         regs: list[Register] = []
@@ -417,9 +442,10 @@ class EmulatedServo:
         return self.memory[pointer] | (self.memory[pointer + 1] << 8)
 
     # ------------------------------------------------------------------ side effects
-    def _after_write(self, before_torque: bool, before_mode: int, before_offset: int) -> None:
-        offset = self._raw("Homing Offset")
-        if offset != before_offset:
+    def _after_write(self, before_torque: bool, before_mode: int, before_offset: int | None
+                     ) -> None:
+        offset = self._raw("Homing Offset") if before_offset is not None else None
+        if offset is not None and offset != before_offset:
             # Present Position = actual position + Homing Offset: the horn stays put, the
             # number that describes it moves
             self._pos += offset - before_offset
@@ -435,7 +461,10 @@ class EmulatedServo:
         if self.memory[self._at.operating_mode] != before_mode:
             self.set("Goal Position", round(self._pos))
             self._planned_goal = None
-        self._refresh_present()
+        # the Present* items are rewritten before the next read; a plant still moves up to now
+        self._present_stale = True
+        if self.plant is not None:
+            self.plant.sync(self._t, force=True)
 
     def _torque_off(self) -> None:
         self.memory[self._at.torque_enable] = 0
@@ -554,13 +583,8 @@ class EmulatedServo:
             return
         pos = round(self._pos)
         vel_units = round(self._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
-        self.set("Present Position", pos)
-        self.set("Position Trajectory", pos)
-        self.set("Present Velocity", vel_units)
-        self.set("Velocity Trajectory", vel_units)
         moving = self._moving()
         threshold = self._raw("Moving Threshold")
-        self.set("Moving", 1 if moving or abs(vel_units) > threshold else 0)
         status = 0
         settled = (self.torque_on and not moving
                    and self.memory[self._at.operating_mode] in _POSITION_MODES)
@@ -568,21 +592,21 @@ class EmulatedServo:
             status |= 0x01
         if moving:
             status |= 0x02 | (self._profile_type << 4)
-        self.set("Moving Status", status)
         load = self._load_fraction()
         pwm = 0.0
         if self.torque_on:
             no_load = self.spec.no_load_speed_rpm * TICKS_PER_TURN / 60.0
             pwm = max(-1.0, min(1.0, self._vel / no_load + load))
-        self.set("Present PWM", round(pwm * 885))
-        if self.spec.has("Present Current"):
+        if self.spec.has_current_sensor:
             unit = self.spec.current_unit_ma or 1.0
-            self.set("Present Current", round(load * self.spec.stall_current_a * 1000 / unit))
+            load_value = round(load * self.spec.stall_current_a * 1000 / unit)
         else:
-            self.set("Present Load", round(max(-1.0, min(1.0, load)) * 1000))
-        self.set("Present Input Voltage", round(self.spec.rated_voltage_v * 10))
-        self.set("Present Temperature", round(self.temperature_c))
-        self.set("Realtime Tick", int(self.clock.now() * 1000) % 32768)
+            load_value = round(max(-1.0, min(1.0, load)) * 1000)
+        self._present.pack_into(
+            self.memory, int(self.clock.now() * 1000) % 32768,
+            1 if moving or abs(vel_units) > threshold else 0, status, round(pwm * 885),
+            load_value, vel_units, pos, vel_units, pos, round(self.spec.rated_voltage_v * 10),
+            round(self.temperature_c))
 
     def _load_fraction(self) -> float:
         """Fraction of stall torque the motor is giving: holding, accelerating, a load."""
