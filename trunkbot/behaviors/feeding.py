@@ -19,6 +19,7 @@ through the food (the grasping spheres may touch it), servo speeds, and the stat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +41,7 @@ from trunkbot.behaviors.foods import (
     scene_for_point,
 )
 from trunkbot.behaviors.load import LoadReport, worst_load
+from trunkbot.behaviors.wrap_squeeze import squeeze_plan
 from trunkbot.errors import PlanError, UsageError
 from trunkbot.model import TrunkModel
 from trunkbot.motion import keyframes as kf
@@ -107,6 +109,7 @@ class FeedPlan:
     scaling: str
     warnings: list[str] = field(default_factory=list)
     planner: str = "optimise"
+    squeeze_m: float = 0.0  # how far inside the food the wrap points aim once wrapped
 
     @property
     def duration_s(self) -> float:
@@ -145,6 +148,7 @@ class FeedPlan:
                            "t_s": self.load.t_s, "torque_nm": abs(self.load.torque_nm),
                            "stall_torque_nm": self.load.stall_nm, "ok": self.load_ok},
             "samples": int(self.trajectory.times.size),
+            "squeeze_m": self.squeeze_m,
             "warnings": self.warnings,
         }
 
@@ -464,6 +468,17 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         if opt.load_check == "warn":
             warnings.append(msg)
 
+    if grasp == "wrap":  # the flesh presses on the food (behaviors/wrap_squeeze.py)
+        sq = squeeze_plan(model, traj, grasp_t, eaten_t, position, food.radius_m,
+                          dist.squeeze_m, rate, limits, route.worlds and route.worlds.approach
+                          .with_(balls=route.worlds.approach.balls[1:]))
+        named = [dataclasses.replace(k, t_s=sq.shift(k.t_s, grasp_t, eaten_t)) for k in named]
+        traj, eaten_t = sq.trajectory, eaten_t + sq.close_s
+        food_m = checks.food_track(model, traj, position, route.hold, route.offset, grasp_t,
+                                   eaten_t)
+        scene_reports = [dataclasses.replace(r, start_s=p.start_s, duration_s=p.duration_s)
+                         for r, p in zip(scene_reports, traj.phases, strict=True)]
+        warnings += [sq.warning] if sq.warning else []
     return FeedPlan(
         trajectory=traj, food=food, grasp=grasp, side=side, mouth_mode=opt.mouth,
         scenes=scene_reports, key_poses=named, grasp_error_m=float(route.grasp_error_m),
@@ -471,6 +486,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         food_start_m=position, mouth_m=mouth, table=scene.table, food_m=food_m,
         eaten_s=eaten_t, scaling=scaling_of(route, opt),
         warnings=warnings, planner=opt.planner,
+        squeeze_m=sq.depth_m if grasp == "wrap" else 0.0,
     )
 
 

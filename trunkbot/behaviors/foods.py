@@ -45,6 +45,7 @@ class GraspDistances:
     approach_m: float = 0.10
     lift_m: float = 0.08
     wrap_gap_m: float = 0.004
+    squeeze_m: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,8 @@ def parse_foods(raw: Any, source: str) -> FoodBook:
     d = doc.defaults
     foods = {kind: Food(kind, f.radius_m, f.mass_kg, f.grasp, f.sequence, f.length_m)
              for kind, f in doc.foods.items()}
-    return FoodBook(source, foods, GraspDistances(d.approach_m, d.lift_m, d.wrap_gap_m))
+    return FoodBook(source, foods, GraspDistances(d.approach_m, d.lift_m, d.wrap_gap_m,
+                                                     d.squeeze_m))
 
 
 def _read_yaml(path: Path, source: str, what: str) -> Any:

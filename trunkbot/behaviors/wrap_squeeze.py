@@ -21,16 +21,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from trunkbot import ik
 from trunkbot.behaviors import grasp as g
 from trunkbot.model import TrunkModel
+from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.planning.collision import CHECK_TOL_M
 
 CLOSE_S = 0.4  # the dwell at the wrapped pose while the wrap closes (min-jerk)
 OPEN_S = 0.3  # the dwell at the mouth while it opens
+HEIGHT_WEIGHT = 5.0
+DAMPING_M = 0.05  # the least-squares damping (m per rad): a few degrees, not an exact fit
 
 
 @dataclass(frozen=True)
@@ -39,28 +44,50 @@ class Squeeze:
 
     offset: np.ndarray  # (N, 2) rad, zero outside the wrapping end
     goals: list[ik.Goal]  # the wrap points' goals inside the food
-    depth_m: float
+    depth_m: float  # how far inside the food's surface the wrap points aim (mean)
 
 
 def squeeze_offset(model: TrunkModel, q_wrapped: np.ndarray, food_at: np.ndarray,
-                   radius_m: float, depth_m: float) -> Squeeze:
-    """The bend that moves each wrap point ``depth_m`` inside the food's surface (along the
-    line from the food's centre through it), the point two before the first held still."""
-    q = np.asarray(q_wrapped, dtype=float)
-    pts = model.fk(q)
+                   radius_m: float, depth_m: float, iterations: int = 8) -> Squeeze:
+    """A small bend of the wrapping end's joints (from the one before the first wrap point's
+    segment on) that closes the wrap horizontally, like a ring tightening: the three wrap
+    points aim towards the food's vertical axis until their flesh would be ``depth_m`` inside
+    the food's surface, at their own height (a squeeze that also pressed down would push the
+    flesh into the table). Damped least squares, a few steps: the damping keeps the bend
+    small (a few degrees a joint) rather than meeting the aim exactly; `Squeeze.depth_m` is
+    how far inside the food the wrap points do aim."""
+    q0 = np.asarray(q_wrapped, dtype=float)
     c = np.asarray(food_at, dtype=float)
-    ks = g.wrap_points(model.n)
+    ks = np.array(g.wrap_points(model.n))
+    pts = model.fk(q0)
     goals = []
     for k in ks:
         v = pts[k] - c
-        dist = float(np.linalg.norm(v))
-        want = max(radius_m + float(model.radii[k]) - depth_m, 0.5 * dist)
-        goals.append(ik.Goal(k, c + v * (want / max(dist, 1e-9))))
-    anchor = max(0, ks[0] - 2)
-    res = ik.solve(model, [ik.Goal(anchor, pts[anchor]), *goals], start=q)
-    offset = res.angles - q
-    offset[:anchor] = 0.0  # only the wrapping end bends (the anchor's goal kept it still)
-    return Squeeze(offset, goals, depth_m)
+        gap = float(np.linalg.norm(v)) - radius_m - float(model.radii[k])
+        h = np.array([v[0], v[1], 0.0])
+        reach = float(np.linalg.norm(h))
+        move = min(gap + depth_m, 0.5 * reach)  # never past the food's axis
+        goals.append(ik.Goal(int(k), pts[k] - h / max(reach, 1e-9) * move))
+    target = np.concatenate([gl.position for gl in goals])
+    first = max(0, int(ks[0]) - 2)  # joints first.. move the wrapping end; P_first stays put
+    cols = slice(2 * first, 2 * model.n)
+    # heights held harder than the closing: the flesh over the table keeps its clearance
+    weight = np.tile([1.0, 1.0, HEIGHT_WEIGHT], len(ks))
+    q = q0.copy()
+    for _ in range(iterations):
+        p, jt = model.kinematics(q, ks)
+        err = target - p[ks].reshape(-1)
+        if float(np.abs(err).max()) < 1e-4:
+            break
+        j = jt.T[:, cols] * weight[:, None]  # (3G, DOF)
+        damp = DAMPING_M ** 2 * np.eye(j.shape[1])
+        step = np.linalg.solve(j.T @ j + damp, j.T @ (err * weight))
+        q.reshape(-1)[cols] += step
+        q = model.clip(q)
+    got = model.fk(q)[ks]
+    inside = [radius_m + float(model.radii[k]) - float(np.linalg.norm(got[i] - c))
+              for i, k in enumerate(ks)]
+    return Squeeze(q - q0, goals, float(np.mean(inside)))
 
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
@@ -91,17 +118,27 @@ def _dwell_at(traj: Trajectory, t_at: float, seconds: float, rate_hz: float
     return Trajectory(times, angles, tuple(phases), grip), extra
 
 
-def squeeze(traj: Trajectory, sq: Squeeze, grasp_t: float, release_t: float, rate_hz: float,
-            max_speed_rad_s: np.ndarray | None = None) -> tuple[Trajectory, float, float]:
+def _dwell_lengths(offset: np.ndarray, limits: JointLimits | None) -> tuple[float, float]:
+    """(close, open) dwell lengths (s) that keep the min-jerk bend within the limits: its
+    peak speed is 1.875 and its peak acceleration 5.774 times those of a constant move."""
+    close_s, open_s = CLOSE_S, OPEN_S
+    if limits is not None:
+        d = np.abs(offset)
+        need = max(float(np.max(1.875 * d / limits.velocity)),
+                   float(np.sqrt(np.max(5.774 * d / limits.acceleration))))
+        close_s, open_s = max(close_s, need), max(open_s, need)
+    return close_s, open_s
+
+
+def squeeze(model: TrunkModel, traj: Trajectory, sq: Squeeze, grasp_t: float,
+            release_t: float, rate_hz: float, limits: JointLimits | None = None
+            ) -> tuple[Trajectory, float, float]:
     """``traj`` with the wrap closing by ``sq.offset`` in a dwell at ``grasp_t`` (the wrapped
     pose, at rest), held until ``release_t`` (the food in the mouth), then opening in a
-    dwell there. The dwells are long enough that the bend stays within ``max_speed_rad_s``
-    (N, 2). Returns the trajectory and the two dwells' lengths (s)."""
-    close_s, open_s = CLOSE_S, OPEN_S
-    if max_speed_rad_s is not None:
-        # a min-jerk move peaks at 1.875 times its mean speed
-        need = float(np.max(1.875 * np.abs(sq.offset) / np.asarray(max_speed_rad_s)))
-        close_s, open_s = max(close_s, need), max(open_s, need)
+    dwell there. The dwells are long enough that the bend stays within ``limits``; every
+    sample stays within the joint limits. Returns the trajectory and the two dwells' lengths
+    (s)."""
+    close_s, open_s = _dwell_lengths(sq.offset, limits)
     out, closing = _dwell_at(traj, grasp_t, close_s, rate_hz)
     t_closed = float(closing[-1])
     release_t = release_t + close_s
@@ -112,4 +149,65 @@ def squeeze(traj: Trajectory, sq: Squeeze, grasp_t: float, release_t: float, rat
                  1.0 - _min_jerk((t - (t_open - open_s)) / open_s))
     s = np.where(t < t_closed - close_s, 0.0, s)
     angles = out.angles + s[:, None, None] * sq.offset[None]
-    return Trajectory(t, angles, out.phases, out.gripper), close_s, open_s
+    return (Trajectory(t, np.clip(angles, model.lower(), model.upper()), out.phases,
+                       out.gripper), close_s, open_s)
+
+
+def _margins(traj: Trajectory, limits: JointLimits) -> tuple[float, float]:
+    """The largest |q̇| / limit and |q̈| / limit (finite differences)."""
+    t, q = traj.times, traj.angles
+    v = np.diff(q, axis=0) / np.diff(t)[:, None, None]
+    a = np.diff(v, axis=0) / (0.5 * (t[2:] - t[:-2]))[:, None, None]
+    return (float((np.abs(v) / limits.velocity).max()) if v.size else 0.0,
+            float((np.abs(a) / limits.acceleration).max()) if a.size else 0.0)
+
+
+def _as_fast(squeezed: Trajectory, plain: Trajectory, limits: JointLimits) -> bool:
+    """The squeeze asks no joint for more speed or acceleration than the limits, or than the
+    plan it was added to already asked (its corners are the timing's matter, not ours)."""
+    sv, sa = _margins(squeezed, limits)
+    pv, pa = _margins(plain, limits)
+    return sv <= max(1.0, pv) + 1e-6 and sa <= max(1.0, pa) + 1e-6
+
+
+@dataclass(frozen=True)
+class Squeezed:
+    """A wrap plan's trajectory with its squeeze, and what the plan reports of it."""
+
+    trajectory: Trajectory
+    depth_m: float  # 0: no squeeze (none asked, or none clear)
+    close_s: float
+    open_s: float
+    warning: str | None = None
+
+    def shift(self, t: float, grasp_t: float, release_t: float) -> float:
+        """Where a time ``t`` of the unsqueezed plan lies in the squeezed one."""
+        if t > release_t + 1e-9:
+            return t + self.close_s + self.open_s
+        return t + self.close_s if t > grasp_t + 1e-9 else t
+
+
+def squeeze_plan(model: TrunkModel, traj: Trajectory, grasp_t: float, release_t: float,
+                 food_at: np.ndarray, radius_m: float, depth_m: float, rate_hz: float,
+                 limits: JointLimits | None, clear_of: Any = None) -> Squeezed:
+    """The wrap's squeeze added to a planned, checked wrap ``traj`` (`squeeze`). ``clear_of``
+    (a `trunkbot.planning.collision.World` without the food) must hold every squeezed sample
+    clear: the bend must not push other flesh into the table or the trunk into itself. If it
+    does, half the depth is tried, then a quarter; then the plan goes unsqueezed, saying so."""
+    if depth_m <= 0.0:
+        return Squeezed(traj, 0.0, 0.0, 0.0)
+    q = traj.angles[int(np.argmin(np.abs(traj.times - grasp_t)))]
+    for depth in (depth_m, depth_m / 2, depth_m / 4):
+        sq = squeeze_offset(model, q, food_at, radius_m, depth)
+        out, close_s, open_s = squeeze(model, traj, sq, grasp_t, release_t, rate_hz, limits)
+        if limits is not None and not _as_fast(out, traj, limits):
+            continue  # a joint's bend ran into its limit and jumps back: less depth
+        if clear_of is None:
+            return Squeezed(out, sq.depth_m, close_s, open_s)
+        held = (out.times > grasp_t) & (out.times < release_t + close_s + open_s)
+        if float(clear_of.worst(out.angles[held]).min()) >= -CHECK_TOL_M:
+            return Squeezed(out, sq.depth_m, close_s, open_s)
+    return Squeezed(traj, 0.0, 0.0, 0.0,
+                    f"the wrap is not squeezed: closing it by even {depth_m / 4 * 1000:.1f} mm "
+                    f"would bring its flesh closer than the clearance to the table or to "
+                    f"itself; it holds the food only by the kinematic rule")

@@ -9,6 +9,7 @@ defaults:
   approach_m: 0.10   # pinch: the tip first goes this far above the grasp point
   lift_m: 0.08       # after the grasp the food is raised this much (IK) before the keyframes
   wrap_gap_m: 0.005  # wrap: gap left between the trunk's flesh and the food at the goals
+  squeeze_m: 0.010   # wrap: then the wrap closes until its points aim this far inside the food
 
 foods:
   nut:     {radius_m: 0.012, mass_kg: 0.005, grasp: pinch, sequence: pinch_small}

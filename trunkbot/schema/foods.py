@@ -19,6 +19,8 @@ class GraspDefaults(Strict):
                           "this much before the keyframes")
     wrap_gap_m: float = Field(0.004, ge=0, le=0.05, description="wrap: gap between the trunk's "
                               "flesh and the food at the goals")
+    squeeze_m: float = Field(0.01, ge=0, le=0.05, description="wrap: once wrapped, the wrap "
+                             "points aim this far inside the food, so the flesh presses on it")
 
 
 class FoodKind(Strict):
