@@ -55,7 +55,14 @@ def test_the_wrap_aims_inside_the_food_while_it_holds_it(trunk, plans):
     food, r = sq.food_start_m, sq.food.radius_m
     t = sq.trajectory.times
     grasp_t = next(k.t_s for k in sq.key_poses if k.name == "wrapped")
-    closed_t = sq.trajectory.phases[0].end_s  # the scene ends once the wrap has closed
+    assert grasp_t == pytest.approx(sq.trajectory.phases[0].end_s)  # the grasp ends scene 1
+    # the wrap closes at the start of scene 2, standing: closed where the trunk first stops
+    # again after the grasp
+    speed = np.abs(np.diff(sq.trajectory.angles, axis=0)).max(axis=(1, 2))
+    after = np.flatnonzero(t[:-1] > grasp_t + 1e-9)
+    moving = after[speed[after] > 1e-3]
+    stops = after[(after > moving[0]) & (speed[after] <= 2e-4)]
+    closed_t = float(t[stops[0]])
     assert closed_t > grasp_t + 0.3
     lift_t = next(k.t_s for k in sq.key_poses if k.name == "lift")
     closing = t <= grasp_t + 1e-9

@@ -472,7 +472,8 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         sq = squeeze_plan(model, traj, grasp_t, eaten_t, position, food.radius_m,
                           dist.squeeze_m, rate, limits, route.worlds and route.worlds.approach
                           .with_(balls=route.worlds.approach.balls[1:]))
-        named = [dataclasses.replace(k, t_s=sq.shift(k.t_s, grasp_t, eaten_t)) for k in named]
+        named = [dataclasses.replace(k, **dict(zip(("t_s", "angles"), sq.key_pose(
+            k.t_s, k.angles, grasp_t, eaten_t), strict=True))) for k in named]
         traj, eaten_t = sq.trajectory, eaten_t + sq.close_s
         food_m = checks.food_track(model, traj, position, route.hold, route.offset, grasp_t,
                                    eaten_t)

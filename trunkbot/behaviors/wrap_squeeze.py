@@ -110,10 +110,11 @@ def _dwell_at(traj: Trajectory, t_at: float, seconds: float, rate_hz: float
     if traj.gripper is not None:
         grip = np.concatenate([traj.gripper[:k + 1], np.repeat(traj.gripper[k:k + 1], n),
                                traj.gripper[k + 1:]])
+    # the dwell opens the phase that starts at t_at (the one ending there keeps its end)
     phases = []
     for p in traj.phases:
         start = p.start_s + (seconds if p.start_s > t[k] + 1e-9 else 0.0)
-        end = p.end_s + (seconds if p.end_s >= t[k] - 1e-9 else 0.0)
+        end = p.end_s + (seconds if p.end_s > t[k] + 1e-9 else 0.0)
         phases.append(Phase(p.name, start, end))
     return Trajectory(times, angles, tuple(phases), grip), extra
 
@@ -185,6 +186,15 @@ class Squeezed:
         if t > release_t + 1e-9:
             return t + self.close_s + self.open_s
         return t + self.close_s if t > grasp_t + 1e-9 else t
+
+    def key_pose(self, t: float, angles: np.ndarray, grasp_t: float, release_t: float
+                 ) -> tuple[float, np.ndarray]:
+        """A key pose of the unsqueezed plan (its time, angles (N, 2)) in the squeezed one:
+        shifted, and with the squeeze's bend where the wrap is closed."""
+        t2 = self.shift(t, grasp_t, release_t)
+        if self.depth_m <= 0.0 or not grasp_t + 1e-9 < t <= release_t + 1e-9:
+            return t2, angles
+        return t2, self.trajectory.sample(t2)
 
 
 def squeeze_plan(model: TrunkModel, traj: Trajectory, grasp_t: float, release_t: float,
