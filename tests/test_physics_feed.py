@@ -1,0 +1,32 @@
+"""The must-show of issue 13: the README's apple feed in physics, through the real SDK on the
+physics emulator's pty, ends with the apple in the mouth, moved there by contacts only.
+
+It does not yet (docs/physics.md, "What physics shows about today's feeds": the shipped
+trunk's wrap covers about 85° of the apple and its flesh cannot get under the apple's equator
+on a table, so no squeeze holds it). The test is kept, strict: the day a trunk, a wrap or a
+grasp makes it pass, the mark must go.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+
+@pytest.mark.xfail(strict=True, reason="the shipped trunk's wrap cannot hold an apple by "
+                   "friction (docs/physics.md)")
+def test_the_apple_feed_in_physics_ends_in_the_mouth(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "trunkbot", "feed", "apple", "--scene", "table",
+                          "--dry-run", "--physics", "--json", "--no-progress"],
+                         capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    out = json.loads(res.stdout)
+    food = out["executed"]["physics"]["food"]
+    assert food["fate"] != "untouched"  # moved, and only by contacts: nothing else moves it
+    assert food["eaten"], res.stderr
+    assert food["to_mouth_min_m"] <= 0.04
+    assert res.returncode == 0, res.stderr
