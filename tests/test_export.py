@@ -45,8 +45,8 @@ def test_mjcf_fk_matches_trunk(tmp_path, config):
     trunk = trunkbot.load(config)
     m = mujoco.MjModel.from_xml_path(str(_export(tmp_path, "mjcf", config)))
     d = mujoco.MjData(m)
-    # two hinges a joint, and the tip gripper's when the trunk has one
-    assert m.njnt == 2 * trunk.n_joints + (trunk.config.gripper is not None)
+    # two hinges a joint, and the tip gripper's two pad slides when the trunk has one
+    assert m.njnt == 2 * trunk.n_joints + 2 * (trunk.config.gripper is not None)
     for q in _poses(trunk):
         for i in range(trunk.n_joints):
             for r, role in enumerate(("head", "pitch")):

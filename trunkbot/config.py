@@ -203,6 +203,12 @@ class TrunkConfig:
     def servo(self, joint: int, role: str) -> ServoSpec:
         return self.servos[2 * joint + ROLES.index(role)]
 
+    @property
+    def bus_ids(self) -> tuple[int, ...]:
+        """Every servo id on the bus: the trunk's, then the tip gripper's if there is one."""
+        extra = (self.gripper.id,) if self.gripper is not None else ()
+        return tuple(s.id for s in self.servos) + extra
+
     def fingerprint(self) -> str:
         """A short hash of what makes a motion valid for this trunk: geometry, base, servo map.
 

@@ -108,7 +108,7 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
     servos in front of a MuJoCo trunk in that scene instead of the ideal position loop.
     """
     if faults is not None:  # in real time the chain is built in the child: check here
-        faults.check_ids(s.id for s in cfg.servos)
+        faults.check_ids(cfg.bus_ids)
     jm = JointMap.from_config(cfg)
     if realtime:
         with chain_process(cfg, faults, start_angles) as port:

@@ -101,7 +101,7 @@ def open_servos(cfg: TrunkConfig, target: Target, dry_run_start: np.ndarray | No
     servo at its centre tick, the straight trunk).
     """
     if target.dry_run:
-        faults = fault_plan(target.faults, (s.id for s in cfg.servos))
+        faults = fault_plan(target.faults, cfg.bus_ids)
         physics = None
         if target.physics:
             from trunkbot.sim.physics import PhysicsScene

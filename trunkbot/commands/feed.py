@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     target = target_from(args)
     check_motion_outputs(args)
     cfg = load_config(args.config)
-    fault_plan(target.faults, (s.id for s in cfg.servos))  # a bad --fault is refused first
+    fault_plan(target.faults, cfg.bus_ids)  # a bad --fault is refused first
     if args.food == "all":
         return _run_meal(args, target)
     trunk, plan = make_plan(args)
@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
               "above); a dry run only warns", file=sys.stderr)
     # A dry run starts with the trunk at rest (the straight trunk would stand in the table).
     on_chain = None
-    if trunk.config.gripper is not None:
+    if trunk.config.gripper is not None and not target.physics:
+        # (with physics the gripper's pads close on the food by contact: no rule places it)
         def on_chain(chain: Chain) -> None:  # the food between the fingers if the tip is at it
             FoodAtTip(chain, trunk.model, trunk.config.gripper, plan.food_start_m,
                       plan.food.radius_m)

@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     target = target_from(args)
     check_motion_outputs(args, inputs=(args.file,))
     cfg = load_config(args.config)
-    fault_plan(target.faults, (s.id for s in cfg.servos))  # a bad --fault is refused first
+    fault_plan(target.faults, cfg.bus_ids)  # a bad --fault is refused first
     meta, traj = read_motion(args.file)
     if meta.fingerprint_missing:
         print(f"trunkbot replay: warning: {args.file} does not say which trunk it was made "

@@ -31,13 +31,30 @@ TABLE_HALF_M = 1.0  # the table slab's half size where the scene gives no bound
 
 @dataclass(frozen=True)
 class Gripper:
-    """A gripper at the tip: a finger on a hinge about the last segment's x axis."""
+    """A parallel gripper at the tip (P_N): two finger pads on slides along the last
+    segment's y axis, driven by one servo through a linkage that keeps them symmetric. At
+    ``closed_rad`` the pads touch, at ``open_rad`` they are ``opening_m`` apart, linear in
+    between (`trunkbot.config.GripperConfig`). The pads reach ``length_m`` beyond P_N along
+    the segment: past the centre of a food the tip rests on (a pinch puts the tip's sphere on
+    top of the food), short of the table under it."""
 
     model: str
-    mass_kg: float
+    mass_kg: float  # servo and fingers; the pads carry FINGER_MASS_SHARE of it
     open_rad: float
     closed_rad: float
     length_m: float
+    opening_m: float
+    motor: MotorParams
+    pad_m: tuple[float, float]  # (depth along x, thickness along y) of each pad
+
+    @property
+    def metres_per_rad(self) -> float:
+        """How far each pad slides per radian of the servo toward open (< 0 if the servo
+        opens toward smaller angles)."""
+        return 0.5 * self.opening_m / (self.open_rad - self.closed_rad)
+
+
+FINGER_MASS_SHARE = 0.1  # each pad's share of the gripper's mass (the servo sits on the tip)
 
 
 @dataclass(frozen=True)
@@ -90,12 +107,14 @@ def trunk_bodies(cfg: TrunkConfig) -> TrunkBodies:
     g = getattr(cfg, "gripper", None)
     gripper = None
     if g is not None:
+        tip_r = float(radii[-1])
         gripper = Gripper(model=str(g.model),
                           # the config's gripper mass (servo and fingers), as the load model
                           mass_kg=float(getattr(g, "mass_kg", servo_mass_kg(str(g.model)))),
                           open_rad=float(np.radians(g.open_deg)),
                           closed_rad=float(np.radians(g.closed_deg)),
-                          length_m=float(radii[-1]) * 1.5)
+                          length_m=tip_r * 1.5, opening_m=float(g.opening_m),
+                          motor=motor_params(str(g.model)), pad_m=(tip_r * 0.75, 0.004))
     return TrunkBodies(name=cfg.name, lengths=lengths, radii=radii,
                        base_position=np.asarray(cfg.base_position_m, dtype=float),
                        base_rotation=base_rotation(cfg.base_tilt_rad), masses=masses,

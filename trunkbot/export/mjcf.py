@@ -16,9 +16,11 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from trunkbot.export.bodies import (
+    FINGER_MASS_SHARE,
     FOOD_FRICTION,
     TABLE_FRICTION,
     TRUNK_FRICTION,
+    Gripper,
     SceneBodies,
     TrunkBodies,
     table_box,
@@ -29,6 +31,34 @@ TIMESTEP_S = 0.004
 
 def _v(values) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.ravel(values))
+
+
+def _fingers(w, indent: str, trunk: TrunkBodies, g: Gripper) -> None:
+    """The gripper's two pads on the last segment at P_N: slides ``gripper`` (+y) and
+    ``gripper_b`` (-y), 0 with the pads touching, ``opening_m / 2`` each fully open. The
+    servo's figures are reflected through the linkage (``metres_per_rad`` per pad), half on
+    each slide: armature J/(2c²), back-EMF and viscous damping b/(2c²)."""
+    c2 = 2.0 * g.metres_per_rad ** 2
+    m = g.motor
+    tip = trunk.lengths[trunk.n - 1]
+    depth, thick = g.pad_m
+    half_z = g.length_m / 2.0
+    mass = g.mass_kg * FINGER_MASS_SHARE
+    # the servo: a body of its own (the segment's explicit inertial would ignore a geom's mass)
+    w(f'{indent}<body name="gripper_servo" pos="0 0 {tip:.9g}">')
+    w(f'{indent}  <geom name="gripper_servo" size="{trunk.radii[-1] / 3:.9g}" '
+      f'mass="{g.mass_kg * (1 - 2 * FINGER_MASS_SHARE):.9g}" contype="0" conaffinity="0"/>')
+    w(f'{indent}</body>')
+    for name, side in (("gripper", 1), ("gripper_b", -1)):
+        w(f'{indent}<body name="{name}" pos="0 0 {tip:.9g}">')
+        w(f'{indent}  <joint name="{name}" type="slide" axis="0 {side} 0" '
+          f'range="0 {g.opening_m / 2:.9g}" armature="{m.armature_kgm2 / c2:.6g}" '
+          f'frictionloss="{m.coulomb_nm / abs(2 * g.metres_per_rad):.6g}" '
+          f'damping="{(m.viscous_nms + m.emf_damping_nms) / c2:.6g}"/>')
+        w(f'{indent}  <geom name="{name}" type="box" pos="0 {side * thick / 2:.9g} '
+          f'{half_z:.9g}" size="{depth:.9g} {thick / 2:.9g} {half_z:.9g}" '
+          f'mass="{mass:.9g}" rgba="0.3 0.3 0.35 1"/>')
+        w(f'{indent}</body>')
 
 
 def to_mjcf(trunk: TrunkBodies, scene: SceneBodies | None = None,
@@ -74,13 +104,7 @@ def to_mjcf(trunk: TrunkBodies, scene: SceneBodies | None = None,
       f'size="{trunk.radii[-1]:.9g}" mass="0" rgba="0.55 0.55 0.6 0.5"/>')
     g = trunk.gripper
     if g is not None:
-        w(f'{indent}<body name="gripper" pos="0 0 {trunk.lengths[last]:.9g}">')
-        lo, hi = sorted((g.open_rad, g.closed_rad))
-        w(f'{indent}  <joint name="gripper" axis="1 0 0" range="{lo:.9g} {hi:.9g}" '
-          f'armature="0.001" frictionloss="0.01"/>')
-        w(f'{indent}  <geom name="finger" type="capsule" fromto="0 0 0 0 0 {g.length_m:.9g}" '
-          f'size="{trunk.radii[-1] / 3:.9g}" mass="{g.mass_kg:.9g}"/>')
-        w(f'{indent}</body>')
+        _fingers(w, indent, trunk, g)
     for _ in range(trunk.n):
         indent = indent[:-2]
         w(f"{indent}</body>")
@@ -99,7 +123,13 @@ def to_mjcf(trunk: TrunkBodies, scene: SceneBodies | None = None,
             t = m.stall_torque_nm
             w(f'    <motor name="j{i}_{role}" joint="j{i}_{role}" ctrlrange="{-t:g} {t:g}"/>')
     if g is not None:
-        w('    <position name="gripper" joint="gripper" kp="2" dampratio="1"/>')
+        # the servo's torque on the pads' slide (the linkage halves it between them)
+        w(f'    <motor name="gripper" joint="gripper" gear="{2 * abs(g.metres_per_rad):.9g}" '
+          f'ctrlrange="{-g.motor.stall_torque_nm:g} {g.motor.stall_torque_nm:g}"/>')
     w("  </actuator>")
+    if g is not None:  # the linkage: both pads slide alike
+        w("  <equality>")
+        w('    <joint joint1="gripper_b" joint2="gripper" polycoef="0 1 0 0 0"/>')
+        w("  </equality>")
     w("</mujoco>")
     return "\n".join(out) + "\n"

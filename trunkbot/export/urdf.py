@@ -74,13 +74,22 @@ def to_urdf(trunk: TrunkBodies, scene: SceneBodies | None = None) -> str:
     w(f'  <joint name="tip" type="fixed"><parent link="seg{last}"/><child link="tip"/>'
       f'<origin xyz="0 0 {trunk.lengths[last]:.9g}"/></joint>')
     g = trunk.gripper
-    if g is not None:
-        lo, hi = sorted((g.open_rad, g.closed_rad))
-        w(f'  <link name="gripper"><inertial><mass value="{g.mass_kg:.9g}"/><inertia '
+    if g is not None:  # the servo on the tip, two pads on slides (the second mimics the first)
+        w(f'  <link name="gripper_servo"><inertial><mass value="{g.mass_kg * 0.8:.9g}"/><inertia '
           f'ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>')
-        w(f'  <joint name="gripper" type="revolute"><parent link="tip"/><child link="gripper"/>'
-          f'<axis xyz="1 0 0"/><limit lower="{lo:.9g}" upper="{hi:.9g}" effort="1" '
-          f'velocity="5"/></joint>')
+        w('  <joint name="gripper_servo" type="fixed"><parent link="tip"/>'
+          '<child link="gripper_servo"/></joint>')
+        depth, thick = g.pad_m
+        for name, side in (("gripper", 1), ("gripper_b", -1)):
+            w(f'  <link name="{name}"><inertial><mass value="{g.mass_kg * 0.1:.9g}"/><inertia '
+              f'ixx="1e-7" iyy="1e-7" izz="1e-7" ixy="0" ixz="0" iyz="0"/></inertial>'
+              f'<collision><origin xyz="0 {side * thick / 2:.9g} {g.length_m / 2:.9g}"/>'
+              f'<geometry><box size="{2 * depth:.9g} {thick:.9g} {g.length_m:.9g}"/>'
+              f'</geometry></collision></link>')
+            mimic = '<mimic joint="gripper"/>' if side < 0 else ""
+            w(f'  <joint name="{name}" type="prismatic"><parent link="tip"/><child link="{name}"/>'
+              f'<axis xyz="0 {side} 0"/><limit lower="0" upper="{g.opening_m / 2:.9g}" '
+              f'effort="20" velocity="0.2"/>{mimic}</joint>')
     if scene is not None:
         centre, half = table_box(scene)
         w(f'  <link name="table"><collision><geometry><box size="{_v(2 * half)}"/></geometry>'

@@ -45,6 +45,7 @@ from trunkbot.sim.faults import (
     ScheduledFault,
     parse_fault_spec,
 )
+from trunkbot.sim.grip import Jam
 from trunkbot.sim.protocol import (
     BROADCAST_ID,
     HEADER,
@@ -216,6 +217,9 @@ class Chain:
                     if not s.plugged:
                         s.plugged = True
                         s.reboot()
+                elif event.kind == "jam":
+                    s.update()
+                    s.grip = Jam(s._pos)
                 else:
                     s.raise_hardware_error(HARDWARE_ERROR_NAMES[event.kind])
 

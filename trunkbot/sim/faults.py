@@ -1,8 +1,9 @@
 """Faults of the emulated chain: what a bad cable or a tired servo does, on a schedule.
 
 A :class:`FaultPlan` drops or corrupts status packets (per servo, a count or a rate), delays
-replies, and at chain times unplugs/replugs servos, latches hardware errors or starts any of
-the line faults (``drop:20@5``: twenty replies lost from 5 s on).
+replies, and at chain times unplugs/replugs servos, jams a servo's gear train (``jam:41@1``:
+the gripper's fingers stay where they are from 1 s on), latches hardware errors or starts any
+of the line faults (``drop:20@5``: twenty replies lost from 5 s on).
 ``parse_fault_spec`` reads the ``--fault SPEC`` syntax of ``virtual-bus``, ``feed`` and
 ``replay`` (``FAULT_SYNTAX``).
 """
@@ -100,7 +101,8 @@ class FaultPlan:
 
 FAULT_SYNTAX = (
     "drop:N[@S] | drop-rate:P[@S] | corrupt:N[@S] | corrupt-rate:P[@S] | latency-ms:MS[@S] | "
-    "seed:N | unplug:IDS[@S] | replug:IDS[@S] | overload|overheat|voltage|shock|encoder:IDS[@S] "
+    "seed:N | unplug:IDS[@S] | replug:IDS[@S] | jam:IDS[@S] | "
+    "overload|overheat|voltage|shock|encoder:IDS[@S] "
     "(IDS like 7 or 3,5 or 1-4; @S = seconds after start)"
 )
 LINE_FAULTS = ("drop", "drop-rate", "corrupt", "corrupt-rate", "latency-ms")
@@ -164,7 +166,7 @@ def parse_fault_spec(spec: str, plan: FaultPlan | None = None) -> FaultPlan:
         elif kind == "seed":
             plan.seed = int(arg)
             plan._rng = None
-        elif kind in ("unplug", "replug", *HARDWARE_ERROR_NAMES):
+        elif kind in ("unplug", "replug", "jam", *HARDWARE_ERROR_NAMES):
             ids_text, _, at = arg.partition("@")
             at_s = _at_seconds(at, spec) if at else 0.0
             plan.scheduled.append(ScheduledFault(at_s, kind, _parse_ids(ids_text, spec),

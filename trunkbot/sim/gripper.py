@@ -69,6 +69,6 @@ class FoodAtTip:
         closing = (ticks - servo.position) * self.closing > 0
         if closing and servo.grip is NO_GRIP and self.tip_gap_m() <= TIP_AT_FOOD_M:
             place_object(servo, self.gripper, 2 * self.radius)
-        elif not closing and servo.grip is not NO_GRIP:
+        elif not closing and isinstance(servo.grip, GripObject):
             # opening: the fingers let go (the food stays where the trunk left it)
             place_object(servo, self.gripper, None)

@@ -90,7 +90,9 @@ class PhysicsMonitor:
             return
         self._next_sample = t + SAMPLE_S
         w, d = self.w, self.w.data
-        planned = ((target - w.centre - homing) * w.direction / PULSES_PER_RAD).reshape(-1, 2)
+        nt = w.n_trunk
+        planned = ((target[:nt] - w.centre[:nt] - homing[:nt]) * w.direction[:nt]
+                   / PULSES_PER_RAD).reshape(-1, 2)
         tip = d.site_xpos[self.tip_site]
         sag = float(np.linalg.norm(self.model.fk(planned)[-1] - tip))
         if sag > self.sag[0]:
@@ -203,8 +205,11 @@ class PhysicsMonitor:
                 "worst_torque_fraction": round(float(self.worst_frac[k]), 3),
                 "worst_torque_t_s": round(float(self.worst_frac_t[k]), 3),
             })
-        worst = int(np.argmax(self.worst_err))
-        strongest = int(np.argmax(self.worst_frac))
+        # the gripper's servo is reported apart: closed on food it stalls on purpose
+        gripper = servos[w.n_trunk] if len(servos) > w.n_trunk else None
+        servos = servos[:w.n_trunk]
+        worst = int(np.argmax(self.worst_err[:w.n_trunk]))
+        strongest = int(np.argmax(self.worst_frac[:w.n_trunk]))
         out: dict[str, object] = {
             "engine": "mujoco", "version": w.version, "timestep_s": w.dt,
             "servos": servos,
@@ -215,6 +220,11 @@ class PhysicsMonitor:
             "table_contact": self.table_contact,
             "segment_contact": self.self_contact,
         }
+        if gripper is not None:
+            gap = w.finger_gap_m()
+            out["gripper"] = {"servo": gripper["servo"],
+                              "worst_torque_fraction": gripper["worst_torque_fraction"],
+                              "finger_gap_final_m": None if gap is None else round(gap, 4)}
         if self.food_body is not None:
             out["food"] = {
                 "fate": self.fate(), "t_s": None if self.fate_t is None else round(self.fate_t, 3),

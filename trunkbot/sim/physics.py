@@ -85,16 +85,38 @@ class PhysicsWorld:
                                                              timestep_s))
         self.data = self.mj.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
+        m = self.model
+        # One entry per servo: the trunk's (cfg.servos order), then the tip gripper's. `gear`
+        # is the joint's coordinate per radian of the servo: ±1 (its direction) on a trunk
+        # hinge, the linkage's metres per radian on the gripper's pad slide, whose twin
+        # (`gripper_b`) gets the same force (`share`: each pad takes half the servo's torque).
+        self.n_trunk = len(cfg.servos)
         self.servos = [chain.servo(s.id) for s in cfg.servos]
         self.labels = [f"joint {s.joint} {s.role} (id {s.id})" for s in cfg.servos]
-        m = self.model
-        self.dof = np.array([m.jnt_dofadr[m.joint(f"j{s.joint}_{s.role}").id]
-                             for s in cfg.servos])
-        self.qadr = np.array([m.jnt_qposadr[m.joint(f"j{s.joint}_{s.role}").id]
-                              for s in cfg.servos])
-        self.direction = np.array([float(s.direction) for s in cfg.servos])
-        self.centre = np.array([2048.0 + s.offset_ticks for s in cfg.servos])
+        joints = [f"j{s.joint}_{s.role}" for s in cfg.servos]
         motors = [bodies.motors[s.joint][0 if s.role == "head" else 1] for s in cfg.servos]
+        gear = [float(s.direction) for s in cfg.servos]
+        centre = [2048.0 + s.offset_ticks for s in cfg.servos]
+        g = bodies.gripper
+        if g is not None and cfg.gripper is not None:
+            self.servos.append(chain.servo(cfg.gripper.id))
+            self.labels.append(f"gripper (id {cfg.gripper.id})")
+            joints.append("gripper")
+            motors.append(g.motor)
+            gear.append(g.metres_per_rad)
+            centre.append(2048.0 + g.closed_rad * PULSES_PER_RAD)  # pads touching: slide 0
+        self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+        self.qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in joints])
+        self.gear = np.array(gear)
+        self.share = np.where(np.arange(len(gear)) < self.n_trunk, 1.0, 0.5)
+        self.twin = np.arange(self.n_trunk, len(gear))  # the servos driving a second pad
+        self.twin_dof = np.array([m.jnt_dofadr[m.joint("gripper_b").id]] * self.twin.size,
+                                 dtype=int)
+        self.twin_qadr = np.array([m.jnt_qposadr[m.joint("gripper_b").id]] * self.twin.size,
+                                  dtype=int)
+        self.scale = PULSES_PER_RAD / self.gear  # ticks per unit of the joint (±P on a hinge)
+        self.centre = np.array(centre)
+        self.direction = np.sign(self.gear)
         self.motors = motors
         self.stall = np.array([p.stall_torque_nm for p in motors])
         self.k_volt = np.array([p.torque_per_volt for p in motors])
@@ -107,6 +129,9 @@ class PhysicsWorld:
         self.viscous = np.array([p.viscous_nms for p in motors])
         self.supply_v = np.array([supply_v if supply_v is not None else p.rated_voltage_v
                                   for p in motors])
+        # Goal Current's unit in A (0 on models without a current sensor)
+        self.amp_unit = np.array([(s.spec.current_unit_ma or 0.0) / 1000.0
+                                  for s in self.servos])
         n = len(self.servos)
         self.ever_on = np.zeros(n, dtype=bool)
         self.integral = np.zeros(n)
@@ -116,7 +141,11 @@ class PhysicsWorld:
         self.duty = np.zeros(n)
         if start_angles is not None:
             q = np.asarray(start_angles, dtype=float).reshape(-1)
-            self.data.qpos[self.qadr] = q
+            self.data.qpos[self.qadr[:self.n_trunk]] = q
+        for k in self.twin:  # the pads where the gripper servo's horn stands
+            lo, hi = m.jnt_range[m.joint("gripper").id]
+            slide = float(np.clip((self.servos[k]._pos - self.centre[k]) / self.scale[k], lo, hi))
+            self.data.qpos[[self.qadr[k], *self.twin_qadr]] = slide
         self.mj.mj_forward(self.model, self.data)
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
@@ -206,7 +235,15 @@ class PhysicsWorld:
         for s in servos:
             s.update(now)  # the profile generators to now (their sync calls return at once)
         target = np.array([s._pos for s in servos])  # pulses, at `now`
-        on = np.array([s.torque_on and s.memory[11] in _POSITION_MODES for s in servos])
+        modes = [s.memory[11] for s in servos]
+        on = np.array([s.torque_on and mode in _POSITION_MODES
+                       for s, mode in zip(servos, modes, strict=True)])
+        # current-based position (Operating Mode 5): the position loop's output is a current,
+        # clipped at Goal Current, that the current loop drives within the PWM limit
+        cur = np.flatnonzero(on & (np.array(modes) == OperatingMode.CURRENT_BASED_POSITION))
+        goal_amps = np.array([servos[k]._raw("Goal Current") for k in cur]) \
+            * self.amp_unit[cur]
+        jammed = np.array([s.grip.jammed for s in servos])
         self.ever_on |= on
         regs = self._read_registers()
         kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
@@ -225,16 +262,26 @@ class PhysicsWorld:
         previous = self._profile
         delta = target - previous
         self.integral[~on] = 0.0
-        stand = ~self.ever_on
+        # never driven: on its stand; jammed: the gear train does not turn, whatever the motor
+        stuck = ~self.ever_on | jammed
         ms_per_step = self.dt * 1000.0
-        # constant over the batch (bitwise the same as computing them at every step; the
-        # direction is ±1, so direction·q·P and q·(direction·P) round alike)
+        # constant over the batch (bitwise the same as computing them at every step: on a
+        # hinge gear is ±1, so dividing by it is exact)
         base = self.centre + homing
-        scale = self.direction * PULSES_PER_RAD
+        scale = self.scale
         drive = self.k_volt * self.supply_v
-        emf = np.where(on, self.k_emf * self.direction, 0.0)
-        m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
+        emf = np.where(on, self.k_emf / self.gear, 0.0)  # back-EMF per unit of joint speed
+        explicit = np.zeros(len(servos), dtype=bool)
+        explicit[cur] = True  # the current loop cancels back-EMF: applied as a force
+        per_joint = self.share / self.gear  # joint force per N·m of the servo
+        fric_per_joint = self.share / np.abs(self.gear)
+        damping = (self.viscous + np.where(on & ~explicit, self.k_emf, 0.0)) \
+            * fric_per_joint / np.abs(self.gear)
+        m.dof_damping[self.dof] = damping
+        m.dof_damping[self.twin_dof] = damping[self.twin]
+        c_limit = limit[cur] / PWM_FULL
         qadr, dof, dt = self.qadr, self.dof, self.dt
+        twin, twin_dof = self.twin, self.twin_dof
         for k in range(steps):
             frac = ((k + 1) * dt) / span
             goal = previous + delta * min(1.0, frac)
@@ -250,22 +297,33 @@ class PhysicsWorld:
             # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
             torque = drive * duty
+            if cur.size:
+                amps = np.clip(pwm[cur], -goal_amps, goal_amps)
+                want = (self.kt[cur] * amps + self.k_emf[cur] * w[cur] / self.gear[cur]) \
+                    / drive[cur]
+                sat[cur] = np.abs(want) >= c_limit
+                duty[cur] = np.clip(want, -c_limit, c_limit)
+                torque[cur] = drive[cur] * duty[cur]
             friction = (self.coulomb + self.static * np.exp(-(np.abs(w) / self.stribeck) ** 2)
                         + self.load_fric * np.abs(torque))
-            m.dof_frictionloss[dof] = np.where(stand, _STAND_FRICTION_NM, friction)
-            d.qfrc_applied[dof] = self.direction * torque
+            friction = np.where(stuck, _STAND_FRICTION_NM, friction) * fric_per_joint
+            # what the current sensor sees: drive minus back-EMF
+            self.torque = torque - emf * w
+            force = np.where(explicit, self.torque, torque) * per_joint
+            m.dof_frictionloss[dof] = friction
+            d.qfrc_applied[dof] = force
+            if twin.size:
+                m.dof_frictionloss[twin_dof] = friction[twin]
+                d.qfrc_applied[twin_dof] = force[twin]
             mj.mj_step(m, d)
             self.monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
-            # what the current sensor sees: drive minus back-EMF
-            self.torque = torque - emf * w
             self.duty = duty
             self.monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
         self.t = start + steps * self.dt
         self._profile = target
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
-            servos[i]._pos = float(self.centre[i] + homing[i]
-                                   + self.direction[i] * d.qpos[self.qadr[i]] * PULSES_PER_RAD)
+            servos[i]._pos = float(base[i] + scale[i] * d.qpos[qadr[i]])
             servos[i]._vel = 0.0
         self._present(homing)
         self._version += 1
@@ -301,14 +359,19 @@ class PhysicsWorld:
         self._index = {s.id: k for k, s in enumerate(self.servos)}
         q = self.data.qpos[self.qadr]
         w = self.data.qvel[self.dof]
-        self._pos_ticks = np.rint(self.centre + homing + self.direction * q * PULSES_PER_RAD)
-        self._vel_units = np.rint(self.direction * w * PULSES_PER_RAD
-                                  / PULSES_PER_S_PER_VELOCITY_UNIT)
+        self._pos_ticks = np.rint(self.centre + homing + self.scale * q)
+        self._vel_units = np.rint(self.scale * w / PULSES_PER_S_PER_VELOCITY_UNIT)
 
     # ------------------------------------------------------------------ views
     def joint_angles(self) -> np.ndarray:
         """The simulated joint angles (N, 2) rad."""
-        return self.data.qpos[self.qadr].reshape(-1, 2).copy()
+        return self.data.qpos[self.qadr[:self.n_trunk]].reshape(-1, 2).copy()
+
+    def finger_gap_m(self) -> float | None:
+        """The gap between the gripper's pads now (None: no gripper)."""
+        if not self.twin.size:
+            return None
+        return float(self.data.qpos[self.qadr[self.twin[0]]] + self.data.qpos[self.twin_qadr[0]])
 
     def report(self) -> dict[str, object]:
         return self.monitor.report()
