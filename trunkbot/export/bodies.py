@@ -114,7 +114,7 @@ def trunk_bodies(cfg: TrunkConfig) -> TrunkBodies:
                           open_rad=float(np.radians(g.open_deg)),
                           closed_rad=float(np.radians(g.closed_deg)),
                           length_m=tip_r * 1.5, opening_m=float(g.opening_m),
-                          motor=motor_params(str(g.model)), pad_m=(tip_r * 0.75, 0.004))
+                          motor=motor_params(str(g.model)), pad_m=(tip_r, 0.004))
     return TrunkBodies(name=cfg.name, lengths=lengths, radii=radii,
                        base_position=np.asarray(cfg.base_position_m, dtype=float),
                        base_rotation=base_rotation(cfg.base_tilt_rad), masses=masses,

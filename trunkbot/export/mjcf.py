@@ -27,6 +27,10 @@ from trunkbot.export.bodies import (
 )
 
 TIMESTEP_S = 0.004
+# The pads' contacts are stiff (MuJoCo's default softness would let a 5 g nut squeezed at a
+# few newtons sink ~12 mm into each pad): a time constant of two steps, impedance near 1, and
+# solmix so that these win over the other geom's defaults.
+PAD_CONTACT = 'solref="0.008 1" solimp="0.99 0.999 0.001" solmix="1000"'
 
 
 def _v(values) -> str:
@@ -57,7 +61,7 @@ def _fingers(w, indent: str, trunk: TrunkBodies, g: Gripper) -> None:
           f'damping="{(m.viscous_nms + m.emf_damping_nms) / c2:.6g}"/>')
         w(f'{indent}  <geom name="{name}" type="box" pos="0 {side * thick / 2:.9g} '
           f'{half_z:.9g}" size="{depth:.9g} {thick / 2:.9g} {half_z:.9g}" '
-          f'mass="{mass:.9g}" rgba="0.3 0.3 0.35 1"/>')
+          f'mass="{mass:.9g}" {PAD_CONTACT} rgba="0.3 0.3 0.35 1"/>')
         w(f'{indent}</body>')
 
 

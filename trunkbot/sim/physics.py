@@ -15,11 +15,21 @@ identical results. Present Position/Velocity/Current/Load/PWM/Moving/Input Volta
 simulation. Overload latches like the firmware's: output held at its PWM limit for
 ``OVERLOAD_AFTER_S`` (the emulator's figure) sets the bit and, as Shutdown says, takes torque off.
 
+In current-based position mode (Operating Mode 5, the tip gripper's) the position loop's
+output is a current command instead, clipped at ±Goal Current; the current loop delivers
+``kt·I`` (cancelling back-EMF) within the PWM limit, so a servo stalled on something pushes
+with Goal Current and Present Current reads it. The gripper's servo drives the two pads of
+`trunkbot.export.mjcf` through the config's linkage (pad slide per radian, half the force on
+each pad); what the pads hold, they hold by contact and friction.
+
+A ``jam`` fault (`trunkbot.sim.grip.Jam`) holds a servo's joint where it was: the motor
+pushes against it as it would against a seized gear train.
+
 What is not modelled: the firmware's feedforward gains, the velocity loop of Velocity mode (its
-profile is tracked by the position loop), current-based position mode's current limit, PWM
-Slope, temperature. A joint whose servo never had torque on rests as on its stand (held by a
-large friction), so a dry run starts at its rest pose rather than from a trunk that fell
-before the bring-up; once torque has been on, torque off leaves the joint limp.
+profile is tracked by the position loop), PWM Slope, temperature. A joint whose servo never
+had torque on rests as on its stand (held by a large friction), so a dry run starts at its
+rest pose rather than from a trunk that fell before the bring-up; once torque has been on,
+torque off leaves the joint limp.
 
 The food moves only through MuJoCo's contacts and friction; the mouth takes it (holds it where
 it is) once it comes within ``mouth_tol_m`` of the mouth while lifted off the table.
@@ -110,10 +120,9 @@ class PhysicsWorld:
         self.gear = np.array(gear)
         self.share = np.where(np.arange(len(gear)) < self.n_trunk, 1.0, 0.5)
         self.twin = np.arange(self.n_trunk, len(gear))  # the servos driving a second pad
-        self.twin_dof = np.array([m.jnt_dofadr[m.joint("gripper_b").id]] * self.twin.size,
-                                 dtype=int)
-        self.twin_qadr = np.array([m.jnt_qposadr[m.joint("gripper_b").id]] * self.twin.size,
-                                  dtype=int)
+        twin = [m.joint("gripper_b").id] if self.twin.size else []
+        self.twin_dof = np.array([m.jnt_dofadr[j] for j in twin], dtype=int)
+        self.twin_qadr = np.array([m.jnt_qposadr[j] for j in twin], dtype=int)
         self.scale = PULSES_PER_RAD / self.gear  # ticks per unit of the joint (±P on a hinge)
         self.centre = np.array(centre)
         self.direction = np.sign(self.gear)
@@ -157,6 +166,7 @@ class PhysicsWorld:
         self._voltage = [round(v * 10) for v in self.supply_v]
         self._lists_version = -1
         self._lists: tuple = ()
+        self._jammed: dict[int, tuple[list[int], list[int], list[float]]] = {}
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
         self._written: dict[int, tuple] = {}
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
@@ -241,8 +251,7 @@ class PhysicsWorld:
         # current-based position (Operating Mode 5): the position loop's output is a current,
         # clipped at Goal Current, that the current loop drives within the PWM limit
         cur = np.flatnonzero(on & (np.array(modes) == OperatingMode.CURRENT_BASED_POSITION))
-        goal_amps = np.array([servos[k]._raw("Goal Current") for k in cur]) \
-            * self.amp_unit[cur]
+        goal_units = np.array([float(servos[k]._raw("Goal Current")) for k in cur])
         jammed = np.array([s.grip.jammed for s in servos])
         self.ever_on |= on
         regs = self._read_registers()
@@ -262,8 +271,8 @@ class PhysicsWorld:
         previous = self._profile
         delta = target - previous
         self.integral[~on] = 0.0
-        # never driven: on its stand; jammed: the gear train does not turn, whatever the motor
-        stuck = ~self.ever_on | jammed
+        stuck = ~self.ever_on  # never driven: on its stand
+        pin_q, pin_dof, pin_val = self._jams(jammed)
         ms_per_step = self.dt * 1000.0
         # constant over the batch (bitwise the same as computing them at every step: on a
         # hinge gear is ±1, so dividing by it is exact)
@@ -298,7 +307,11 @@ class PhysicsWorld:
             # integrated implicitly by MuJoCo)
             torque = drive * duty
             if cur.size:
-                amps = np.clip(pwm[cur], -goal_amps, goal_amps)
+                command = pwm[cur]  # Goal Current units
+                amps = np.clip(command, -goal_units, goal_units) * self.amp_unit[cur]
+                # held at Goal Current (closed on food): the integral does not wind up
+                wind = (np.abs(command) >= goal_units) & (np.sign(command) == np.sign(error[cur]))
+                self.integral[cur[wind]] -= error[cur[wind]] * ms_per_step
                 want = (self.kt[cur] * amps + self.k_emf[cur] * w[cur] / self.gear[cur]) \
                     / drive[cur]
                 sat[cur] = np.abs(want) >= c_limit
@@ -316,6 +329,9 @@ class PhysicsWorld:
                 m.dof_frictionloss[twin_dof] = friction[twin]
                 d.qfrc_applied[twin_dof] = force[twin]
             mj.mj_step(m, d)
+            if pin_q.size:  # a jammed gear train does not turn, whatever the motor gives
+                d.qpos[pin_q] = pin_val
+                d.qvel[pin_dof] = 0.0
             self.monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
             self.duty = duty
@@ -336,6 +352,23 @@ class PhysicsWorld:
                 self.monitor.note_overload(self.t, int(i))
                 s.raise_hardware_error(HardwareError.OVERLOAD)
             self.saturated_s[i] = 0.0
+
+    def _jams(self, jammed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(qpos addresses, dof addresses, positions) of the joints of jammed servos: each
+        held where it was when its servo jammed (fault ``jam``)."""
+        for k in np.flatnonzero(jammed):
+            if int(k) not in self._jammed:
+                adr = [int(self.qadr[k])] + [int(self.twin_qadr[i]) for i in
+                                             np.flatnonzero(self.twin == k)]
+                dof = [int(self.dof[k])] + [int(self.twin_dof[i]) for i in
+                                            np.flatnonzero(self.twin == k)]
+                self._jammed[int(k)] = (adr, dof, [float(self.data.qpos[a]) for a in adr])
+        q, v, val = [], [], []
+        for adr, dof, pos in self._jammed.values():
+            q += adr
+            v += dof
+            val += pos
+        return np.array(q, dtype=int), np.array(v, dtype=int), np.array(val)
 
     _REGISTERS = ("Position P Gain", "Position I Gain", "Position D Gain", "PWM Limit",
                   "Goal PWM", "Homing Offset")
