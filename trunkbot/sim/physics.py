@@ -4,8 +4,9 @@
 their own control table and profile generator (Position Trajectory); the world turns each
 servo's profile into torque the way an X-series servo does (`trunkbot.sim.motor`, after BAM):
 
-    PWM  = KPP·e + KPI·Σe + KDP·Δe     (e = profile − present, pulses; gains from the servo's
-                                         own Position P/I/D Gain registers, read every sync)
+    PWM  = KPP·e + KPI·Σe + KDP·Δe + KFF1·v + KFF2·a
+                                        (e = profile − present, pulses; v, a the profile's;
+                                         gains from the servo's own registers, every sync)
     duty = clip(PWM, ±min(PWM Limit, |Goal PWM|)) / 885
     τ    = (kt/R)·V_in·duty − (kt²/R)·ω − friction(ω, τ)    on the joint, × the servo's direction
 
@@ -14,6 +15,9 @@ written, so physics runs in the emulator's time (virtual or real) and identical 
 identical results. Present Position/Velocity/Current/Load/PWM/Moving/Input Voltage come from the
 simulation. Overload latches like the firmware's: output held at its PWM limit for
 ``OVERLOAD_AFTER_S`` (the emulator's figure) sets the bit and, as Shutdown says, takes torque off.
+
+Feedforward 1st/2nd Gain add the profile's velocity and acceleration to the PWM
+(`trunkbot.sim.motor.feedforward_pwm`).
 
 In current-based position mode (Operating Mode 5, the tip gripper's) the position loop's
 output is a current command instead, clipped at ±Goal Current; the current loop delivers
@@ -25,11 +29,10 @@ each pad); what the pads hold, they hold by contact and friction.
 A ``jam`` fault (`trunkbot.sim.grip.Jam`) holds a servo's joint where it was: the motor
 pushes against it as it would against a seized gear train.
 
-What is not modelled: the firmware's feedforward gains, the velocity loop of Velocity mode (its
-profile is tracked by the position loop), PWM Slope, temperature. A joint whose servo never
-had torque on rests as on its stand (held by a large friction), so a dry run starts at its
-rest pose rather than from a trunk that fell before the bring-up; once torque has been on,
-torque off leaves the joint limp.
+What is not modelled: the velocity loop of Velocity mode (its profile is tracked by the
+position loop), PWM Slope, temperature. A joint whose servo never had torque on rests as on
+its stand (held by a large friction), so a dry run starts at its rest pose rather than from a
+trunk that fell before the bring-up; once torque has been on, torque off leaves the joint limp.
 
 The food moves only through MuJoCo's contacts and friction; the mouth takes it (holds it where
 it is) once it comes within ``mouth_tol_m`` of the mouth while lifted off the table.
@@ -48,7 +51,7 @@ from trunkbot.export.mjcf import TIMESTEP_S, to_mjcf
 from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
-from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL
+from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
 from trunkbot.sim.present import present_block
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
@@ -159,6 +162,8 @@ class PhysicsWorld:
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
         self._profile = np.array([s._pos for s in self.servos])
+        self._profile_v = np.zeros(len(self.servos))  # pulses/s, for the feedforward
+        self._profile_t = self.t
         self._busy = False
         self._layouts = {s.id: (present_block(s.spec),
                                 s.spec.register("Moving Threshold").address,
@@ -258,6 +263,11 @@ class PhysicsWorld:
         kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
         limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
         homing = regs[:, 5]
+        span_v = max(now - self._profile_t, 1e-9)
+        profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
+        ff = feedforward_pwm(regs[:, 6], regs[:, 7], profile_v,
+                             (profile_v - self._profile_v) / span_v)
+        self._profile_v = profile_v
         m, d, mj = self.model, self.data, self.mj
         steps = int((now - self.t) / self.dt + 1e-9)
         if steps > MAX_CATCHUP_STEPS:
@@ -299,9 +309,14 @@ class PhysicsWorld:
             present = base + scale * q
             error = goal - present
             self.integral += error * ms_per_step
-            pwm = kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+            pwm = (kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+                   + ff)
             self.last_error = error
             sat = on & (np.abs(pwm) >= limit)
+            # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated output
+            # does not integrate further in the direction that saturates it
+            wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))
+            self.integral[wind] -= error[wind] * ms_per_step
             duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
             # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
@@ -338,6 +353,7 @@ class PhysicsWorld:
             self.monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
         self.t = start + steps * self.dt
         self._profile = target
+        self._profile_t = now
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
             servos[i]._pos = float(base[i] + scale[i] * d.qpos[qadr[i]])
             servos[i]._vel = 0.0
@@ -371,10 +387,10 @@ class PhysicsWorld:
         return np.array(q, dtype=int), np.array(v, dtype=int), np.array(val)
 
     _REGISTERS = ("Position P Gain", "Position I Gain", "Position D Gain", "PWM Limit",
-                  "Goal PWM", "Homing Offset")
+                  "Goal PWM", "Homing Offset", "Feedforward 1st Gain", "Feedforward 2nd Gain")
 
     def _read_registers(self) -> np.ndarray:
-        """(S, 6): the `_REGISTERS` of every servo, straight from its memory (this runs on
+        """(S, 8): the `_REGISTERS` of every servo, straight from its memory (this runs on
         every sync: the register objects' decode is too slow for it)."""
         if not hasattr(self, "_layout"):
             spec = self.servos[0].spec
