@@ -196,3 +196,20 @@ def test_a_pinch_with_the_gripper_stuck_open_does_not_lift_the_nut(tmp_path, phy
         food = ex["physics"]["food"]
         assert food["fate"] in ("untouched", "slipped")
         assert food["final_m"][2] == pytest.approx(-0.628, abs=0.005)  # still on the table
+
+
+def test_a_physics_pinch_lifts_the_nut_by_its_pads_to_the_mouth(tmp_path):
+    """The README's nut feed under physics: the pads close on the nut at its width, the
+    servo holds it with Goal Current, and the nut, moved only by contacts, reaches the mouth."""
+    code, out, err = _feed(["nut", "--scene", "table", "--physics"], tmp_path)
+    assert code == 0, err
+    ex = out["executed"]
+    (check,) = ex["gripper"]
+    assert check["result"] == "holding"
+    # the default trunk's gripper: open 60°, closed -30°, 60 mm apart open; the nut is 24 mm
+    assert check["angle_deg"] == pytest.approx(-30.0 + 24 / 60 * 90.0, abs=3.0)
+    assert check["current_ma"] == pytest.approx(300.0, rel=0.1)
+    food = ex["physics"]["food"]
+    assert food["fate"] == "held" and food["eaten"]
+    assert food["to_mouth_min_m"] <= 0.04  # the mouth's tolerance (docs/physics.md)
+    assert out["ok"]
