@@ -52,7 +52,7 @@ from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
 from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
-from trunkbot.sim.present import present_block
+from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
 log = logging.getLogger(__name__)
@@ -161,6 +161,7 @@ class PhysicsWorld:
         self.mj.mj_forward(self.model, self.data)
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
+        self.follows_clock = not self._virtual  # see sync
         self._profile = np.array([s._pos for s in self.servos])
         self._profile_v = np.zeros(len(self.servos))  # pulses/s, for the feedforward
         self._profile_t = self.t
@@ -172,6 +173,7 @@ class PhysicsWorld:
         self._lists_version = -1
         self._lists: tuple = ()
         self._jammed: dict[int, tuple[list[int], list[int], list[float]]] = {}
+        self._snapshots = [(s, register_snapshot(s.spec, self._REGISTERS)) for s in self.servos]
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
         self._written: dict[int, tuple] = {}
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
@@ -391,16 +393,8 @@ class PhysicsWorld:
 
     def _read_registers(self) -> np.ndarray:
         """(S, 8): the `_REGISTERS` of every servo, straight from its memory (this runs on
-        every sync: the register objects' decode is too slow for it)."""
-        if not hasattr(self, "_layout"):
-            spec = self.servos[0].spec
-            self._layout = [(spec.register(n).address, spec.register(n).end,
-                             spec.register(n).signed) for n in self._REGISTERS]
-        out = np.empty((len(self.servos), len(self._REGISTERS)))
-        for k, s in enumerate(self.servos):
-            mem = s.memory
-            out[k] = [int.from_bytes(mem[a:e], "little", signed=sg) for a, e, sg in self._layout]
-        return out
+        every sync: one struct call a servo)."""
+        return np.array([snap.read(s.memory) for s, snap in self._snapshots], dtype=float)
 
     def _present(self, homing: np.ndarray | None = None) -> None:
         if homing is None:

@@ -11,6 +11,10 @@ from typing import Protocol
 
 
 class Plant(Protocol):
+    # True: it also steps when a servo's motion is merely updated (real time); False: only
+    # before reads and after writes (virtual time, where packets are the only clock)
+    follows_clock: bool
+
     def sync(self, now: float, force: bool = False) -> None:
         """Bring the plant up to ``now`` (``force``: before a read, however small the lag)."""
 

@@ -44,3 +44,30 @@ def present_block(spec: ModelSpec) -> PresentBlock:
                          f"X-series; the emulator cannot serve it")
     return PresentBlock(regs[0].address,
                         struct.Struct("<" + "".join(_CODES[(r.size, r.signed)] for r in regs)))
+
+
+@dataclass(frozen=True)
+class RegisterSnapshot:
+    """Several registers of a table read with one `struct` call: ``read(memory)`` gives their
+    values in the order they were named (the gaps between them are skipped)."""
+
+    start: int
+    layout: struct.Struct
+    order: tuple[int, ...]  # for each name, its index among the registers sorted by address
+
+    def read(self, memory: bytearray) -> list[int]:
+        values = self.layout.unpack_from(memory, self.start)
+        return [values[i] for i in self.order]
+
+
+def register_snapshot(spec: ModelSpec, names: tuple[str, ...]) -> RegisterSnapshot:
+    regs = sorted((spec.register(n) for n in names), key=lambda r: r.address)
+    if any(b.address < a.end for a, b in itertools.pairwise(regs)):
+        raise ValueError(f"{spec.name}: overlapping registers in {names}")
+    fmt, at = "<", regs[0].address
+    for r in regs:
+        fmt += "x" * (r.address - at) + _CODES[(r.size, r.signed)]
+        at = r.end
+    by_name = [r.name for r in regs]
+    return RegisterSnapshot(regs[0].address, struct.Struct(fmt),
+                            tuple(by_name.index(n) for n in names))

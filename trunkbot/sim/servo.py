@@ -488,7 +488,7 @@ class EmulatedServo:
         self._check_overload(now - self._t)
         self._t = now
         self._present_stale = True
-        if self.plant is not None:
+        if self.plant is not None and self.plant.follows_clock:
             self.plant.sync(now)
 
     def _check_overload(self, dt: float) -> None:
