@@ -459,6 +459,7 @@ def test_a_gap_longer_than_the_watchdog_is_blamed_on_what_took_the_time():
 
 def test_a_second_sigint_soon_after_the_first_is_the_same_ctrl_c():
     stop = StopRequest()
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN in a background job
     with stop_on_signals(stop):
         signal.raise_signal(signal.SIGINT)
         assert stop.reason == "interrupted by Ctrl-C" and stop.set_at is not None
@@ -470,7 +471,7 @@ def test_a_second_sigint_soon_after_the_first_is_the_same_ctrl_c():
             signal.raise_signal(signal.SIGINT)
         signal.raise_signal(signal.SIGTERM)
         assert stop.reason == "terminated (SIGTERM)"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_write_goals_sends_every_goal_clipped_to_the_limits():

@@ -96,14 +96,16 @@ class SafetyStage:
 
     def resync(self, present: np.ndarray, servo_ids: list[int]) -> None:
         """The servos ``servo_ids`` now hold ``present`` (N, 2) at rest (a reboot set their
-        goal there): their next goals ramp from it."""
+        goal there): their next goals ramp from it, or from the nearer limit when one sagged
+        beyond it (no goal may go there; the stage then starts from rest at the limit)."""
         if self._previous is None:
             self.reset(present)
             return
         for sid in servo_ids:
             k = int(np.flatnonzero(self.joint_map.ids == sid)[0])
             j, axis = k // 2, k % 2
-            self._previous[j, axis] = present[j, axis]
+            lo, hi = self._limits[j, axis]
+            self._previous[j, axis] = min(max(float(present[j, axis]), lo), hi)
             self._velocity[j, axis] = 0.0
 
     @property

@@ -1,0 +1,92 @@
+"""The last stage before the bus at its edges: motions that run into a limit at a legal speed,
+a servo that sagged beyond its limit while limp, the first goal of a stage. Fast and
+deterministic (the stage alone, no bus); part of the mutation-testing selection
+(benchmarks/results/mutation.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import trunkbot
+from trunkbot.hardware.joint_map import JointMap
+from trunkbot.safety import SafetyStage
+
+CFG = trunkbot.load("trunkbot/data/prototype8.yaml").config
+N = CFG.n_joints
+JM = JointMap.from_config(CFG)
+LIM = JM.limits_rad  # (N, 2, 2)
+DT = 0.01
+VMAX = np.full((N, 2), 2.0)  # rad/s
+AMAX = np.full((N, 2), 8.0)  # rad/s²
+
+
+def sent_by(s: SafetyStage, goals: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """The unrounded goals (T + 1, N, 2) the stage sends, its state before the first."""
+    out = [s.previous.copy() if start is None else start]
+    for k, g in enumerate(goals):
+        s.limit(g, DT, k * DT)
+        out.append(s.previous.copy())
+    return np.array(out)
+
+
+def assert_within_speed_and_acceleration(q: np.ndarray) -> None:
+    v = np.diff(q, axis=0) / DT
+    a = np.diff(v, axis=0) / DT
+    assert np.abs(v).max() <= 2.0 * (1 + 1e-9) + 1e-9
+    assert np.abs(a).max() <= 8.0 * (1 + 1e-6) + 1e-6
+
+
+def stage() -> SafetyStage:
+    s = SafetyStage(JM, VMAX, AMAX)
+    s.reset(np.zeros((N, 2)))
+    return s
+
+
+@pytest.mark.parametrize(("j", "axis", "end"), [(0, 0, 1), (3, 1, 0), (5, 0, 0), (6, 1, 1)])
+def test_a_motion_running_through_a_limit_at_a_legal_speed_slows_down_before_it(j, axis, end):
+    """A recording that runs on past a joint limit at 1.5 rad/s: the stage must start braking
+    before the limit, not run into it at full speed (a stop within one cycle)."""
+    limit = LIM[j, axis, end]
+    direction = 1.0 if end else -1.0
+    t = np.arange(400) * DT
+    goals = np.zeros((400, N, 2))
+    # from rest at 3 rad/s² to 1.5 rad/s, then on to 5.6 rad: far beyond either limit
+    goals[:, j, axis] = direction * np.where(t < 0.5, 1.5 * t * t, 0.375 + 1.5 * (t - 0.5))
+    s = stage()
+    q = sent_by(s, goals)
+    assert (q >= LIM[None, ..., 0] - 1e-12).all() and (q <= LIM[None, ..., 1] + 1e-12).all()
+    assert_within_speed_and_acceleration(q)
+    assert q[-1, j, axis] == pytest.approx(limit, abs=1e-9)  # and it gets there
+    # ahead of the limit the motion was followed exactly (a legal request is not altered)
+    before = np.flatnonzero(np.abs(goals[:, j, axis]) < abs(limit) - 0.5)
+    assert np.abs(q[1:][before, j, axis] - goals[before, j, axis]).max() < 1e-12
+    assert s.counts.position_clamps > 0 and s.counts.speed_clamps == 0
+
+
+@pytest.mark.parametrize("end", [0, 1])
+def test_a_servo_that_sagged_beyond_its_limit_restarts_at_rest_from_the_limit(end):
+    """After a reboot the servo holds where it sagged to, which may be past a joint limit:
+    the next goals start from the limit at rest, never dash off at full speed."""
+    s = stage()
+    goal = np.zeros((N, 2))
+    goal[2, 1] = 0.5 * LIM[2, 1, end]  # halfway to the limit, and held there
+    for _ in range(200):
+        s.limit(goal, DT)
+    sag = s.previous.copy()
+    sag[2, 1] = LIM[2, 1, end] + (0.3 if end else -0.3)
+    s.resync(sag, [int(JM.ids[5])])  # servo 6 = joint 2 pitch
+    assert s.previous[2, 1] == pytest.approx(LIM[2, 1, end])
+    assert s.velocity[2, 1] == 0.0
+    q = sent_by(s, np.repeat(goal[None], 300, axis=0))
+    assert_within_speed_and_acceleration(np.concatenate([q[:1], q]))  # from rest
+    assert (q >= LIM[None, ..., 0] - 1e-12).all() and (q <= LIM[None, ..., 1] + 1e-12).all()
+    assert q[-1, 2, 1] == pytest.approx(goal[2, 1], abs=1e-9)
+
+
+def test_a_violation_without_a_time_is_reported_at_t_0():
+    s = stage()
+    goal = np.zeros((N, 2))
+    goal[1, 0] = LIM[1, 0, 1] + 0.2
+    s.limit(goal, DT)
+    assert " at t=0.00 s: " in s.counts.first_violation
