@@ -3,6 +3,7 @@ against an independent grasp-pose solver and collision checker (tests/oracle/).
 
     .venv/bin/python benchmarks/feeding.py                  # this tree's planner
     .venv/bin/python benchmarks/feeding.py --planners current,main   # and main's, same run
+    .venv/bin/python benchmarks/feeding.py --planners current,keyframes  # and the baseline
     .venv/bin/python benchmarks/feeding.py --quick          # a smoke test (seconds)
 
 Writes benchmarks/results/feeding.md (and, per planner, the raw rows as
@@ -14,7 +15,12 @@ Placements, per trunk (the built-in default trunk and `prototype8`; L = the trun
 - 200 random placements (seed 9), uniform in the half ball in front of the root (x >= 0.1 L,
   z <= 0, within L of P0), the foods in turn.
 Plans use `--load-check off`. "A grasp pose exists" = tests/oracle/grasp_pose finds one
-(cached in benchmarks/results/feeding-grasp-poses.json; `--fresh` recomputes).
+(cached in benchmarks/results/feeding-grasp-poses.json; `--fresh` recomputes). "Feasible" =
+a grasp pose exists AND the resting trunk, where every feed starts, is clear of the scene
+(tests/oracle/start.py): where it is not, every motion's first sample breaks the clearance,
+so no plan can be clean and the right answer is a refusal (`rest_blocked`). Coverage is
+counted over the feasible placements; the report also gives it over all placements with a
+grasp pose, and the number the start check takes out.
 
 Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule flesh vs the
 table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
@@ -175,6 +181,22 @@ def grasp_poses(todo: list[dict], fresh: bool, workers: int) -> dict[str, dict]:
     return cache
 
 
+def start_checks(todo: list[dict], oracle: dict[str, dict]) -> dict[str, dict]:
+    """Each placement's oracle row with ``rest``: '' when the resting trunk is clear of its
+    scene (tests/oracle/start.py), else why not: no plan can start there."""
+    from oracle.start import rest_why_not
+
+    from trunkbot.behaviors.foods import load_foods
+    foods = load_foods()
+    out = {}
+    for p in todo:
+        k = key_of(p)
+        if k in oracle:
+            scene = _scene(np.array(p["pos"]), foods.foods[p["food"]].radius_m)
+            out[k] = {**oracle[k], "rest": rest_why_not(_spec(p["trunk"]), scene)}
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # The planner under test (imported from its own tree in worker processes)
 
@@ -194,14 +216,16 @@ def _model(trunk: str):
     return _MODELS[trunk]
 
 
-def _plan(trunk: str, food: str, pos: np.ndarray):
+def _plan(trunk: str, food: str, pos: np.ndarray, planner: str = "optimise"):
     """(plan | None, reason, message, seconds)."""
     from trunkbot.behaviors.feeding import FeedOptions, plan_feed
     from trunkbot.errors import PlanError, TrunkbotError
     model = _model(trunk)
     t0 = time.perf_counter()
+    opts = FeedOptions(load_check="off") if planner == "optimise" else \
+        FeedOptions(load_check="off", planner=planner)
     try:
-        plan = plan_feed(model, food, pos, options=FeedOptions(load_check="off"))
+        plan = plan_feed(model, food, pos, options=opts)
         return plan, "planned", "", time.perf_counter() - t0
     except PlanError as exc:
         reason = getattr(exc, "reason", None) or "unlabelled"
@@ -235,13 +259,13 @@ def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
             "duration_s": float(traj.duration_s), "side": plan.side}
 
 
-def _plan_group(args: tuple[str | None, dict, list[dict]]) -> list[dict]:
-    _, specs, group = args  # the tree is on sys.path already (the pool initializer)
+def _plan_group(args: tuple[str | None, dict, list[dict], str]) -> list[dict]:
+    _, specs, group, planner = args  # the tree is on sys.path already (the pool initializer)
     _SPECS.update(specs)  # this tree's specs: the same checks whichever planner is measured
     out = []
     for p in group:
         pos = np.array(p["pos"], dtype=float)
-        plan, reason, msg, secs = _plan(p["trunk"], p["food"], pos)
+        plan, reason, msg, secs = _plan(p["trunk"], p["food"], pos, planner)
         row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs}
         if plan is not None:
             row.update(_measure(p["trunk"], p["food"], pos, plan))
@@ -250,7 +274,7 @@ def _plan_group(args: tuple[str | None, dict, list[dict]]) -> list[dict]:
                 rng = np.random.default_rng(seed)
                 a = rng.uniform(0, 2 * np.pi)
                 moved = pos + DISPLACE_M * np.array([np.cos(a), np.sin(a), 0.0])
-                plan2, reason2, _, _ = _plan(p["trunk"], p["food"], moved)
+                plan2, reason2, _, _ = _plan(p["trunk"], p["food"], moved, planner)
                 if plan2 is not None:
                     from oracle.motion import phase_distance
                     d = phase_distance((plan.trajectory.times, plan.trajectory.angles,
@@ -273,9 +297,10 @@ def _map(fn, items: list, workers: int, tree: str | None) -> list:
         return pool.map(fn, items, chunksize=1)
 
 
-def run_planner(label: str, tree: str | None, todo: list[dict], workers: int) -> dict:
+def run_planner(label: str, tree: str | None, todo: list[dict], workers: int,
+                planner: str = "optimise") -> dict:
     specs = {t: _spec(t) for t in dict.fromkeys(p["trunk"] for p in todo)}
-    parts = [(tree, specs, todo[i:i + 10]) for i in range(0, len(todo), 10)]
+    parts = [(tree, specs, todo[i:i + 10], planner) for i in range(0, len(todo), 10)]
     print(f"planner {label}: {len(todo)} placements ...", file=sys.stderr)
     t0 = time.perf_counter()
     rows = [r for rows in _map(_plan_group, parts, workers, tree) for r in rows]
@@ -335,11 +360,14 @@ def main(argv: list[str] | None = None) -> int:
         todo = [p for k, p in enumerate(todo) if k in chosen or p["stable"]]
     oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
         {r.pop("key"): r for r in _oracle_group(todo)}
+    oracle = start_checks(todo, oracle)
     runs = []
     subset = todo
     for label in [s for s in args.planners.split(",") if s]:
-        tree = None if label == "current" else export_ref(label)
-        run = run_planner(label, tree, subset, workers)
+        # 'keyframes': this tree's thesis baseline (`--planner keyframes`)
+        tree = None if label in ("current", "keyframes") else export_ref(label)
+        run = run_planner(label, tree, subset, workers,
+                          "keyframes" if label == "keyframes" else "optimise")
         run["every"] = every
         runs.append(run)
         if not args.quick:

@@ -31,7 +31,11 @@ def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
         row = run["rows"].get(k)
         if row is None:
             continue
-        out.append({**p, **row, "exists": bool(oracle.get(k, {}).get("exists", False))})
+        o = oracle.get(k, {})
+        pose = bool(o.get("exists", False))
+        start = o.get("rest", "") == ""
+        # "exists": feasible — a grasp pose, and a resting trunk clear of the scene
+        out.append({**p, **row, "pose": pose, "start": start, "exists": pose and start})
     return out
 
 
@@ -42,9 +46,12 @@ def summary(rows: list[dict]) -> dict:
     t_all = [r["seconds"] for r in rows]
     t_plan = [r["seconds"] for r in planned]
     stab = [r["stability_deg"] for r in planned if "stability_deg" in r]
+    pose = [r for r in rows if r["pose"]]
     return {
-        "n": len(rows), "exists": len(ex),
+        "n": len(rows), "exists": len(ex), "pose": len(pose),
+        "blocked": sum(r["pose"] and not r["start"] for r in rows),
         "planned_where_exists": sum(r["reason"] == "planned" for r in ex),
+        "planned_where_pose": sum(r["reason"] == "planned" for r in pose),
         "planned": len(planned), "clean": len(checked_ok),
         "t_med": _q(t_all, 50), "t_p95": _q(t_all, 95),
         "tp_med": _q(t_plan, 50), "tp_p95": _q(t_plan, 95),
@@ -65,8 +72,12 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
         "",
         "Each planner's rows were measured in the run named in its section (its time, commit "
         "and load average). The grasp-pose solver and the collision checker are tests/oracle/ "
-        "(independent of trunkbot's IK and planner; flesh = tapered capsules). *Coverage* = "
-        "plans / placements where the solver finds a valid grasp pose (target >= 95 %). "
+        "(independent of trunkbot's IK and planner; flesh = tapered capsules). *Feasible* = "
+        "the solver finds a valid grasp pose and the resting trunk, where every feed starts, "
+        "is clear of the scene (tests/oracle/start.py; where it is not, the first sample of "
+        "any motion breaks the clearance, so no plan can be clean). *Coverage* = plans / "
+        "feasible placements (target >= 95 %); also given over all placements with a grasp "
+        "pose. "
         "*Clean* = plans the checker finds no fault in: no flesh closer than the trunk's "
         "`planning.clearance_m` (10 mm when absent) to the table, other items, the head, "
         "itself or (before the grasp, except the grasping flesh) the food; within joint, "
@@ -76,10 +87,11 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
     trunks = list(dict.fromkeys(p["trunk"] for p in todo))
     # -- headline --------------------------------------------------------------------------
     lines += ["## Summary", "",
-              "| planner | trunk | placements | grasp pose exists | coverage | planned | clean "
-              "plans | time per feed median / p95 (s) | planned feeds median / p95 (s) | "
+              "| planner | trunk | placements | grasp pose exists | of those, rest not clear | "
+              "feasible | coverage (of feasible) | coverage (of grasp pose exists) | planned | "
+              "clean plans | time per feed median / p95 (s) | planned feeds median / p95 (s) | "
               "stability median / p95 / max (°) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         for trunk in trunks:
             rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
@@ -87,8 +99,9 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
                 continue
             s = summary(rows)
             lines.append(
-                f"| {run['label']} | {trunk} | {s['n']} | {s['exists']} | "
-                f"{_pct(s['planned_where_exists'], s['exists'])} | {s['planned']} | "
+                f"| {run['label']} | {trunk} | {s['n']} | {s['pose']} | {s['blocked']} | "
+                f"{s['exists']} | {_pct(s['planned_where_exists'], s['exists'])} | "
+                f"{_pct(s['planned_where_pose'], s['pose'])} | {s['planned']} | "
                 f"{_pct(s['clean'], s['planned'])} | {s['t_med']:.2f} / {s['t_p95']:.2f} | "
                 f"{s['tp_med']:.2f} / {s['tp_p95']:.2f} | {s['stab_med']:.1f} / "
                 f"{s['stab_p95']:.1f} / {s['stab_max']:.1f} (n={s['stab_n']}) |")
@@ -122,8 +135,9 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
         if not rows:
             continue
         lines += ["", f"### {run['label']} on {trunk}", "",
-                  "| food / set | placements | grasp pose exists | planned | coverage | "
-                  "planned, no pose found by the solver |", "|---|---|---|---|---|---|"]
+                  "| food / set | placements | grasp pose exists | feasible | planned | "
+                  "coverage (of feasible) | planned, no pose found by the solver |",
+                  "|---|---|---|---|---|---|---|"]
         groups = [(f"{f} grid", [r for r in rows if r["food"] == f and r["set"] == "grid"])
                   for f in dict.fromkeys(r["food"] for r in rows)]
         groups += [("random", [r for r in rows if r["set"] == "random"]), ("all", rows)]
@@ -132,9 +146,10 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
                 continue
             ex = [r for r in g if r["exists"]]
             pl = [r for r in g if r["reason"] == "planned"]
-            lines.append(f"| {name} | {len(g)} | {len(ex)} | {len(pl)} | "
+            lines.append(f"| {name} | {len(g)} | {sum(r['pose'] for r in g)} | {len(ex)} | "
+                         f"{len(pl)} | "
                          f"{_pct(sum(r['reason'] == 'planned' for r in ex), len(ex))} | "
-                         f"{sum(not r['exists'] for r in pl)} |")
+                         f"{sum(not r['pose'] for r in pl)} |")
         reasons = Counter(r["reason"] for r in rows if r["reason"] != "planned")
         lines += ["", "Refusals by reason (all placements): " +
                   (", ".join(f"`{k}` {v}" for k, v in reasons.most_common()) or "none") + "."]
@@ -154,18 +169,27 @@ def _confusion(rows: list[dict]) -> list[str]:
     def outcome(r: dict) -> str:
         if r["reason"] == "planned":
             return "planned"
-        return "refused: out_of_reach" if r["reason"] == "out_of_reach" else "refused: other"
+        if r["reason"] in ("out_of_reach", "rest_blocked"):
+            return f"refused: {r['reason']}"
+        return "refused: other"
 
-    c = Counter((outcome(r), r["exists"]) for r in rows)
-    lines = ["", "Agreement of the planner with the independent solver:", "",
-             "| planner \\ solver | grasp pose exists | no grasp pose found |", "|---|---|---|"]
-    for o in ("planned", "refused: out_of_reach", "refused: other"):
-        lines.append(f"| {o} | {c[(o, True)]} | {c[(o, False)]} |")
+    def truth(r: dict) -> str:
+        return "feasible" if r["exists"] else "blocked" if r["pose"] else "none"
+
+    c = Counter((outcome(r), truth(r)) for r in rows)
+    lines = ["", "Agreement of the planner with the independent solver and start check:", "",
+             "| planner \\ oracle | grasp pose, rest clear (feasible) | grasp pose, rest not "
+             "clear | no grasp pose found |", "|---|---|---|---|"]
+    for o in ("planned", "refused: out_of_reach", "refused: rest_blocked", "refused: other"):
+        lines.append(f"| {o} | {c[(o, 'feasible')]} | {c[(o, 'blocked')]} | {c[(o, 'none')]} |")
     oor = [r for r in rows if r["reason"] == "out_of_reach"]
-    agree = sum(not r["exists"] for r in oor)
+    agree = sum(not r["pose"] for r in oor)
+    blocked = [r for r in rows if not r["start"]]
     lines += ["", f"`out_of_reach` refusals the solver agrees with: {_pct(agree, len(oor))}; "
               f"placements without a grasp pose that the planner calls `out_of_reach`: "
-              f"{_pct(agree, sum(not r['exists'] for r in rows))}."]
+              f"{_pct(agree, sum(not r['pose'] for r in rows))}; placements whose resting "
+              f"trunk is not clear that the planner refuses as `rest_blocked`: "
+              f"{_pct(sum(r['reason'] == 'rest_blocked' for r in blocked), len(blocked))}."]
     return lines
 
 

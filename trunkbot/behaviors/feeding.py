@@ -48,7 +48,7 @@ from trunkbot.motion.trajectory import Trajectory
 from trunkbot.planning import checks, keyframe_route, phases
 from trunkbot.planning import timing as ptiming
 from trunkbot.planning.checks import velocity_reversals
-from trunkbot.planning.ik_poses import WRAP_GAP_TRIES, carried_positions, holding_frame
+from trunkbot.planning.ik_poses import carried_positions, holding_frame
 from trunkbot.planning.route import SCENES, Request, Route
 
 __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
@@ -172,27 +172,24 @@ def reachable_range(model: TrunkModel, grasp: str = "pinch") -> str:
     return text
 
 
-def _check_wrap_reach(model: TrunkModel, food: Food, position: np.ndarray, table: Any,
-                      wrap_gap_m: float) -> None:
-    """Refuse a wrap the grasp-pose search cannot reach: the search only tries the wrap goals
-    of `ik_poses.plan_wrap` (its gaps WRAP_GAP_TRIES, each with the default table gap and the
-    optimising planner's); when every one has a goal point farther from P0 than the trunk is
-    long up to that point, no pose can meet them, and searching would only take seconds."""
-    gap = model.config.planning.clearance_m + phases.TABLE_GAP_M
-    why = ""
-    for factor in WRAP_GAP_TRIES:
-        for table_gap in (None, gap):
-            goals = g.wrap_goals(model, position, food.radius_m, g.side_of(position), table,
-                                 wrap_gap_m * factor, table_gap)
-            why = ik.out_of_reach(model, [ik.Goal(q.point, q.position) for q in goals])
-            if not why:
-                return
+def _check_wrap_reach(model: TrunkModel, food: Food, position: np.ndarray) -> None:
+    """Refuse a wrap no pose can make: the first wrapping point P_k1 must come within the hold
+    rule's reach of the food's surface (`grasp.WRAP_HOLD_TOL_M`), and no pose puts it farther
+    from P0 than the trunk is long up to it. Everything nearer goes to the grasp-pose search."""
+    k1 = g.wrap_points(model.n)[0]
+    arm = float(model.lengths[:k1].sum())
+    limit = arm + float(model.radii[k1]) + food.radius_m + g.WRAP_HOLD_TOL_M
+    dist = float(np.linalg.norm(position - model.base_position))
+    if dist <= limit:
+        return
     raise PlanError(f"the {food.kind} at {np.round(position, 3).tolist()} is out of reach "
-                    f"for a wrap: no wrap layout the search would try has its goals within "
-                    f"the trunk's length ({why}); {reachable_range(model, 'wrap')}",
+                    f"for a wrap: its centre is {dist:.3f} m from the root, and the first "
+                    f"wrapping point P{k1} ({arm:.3f} m along the trunk) cannot come within "
+                    f"{g.WRAP_HOLD_TOL_M * 1000:.0f} mm of it; {reachable_range(model, 'wrap')}",
                     reason="out_of_reach",
-                    tried=[f"each goal's distance along the trunk, for the {len(WRAP_GAP_TRIES)}"
-                           f" wrap gaps and 2 table gaps the grasp-pose search tries"])
+                    tried=[f"the distance from the root ({dist:.3f} m) against P{k1}'s arm "
+                           f"plus its flesh, the food's radius and the hold tolerance "
+                           f"({limit:.3f} m)"])
 
 
 def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Scene,
@@ -228,7 +225,7 @@ def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Sc
                         tried=[f"the distance from the root ({dist:.3f} m) against the trunk's "
                                f"length plus flesh and food radius ({limit:.3f} m)"])
     if grasp == "wrap":
-        _check_wrap_reach(model, food, position, table, wrap_gap_m)
+        _check_wrap_reach(model, food, position)
     pts = model.fk(rest)
     clear = table.clearance(pts, model.radii)
     if clear.min() < -TABLE_TOL_M:

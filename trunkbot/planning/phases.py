@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 from trunkbot import ik
 from trunkbot.behaviors import grasp as g
 from trunkbot.motion import keyframes as kf
+from trunkbot.planning import grasp_search as gs
 from trunkbot.planning import optimise as opt
 from trunkbot.planning.collision import Ball, Held, World
 from trunkbot.planning.ik_poses import (
@@ -113,9 +114,10 @@ def _clear(world: World, q: np.ndarray, goals: list[ik.Goal], tol: float,
 
 
 def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal],
-          goals_to: list[ik.Goal], carry: Carry | None = None
+          goals_to: list[ik.Goal], carry: Carry | None = None, stop_early: bool = False
           ) -> tuple[list[np.ndarray], bool]:
-    """Poses along the straight line between two goal sets (IK from the last), each clear."""
+    """Poses along the straight line between two goal sets (IK from the last), each clear;
+    with ``stop_early``, none after the first that is not (the search moves on)."""
     poses, q, ok = [], q0, True
     for k in range(1, DESCENT_STEPS + 1):
         goals = _lerp_goals(goals_from, goals_to, k / DESCENT_STEPS)
@@ -123,6 +125,8 @@ def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal
         q, good = _clear(world, res.angles, goals, solver.tol, res.converged)
         ok = ok and good
         poses.append(q)
+        if stop_early and not ok:
+            return poses, False
     return poses, ok and opt.path_margin(world, np.stack([q0, *poses])) >= 0.0
 
 
@@ -210,7 +214,12 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         starts.append(("ready", req.keys.pose(m, req.keys.ready, req.side)))
     starts.append(("straight", m.straight()))
     best = None
-    for name, start in starts:
+    seeds: list[np.ndarray] = []
+    for k, (name, start) in enumerate(starts):
+        if k == 1:  # the first start failed: the least-squares search before the others
+            found = _searched(req, worlds, solver, seeds + [s for _, s in starts], tried)
+            if found is not None:
+                return found
         if req.grasp == "pinch":
             above, grip = g.pinch_goals(m, pos, food.radius_m, dist.approach_m)
             high, goals = g.from_above(m, above), g.from_above(m, grip)
@@ -223,7 +232,8 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                                                  worlds.approach.clearance + TABLE_GAP_M)
             high = g.lifted(goals, dist.approach_m)
             q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
-        descent, ok_d = _line(worlds.touch, solver, q_above, high, goals)
+        descent, ok_d = (_line(worlds.touch, solver, q_above, high, goals, stop_early=True)
+                         if ok_a else ([q_above], False))
         q_grasp = descent[-1]
         err = float(max(ik.goal_errors(m, q_grasp, goals)))
         hold = g.hold_check(m, q_grasp, req.grasp, pos, food.radius_m, g.PLAN_HOLD_MARGIN_M)
@@ -238,7 +248,47 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         if ok_a and ok_d and (best is None or not best[-1]):
             best = got  # reached, but does not hold: the hold check refuses it (no_hold)
         best = best or got
+        seeds.append(q_grasp)
     return best
+
+
+def grasp_spec(req: Request) -> gs.GraspSpec:
+    return gs.GraspSpec(req.grasp, np.asarray(req.position, float), req.food.radius_m,
+                        req.distances.wrap_gap_m, req.side)
+
+
+def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarray],
+              tried: list[str]):
+    """The least-squares grasp-pose search (`grasp_search`) when the thesis's goals give no
+    clear pose: a grasp pose, then the way down as that grasp raised step by step (the pose
+    above the food the highest), each clear; the same tuple as `_grasp_poses`, or None."""
+    m, dist = req.model, req.distances
+    spec = grasp_spec(req)
+    q_grasp = gs.search(worlds.touch, spec, seeds, solver.tol)
+    if q_grasp is None:
+        tried.append(f"grasp by least squares from {len(seeds)} + {gs.RANDOM_STARTS} starts: "
+                     f"no clear {req.grasp} pose")
+        return None
+    heights = [dist.approach_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
+    top = heights[-1] - 1e-9
+    ups = gs.raise_poses(lambda h: worlds.approach if h >= top else worlds.touch, spec,
+                         q_grasp, heights, solver.tol)
+    if ups is None:
+        tried.append("grasp by least squares: found, but no clear way down onto it")
+        return None
+    q_above = ups[-1]
+    descent = [*ups[-2::-1], q_grasp]
+    if opt.path_margin(worlds.touch, np.stack([q_above, *descent])) < 0.0:
+        tried.append("grasp by least squares: the way down between its poses not clear "
+                     f"({worlds.touch.explain_path(opt.densify(np.stack([q_above, *descent])))})")
+        return None
+    if req.grasp == "pinch":
+        goals = [ik.Goal(m.n, g.pinch_goals(m, req.position, req.food.radius_m, 0.0)[1])]
+    else:
+        pts = m.fk(q_grasp)
+        goals = [ik.Goal(k, pts[k].copy()) for k in g.wrap_points(m.n)]
+    err = float(max(ik.goal_errors(m, q_grasp, goals)))
+    return q_above, descent, q_grasp, goals, err, True
 
 
 def build_route(req: Request) -> Route:
@@ -286,6 +336,12 @@ def _build_route(req: Request) -> Route:
     solver.table = req.scene.table
     lift_poses, lift_ok = _line(worlds.lift, solver, q_grasp, goals,
                                 g.lifted(goals, dist.lift_m), carry)
+    if not lift_ok:  # the grasp raised by least squares, the hold kept
+        heights = [dist.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
+        ups = gs.raise_poses(lambda h: worlds.lift, grasp_spec(req), q_grasp, heights,
+                             solver.tol)
+        if ups is not None and opt.path_margin(worlds.lift, np.stack([q_grasp, *ups])) >= 0:
+            lift_poses, lift_ok = ups, True
     q_lift = lift_poses[-1]
     key_poses.append(("lift", 1, q_lift))
     mouth_ok = True
