@@ -198,7 +198,8 @@ def test_a_food_with_no_clear_way_to_it_is_one_line_with_a_next_step(capsys, tmp
     assert code == 3 and len(err.strip().splitlines()) == 1
     d = json.loads(out)
     assert d["ok"] is False and d["reason"] == "out_of_reach" and d["tried"]
-    assert "40 mm" in err and "tried the pinch-pose IK from 3 starts" in err
+    assert "40 mm" in err and "tried the thesis's pinch goals by IK from rest" in err
+    assert "the least-squares grasp-pose search" in err
 
 
 def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(capsys,

@@ -391,8 +391,10 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         # what the grasp-pose search tried: its IK starts, and why the last one failed
         starts = [t.split(":")[0].removeprefix("grasp from ") for t in route.tried
                   if t.startswith("grasp from ")]
-        searched = (f"; tried the {grasp}-pose IK from {len(starts)} starts "
-                    f"({', '.join(starts)})" if starts else "")
+        searched = (f"; tried the thesis's {grasp} goals by IK from "
+                    f"{', '.join(starts)}" if starts else "")
+        if any(t.startswith("grasp by least squares") for t in route.tried):
+            searched += " and the least-squares grasp-pose search"
         last = f" (last: {route.tried[-1]})" if route.tried else ""
         raise PlanError(f"cannot grasp the {food.kind} at {where}: no grasp pose clear of "
                         f"everything by {model.config.planning.clearance_m * 1000:.0f} mm "

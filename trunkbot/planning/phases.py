@@ -35,6 +35,7 @@ from trunkbot.behaviors import grasp as g
 from trunkbot.motion import keyframes as kf
 from trunkbot.planning import grasp_search as gs
 from trunkbot.planning import optimise as opt
+from trunkbot.planning import timing as ptiming
 from trunkbot.planning.collision import Ball, Held, World
 from trunkbot.planning.ik_poses import (
     Carry,
@@ -147,20 +148,25 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
     for name, vias in seeds:
         fine = _blend(vias, SEED_STEP_RAD)
-        if opt.path_margin(world, fine) >= 0.0:
+        if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
             return Part(scene, list(fine))  # the thesis's own blend is clear: keep it
         res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
-        if res.clear:
-            return Part(scene, list(res.poses), res.curve)
+        part = _as_timed(world, scene, res)
+        if part is None and res.clear:
+            # clear where the planner sampled it, not where timing does: more to spare
+            part = _as_timed(world, scene,
+                             opt.optimise_path(world, res.poses, buffer=3 * opt.BUFFER_M))
+        if part is not None:
+            return part
         tried.append(f"{what}: optimised {name} "
                      f"({world.explain_path(opt.spline_samples(res.poses))})")
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
     if path is not None:
-        res = opt.optimise_path(world, path)
-        if res.clear:
-            return Part(scene, list(res.poses), res.curve)
+        part = _as_timed(world, scene, opt.optimise_path(world, path))
+        if part is not None:
+            return part
     tried.append(f"{what}: {sampling.describe()}")
     return None
 
@@ -216,10 +222,14 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
     best = None
     seeds: list[np.ndarray] = []
     for k, (name, start) in enumerate(starts):
-        if k == 1:  # the first start failed: the least-squares search before the others
+        if k == 1:  # the first start failed: the least-squares search, which starts from
+            # the others too (and from where the first one's IK got); the thesis goals from
+            # the other starts only when the search finds nothing (they rarely do then)
             found = _searched(req, worlds, solver, seeds + [s for _, s in starts], tried)
             if found is not None:
                 return found
+            if best is not None and not best[-1]:
+                break
         if req.grasp == "pinch":
             above, grip = g.pinch_goals(m, pos, food.radius_m, dist.approach_m)
             high, goals = g.from_above(m, above), g.from_above(m, grip)
@@ -291,6 +301,50 @@ def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarr
     return q_above, descent, q_grasp, goals, err, True
 
 
+def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str = "linear"
+                 ) -> bool:
+    """Is the curve that timing puts through ``poses`` (`planning.timing.curve_of`: PCHIP,
+    or the spline) clear, sampled densely? Between its poses it may bulge past the straight
+    segments the planner checked."""
+    stack = np.stack(list(poses))
+    travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
+    u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
+    m = world.model  # the plan is clipped to the joint limits: check what is executed
+    samples = np.clip(ptiming.curve_of(stack, curve)(u), m.lower(), m.upper())
+    return float(world.worst(samples).min()) >= 0.0
+
+
+def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
+    """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
+    bulges, or overshoots a joint limit between its knots) its dense samples, within the
+    limits, through which PCHIP (shape-preserving: no overshoot) runs; None when neither."""
+    if not res.clear:
+        return None
+    if _timed_clear(world, res.poses, res.curve):
+        return Part(scene, list(res.poses), res.curve)
+    m = world.model
+    dense = np.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD), m.lower(), m.upper())
+    if _timed_clear(world, dense):
+        return Part(scene, list(dense))
+    return None
+
+
+def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
+          poses: list[np.ndarray], ok: bool) -> tuple[list[np.ndarray], bool]:
+    """The lift as it will be timed: the IK poses along the line when their curve is clear,
+    else straight up to the last in joint space, else the grasp raised by least squares (the
+    hold kept); the IK poses (not ok) when none is."""
+    if ok and _timed_clear(world, [q_grasp, *poses]):
+        return poses, True
+    if ok and _timed_clear(world, [q_grasp, poses[-1]]):
+        return [poses[-1]], True
+    heights = [req.distances.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
+    ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
+    if ups is not None and _timed_clear(world, [q_grasp, *ups]):
+        return ups, True
+    return poses, False
+
+
 def build_route(req: Request) -> Route:
     """The route of `Request` (see the module docstring). One BLAS thread: the planner's
     matrices are small, and on a busy machine BLAS threads cost far more than they give."""
@@ -336,12 +390,7 @@ def _build_route(req: Request) -> Route:
     solver.table = req.scene.table
     lift_poses, lift_ok = _line(worlds.lift, solver, q_grasp, goals,
                                 g.lifted(goals, dist.lift_m), carry)
-    if not lift_ok:  # the grasp raised by least squares, the hold kept
-        heights = [dist.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
-        ups = gs.raise_poses(lambda h: worlds.lift, grasp_spec(req), q_grasp, heights,
-                             solver.tol)
-        if ups is not None and opt.path_margin(worlds.lift, np.stack([q_grasp, *ups])) >= 0:
-            lift_poses, lift_ok = ups, True
+    lift_poses, lift_ok = _lift(req, worlds.lift, solver, q_grasp, lift_poses, lift_ok)
     q_lift = lift_poses[-1]
     key_poses.append(("lift", 1, q_lift))
     mouth_ok = True
