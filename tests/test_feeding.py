@@ -197,9 +197,10 @@ def test_refusals_say_why_and_what_was_tried():
             as beyond:
         plan_feed(MODEL, "nut", np.array([0.9, 0.0, -0.6]))
     assert beyond.value.reason == "out_of_reach"
-    # a wrap whose every layout the search would try is beyond the trunk's length
-    with pytest.raises(PlanError, match=r"out of reach for a wrap: no wrap layout") as wrap:
-        plan_feed(MODEL, "cabbage", np.array([0.45, 0.1, -0.6]))
+    # a wrap whose first wrapping point (P14) cannot come near the food: refused at once
+    with pytest.raises(PlanError, match=r"out of reach for a wrap: its centre is 0\.854 m "
+                       r"from the root, and the first wrapping point P14") as wrap:
+        plan_feed(MODEL, "cabbage", np.array([0.6, 0.1, -0.6]))
     assert wrap.value.reason == "out_of_reach" and wrap.value.tried
     with pytest.raises(UsageError, match="unknown food 'pizza'"):
         plan_feed(MODEL, "pizza", np.array([0.2, 0.0, -0.6]))

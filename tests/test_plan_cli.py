@@ -220,7 +220,7 @@ def test_a_servo_range_narrower_than_the_plan_needs_is_refused_before_moving(cap
 
 @pytest.mark.parametrize(("argv", "says"), [
     # another solver failed: the next step is the default one, not where the trunk reaches
-    (("nut", "--scene", "table", "--method", "thesis"),
+    (("nut", "--at", "0.80", "0.10", "-0.14", "--method", "thesis"),
      "try --method dls (this used --method thesis)"),
     # with --at the table is the food's own: moving its edge is not something a user can do
     (("nut", "--at", "0", "0", "-0.3"), "give a position with x beyond"),
