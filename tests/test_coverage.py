@@ -87,7 +87,7 @@ HARD = [
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize(("trunk", "kind", "at"), HARD, ids=[f"{t}-{k}" for t, k, _ in HARD])
 def test_the_grasp_search_plans_where_the_thesis_goals_give_no_clear_pose(trunk, kind, at):
-    model, spec = _trunk(trunk)
+    _, spec = _trunk(trunk)
     pos = np.array(at)
     radius = FOODS.foods[kind].radius_m
     plan = _plan(trunk, kind, pos)
@@ -110,7 +110,7 @@ easy = st.one_of(
 @given(easy)
 def test_an_easy_placement_with_a_grasp_pose_plans(p) -> None:
     trunk, kind, x, y, z = p
-    model, spec = _trunk(trunk)
+    _, spec = _trunk(trunk)
     pos = np.array([x, y, z]) * spec.length
     food = FOODS.foods[kind]
     scene = _scene(pos, food.radius_m)
