@@ -89,7 +89,7 @@ servos:
 # bring-up; a servo entry may set its own `gains`. The factory gains (P 400-1100, I 0) hold
 # gravity only by lagging 5-13 degrees; P a little above the factory value, I for the
 # gravity load and Feedforward 1st Gain for the back-EMF of a moving joint keep every servo
-# of this trunk within about 3 degrees under gravity (docs/physics.md has the figures).
+# of this trunk within about 3.5 degrees under gravity (docs/physics.md has the figures).
 gains:
   XM540-W270:  {position_p: 1560, position_i: 1500, feedforward_1st: 1550}
   XM430-W350:  {position_p: 1560, position_i: 1500, feedforward_1st: 1010}
