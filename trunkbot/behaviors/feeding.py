@@ -19,6 +19,7 @@ through the food (the grasping spheres may touch it), servo speeds, and the stat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +41,7 @@ from trunkbot.behaviors.foods import (
     scene_for_point,
 )
 from trunkbot.behaviors.load import LoadReport, worst_load
+from trunkbot.behaviors.wrap_squeeze import squeeze_plan
 from trunkbot.errors import PlanError, UsageError
 from trunkbot.model import TrunkModel
 from trunkbot.motion import keyframes as kf
@@ -48,7 +50,7 @@ from trunkbot.motion.trajectory import Trajectory
 from trunkbot.planning import checks, keyframe_route, phases
 from trunkbot.planning import timing as ptiming
 from trunkbot.planning.checks import velocity_reversals
-from trunkbot.planning.ik_poses import WRAP_GAP_TRIES, carried_positions, holding_frame
+from trunkbot.planning.ik_poses import carried_positions, holding_frame
 from trunkbot.planning.route import SCENES, Request, Route
 
 __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
@@ -107,6 +109,7 @@ class FeedPlan:
     scaling: str
     warnings: list[str] = field(default_factory=list)
     planner: str = "optimise"
+    squeeze_m: float = 0.0  # how far inside the food the wrap points aim once wrapped
 
     @property
     def duration_s(self) -> float:
@@ -145,6 +148,7 @@ class FeedPlan:
                            "t_s": self.load.t_s, "torque_nm": abs(self.load.torque_nm),
                            "stall_torque_nm": self.load.stall_nm, "ok": self.load_ok},
             "samples": int(self.trajectory.times.size),
+            "squeeze_m": self.squeeze_m,
             "warnings": self.warnings,
         }
 
@@ -172,27 +176,24 @@ def reachable_range(model: TrunkModel, grasp: str = "pinch") -> str:
     return text
 
 
-def _check_wrap_reach(model: TrunkModel, food: Food, position: np.ndarray, table: Any,
-                      wrap_gap_m: float) -> None:
-    """Refuse a wrap the grasp-pose search cannot reach: the search only tries the wrap goals
-    of `ik_poses.plan_wrap` (its gaps WRAP_GAP_TRIES, each with the default table gap and the
-    optimising planner's); when every one has a goal point farther from P0 than the trunk is
-    long up to that point, no pose can meet them, and searching would only take seconds."""
-    gap = model.config.planning.clearance_m + phases.TABLE_GAP_M
-    why = ""
-    for factor in WRAP_GAP_TRIES:
-        for table_gap in (None, gap):
-            goals = g.wrap_goals(model, position, food.radius_m, g.side_of(position), table,
-                                 wrap_gap_m * factor, table_gap)
-            why = ik.out_of_reach(model, [ik.Goal(q.point, q.position) for q in goals])
-            if not why:
-                return
+def _check_wrap_reach(model: TrunkModel, food: Food, position: np.ndarray) -> None:
+    """Refuse a wrap no pose can make: the first wrapping point P_k1 must come within the hold
+    rule's reach of the food's surface (`grasp.WRAP_HOLD_TOL_M`), and no pose puts it farther
+    from P0 than the trunk is long up to it. Everything nearer goes to the grasp-pose search."""
+    k1 = g.wrap_points(model.n)[0]
+    arm = float(model.lengths[:k1].sum())
+    limit = arm + float(model.radii[k1]) + food.radius_m + g.WRAP_HOLD_TOL_M
+    dist = float(np.linalg.norm(position - model.base_position))
+    if dist <= limit:
+        return
     raise PlanError(f"the {food.kind} at {np.round(position, 3).tolist()} is out of reach "
-                    f"for a wrap: no wrap layout the search would try has its goals within "
-                    f"the trunk's length ({why}); {reachable_range(model, 'wrap')}",
+                    f"for a wrap: its centre is {dist:.3f} m from the root, and the first "
+                    f"wrapping point P{k1} ({arm:.3f} m along the trunk) cannot come within "
+                    f"{g.WRAP_HOLD_TOL_M * 1000:.0f} mm of it; {reachable_range(model, 'wrap')}",
                     reason="out_of_reach",
-                    tried=[f"each goal's distance along the trunk, for the {len(WRAP_GAP_TRIES)}"
-                           f" wrap gaps and 2 table gaps the grasp-pose search tries"])
+                    tried=[f"the distance from the root ({dist:.3f} m) against P{k1}'s arm "
+                           f"plus its flesh, the food's radius and the hold tolerance "
+                           f"({limit:.3f} m)"])
 
 
 def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Scene,
@@ -228,7 +229,7 @@ def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Sc
                         tried=[f"the distance from the root ({dist:.3f} m) against the trunk's "
                                f"length plus flesh and food radius ({limit:.3f} m)"])
     if grasp == "wrap":
-        _check_wrap_reach(model, food, position, table, wrap_gap_m)
+        _check_wrap_reach(model, food, position)
     pts = model.fk(rest)
     clear = table.clearance(pts, model.radii)
     if clear.min() < -TABLE_TOL_M:
@@ -394,8 +395,10 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         # what the grasp-pose search tried: its IK starts, and why the last one failed
         starts = [t.split(":")[0].removeprefix("grasp from ") for t in route.tried
                   if t.startswith("grasp from ")]
-        searched = (f"; tried the {grasp}-pose IK from {len(starts)} starts "
-                    f"({', '.join(starts)})" if starts else "")
+        searched = (f"; tried the thesis's {grasp} goals by IK from "
+                    f"{', '.join(starts)}" if starts else "")
+        if any(t.startswith("grasp by least squares") for t in route.tried):
+            searched += " and the least-squares grasp-pose search"
         last = f" (last: {route.tried[-1]})" if route.tried else ""
         raise PlanError(f"cannot grasp the {food.kind} at {where}: no grasp pose clear of "
                         f"everything by {model.config.planning.clearance_m * 1000:.0f} mm "
@@ -464,6 +467,18 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         if opt.load_check == "warn":
             warnings.append(msg)
 
+    if grasp == "wrap":  # the flesh presses on the food (behaviors/wrap_squeeze.py)
+        sq = squeeze_plan(model, traj, grasp_t, eaten_t, position, food.radius_m,
+                          dist.squeeze_m, rate, limits, route.worlds and route.worlds.approach
+                          .with_(balls=route.worlds.approach.balls[1:]))
+        named = [dataclasses.replace(k, **dict(zip(("t_s", "angles"), sq.key_pose(
+            k.t_s, k.angles, grasp_t, eaten_t), strict=True))) for k in named]
+        traj, eaten_t = sq.trajectory, eaten_t + sq.close_s
+        food_m = checks.food_track(model, traj, position, route.hold, route.offset, grasp_t,
+                                   eaten_t)
+        scene_reports = [dataclasses.replace(r, start_s=p.start_s, duration_s=p.duration_s)
+                         for r, p in zip(scene_reports, traj.phases, strict=True)]
+        warnings += [sq.warning] if sq.warning else []
     return FeedPlan(
         trajectory=traj, food=food, grasp=grasp, side=side, mouth_mode=opt.mouth,
         scenes=scene_reports, key_poses=named, grasp_error_m=float(route.grasp_error_m),
@@ -471,6 +486,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         food_start_m=position, mouth_m=mouth, table=scene.table, food_m=food_m,
         eaten_s=eaten_t, scaling=scaling_of(route, opt),
         warnings=warnings, planner=opt.planner,
+        squeeze_m=sq.depth_m if grasp == "wrap" else 0.0,
     )
 
 

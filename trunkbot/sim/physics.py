@@ -4,8 +4,9 @@
 their own control table and profile generator (Position Trajectory); the world turns each
 servo's profile into torque the way an X-series servo does (`trunkbot.sim.motor`, after BAM):
 
-    PWM  = KPP·e + KPI·Σe + KDP·Δe     (e = profile − present, pulses; gains from the servo's
-                                         own Position P/I/D Gain registers, read every sync)
+    PWM  = KPP·e + KPI·Σe + KDP·Δe + KFF1·v + KFF2·a
+                                        (e = profile − present, pulses; v, a the profile's;
+                                         gains from the servo's own registers, every sync)
     duty = clip(PWM, ±min(PWM Limit, |Goal PWM|)) / 885
     τ    = (kt/R)·V_in·duty − (kt²/R)·ω − friction(ω, τ)    on the joint, × the servo's direction
 
@@ -15,11 +16,23 @@ identical results. Present Position/Velocity/Current/Load/PWM/Moving/Input Volta
 simulation. Overload latches like the firmware's: output held at its PWM limit for
 ``OVERLOAD_AFTER_S`` (the emulator's figure) sets the bit and, as Shutdown says, takes torque off.
 
-What is not modelled: the firmware's feedforward gains, the velocity loop of Velocity mode (its
-profile is tracked by the position loop), current-based position mode's current limit, PWM
-Slope, temperature. A joint whose servo never had torque on rests as on its stand (held by a
-large friction), so a dry run starts at its rest pose rather than from a trunk that fell
-before the bring-up; once torque has been on, torque off leaves the joint limp.
+Feedforward 1st/2nd Gain add the profile's velocity and acceleration to the PWM
+(`trunkbot.sim.motor.feedforward_pwm`).
+
+In current-based position mode (Operating Mode 5, the tip gripper's) the position loop's
+output is a current command instead, clipped at ±Goal Current; the current loop delivers
+``kt·I`` (cancelling back-EMF) within the PWM limit, so a servo stalled on something pushes
+with Goal Current and Present Current reads it. The gripper's servo drives the two pads of
+`trunkbot.export.mjcf` through the config's linkage (pad slide per radian, half the force on
+each pad); what the pads hold, they hold by contact and friction.
+
+A ``jam`` fault (`trunkbot.sim.grip.Jam`) holds a servo's joint where it was: the motor
+pushes against it as it would against a seized gear train.
+
+What is not modelled: the velocity loop of Velocity mode (its profile is tracked by the
+position loop), PWM Slope, temperature. A joint whose servo never had torque on rests as on
+its stand (held by a large friction), so a dry run starts at its rest pose rather than from a
+trunk that fell before the bring-up; once torque has been on, torque off leaves the joint limp.
 
 The food moves only through MuJoCo's contacts and friction; the mouth takes it (holds it where
 it is) once it comes within ``mouth_tol_m`` of the mouth while lifted off the table.
@@ -38,7 +51,8 @@ from trunkbot.export.mjcf import TIMESTEP_S, to_mjcf
 from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
-from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL
+from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
+from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
 log = logging.getLogger(__name__)
@@ -84,16 +98,37 @@ class PhysicsWorld:
                                                              timestep_s))
         self.data = self.mj.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
+        m = self.model
+        # One entry per servo: the trunk's (cfg.servos order), then the tip gripper's. `gear`
+        # is the joint's coordinate per radian of the servo: ±1 (its direction) on a trunk
+        # hinge, the linkage's metres per radian on the gripper's pad slide, whose twin
+        # (`gripper_b`) gets the same force (`share`: each pad takes half the servo's torque).
+        self.n_trunk = len(cfg.servos)
         self.servos = [chain.servo(s.id) for s in cfg.servos]
         self.labels = [f"joint {s.joint} {s.role} (id {s.id})" for s in cfg.servos]
-        m = self.model
-        self.dof = np.array([m.jnt_dofadr[m.joint(f"j{s.joint}_{s.role}").id]
-                             for s in cfg.servos])
-        self.qadr = np.array([m.jnt_qposadr[m.joint(f"j{s.joint}_{s.role}").id]
-                              for s in cfg.servos])
-        self.direction = np.array([float(s.direction) for s in cfg.servos])
-        self.centre = np.array([2048.0 + s.offset_ticks for s in cfg.servos])
+        joints = [f"j{s.joint}_{s.role}" for s in cfg.servos]
         motors = [bodies.motors[s.joint][0 if s.role == "head" else 1] for s in cfg.servos]
+        gear = [float(s.direction) for s in cfg.servos]
+        centre = [2048.0 + s.offset_ticks for s in cfg.servos]
+        g = bodies.gripper
+        if g is not None and cfg.gripper is not None:
+            self.servos.append(chain.servo(cfg.gripper.id))
+            self.labels.append(f"gripper (id {cfg.gripper.id})")
+            joints.append("gripper")
+            motors.append(g.motor)
+            gear.append(g.metres_per_rad)
+            centre.append(2048.0 + g.closed_rad * PULSES_PER_RAD)  # pads touching: slide 0
+        self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+        self.qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in joints])
+        self.gear = np.array(gear)
+        self.share = np.where(np.arange(len(gear)) < self.n_trunk, 1.0, 0.5)
+        self.twin = np.arange(self.n_trunk, len(gear))  # the servos driving a second pad
+        twin = [m.joint("gripper_b").id] if self.twin.size else []
+        self.twin_dof = np.array([m.jnt_dofadr[j] for j in twin], dtype=int)
+        self.twin_qadr = np.array([m.jnt_qposadr[j] for j in twin], dtype=int)
+        self.scale = PULSES_PER_RAD / self.gear  # ticks per unit of the joint (±P on a hinge)
+        self.centre = np.array(centre)
+        self.direction = np.sign(self.gear)
         self.motors = motors
         self.stall = np.array([p.stall_torque_nm for p in motors])
         self.k_volt = np.array([p.torque_per_volt for p in motors])
@@ -106,6 +141,9 @@ class PhysicsWorld:
         self.viscous = np.array([p.viscous_nms for p in motors])
         self.supply_v = np.array([supply_v if supply_v is not None else p.rated_voltage_v
                                   for p in motors])
+        # Goal Current's unit in A (0 on models without a current sensor)
+        self.amp_unit = np.array([(s.spec.current_unit_ma or 0.0) / 1000.0
+                                  for s in self.servos])
         n = len(self.servos)
         self.ever_on = np.zeros(n, dtype=bool)
         self.integral = np.zeros(n)
@@ -115,13 +153,27 @@ class PhysicsWorld:
         self.duty = np.zeros(n)
         if start_angles is not None:
             q = np.asarray(start_angles, dtype=float).reshape(-1)
-            self.data.qpos[self.qadr] = q
+            self.data.qpos[self.qadr[:self.n_trunk]] = q
+        for k in self.twin:  # the pads where the gripper servo's horn stands
+            lo, hi = m.jnt_range[m.joint("gripper").id]
+            slide = float(np.clip((self.servos[k]._pos - self.centre[k]) / self.scale[k], lo, hi))
+            self.data.qpos[[self.qadr[k], *self.twin_qadr]] = slide
         self.mj.mj_forward(self.model, self.data)
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
+        self.follows_clock = not self._virtual  # see sync
         self._profile = np.array([s._pos for s in self.servos])
+        self._profile_v = np.zeros(len(self.servos))  # pulses/s, for the feedforward
+        self._profile_t = self.t
         self._busy = False
-        self._layouts = {s.id: self._layout_of(s.spec) for s in self.servos}
+        self._layouts = {s.id: (present_block(s.spec),
+                                s.spec.register("Moving Threshold").address,
+                                s.spec.register("Goal Position").address) for s in self.servos}
+        self._voltage = [round(v * 10) for v in self.supply_v]
+        self._lists_version = -1
+        self._lists: tuple = ()
+        self._jammed: dict[int, tuple[list[int], list[int], list[float]]] = {}
+        self._snapshots = [(s, register_snapshot(s.spec, self._REGISTERS)) for s in self.servos]
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
         self._written: dict[int, tuple] = {}
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
@@ -148,62 +200,51 @@ class PhysicsWorld:
         finally:
             self._busy = False
 
-    @staticmethod
-    def _layout_of(spec) -> dict[str, tuple[int, int, bool]]:
-        """(address, size, signed) of the Present* registers; "Present Load" is Present
-        Current on models with a current sensor (same address)."""
-        layout = {}
-        for name in ("Present Position", "Position Trajectory", "Present Velocity",
-                     "Velocity Trajectory", "Present PWM", "Present Input Voltage", "Moving",
-                     "Moving Status", "Present Temperature", "Realtime Tick",
-                     "Moving Threshold"):
-            reg = spec.register(name)
-            layout[name] = (reg.address, reg.size, reg.signed)
-        reg = spec.register("Present Current" if spec.has_current_sensor else "Present Load")
-        layout["Present Load"] = (reg.address, reg.size, True)
-        return layout
-
     def write_present(self, servo) -> None:
         """The servo's Present* registers from the simulation (its profile gives Position and
         Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
         after every write and before every read."""
         self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
         k = self._index[servo.id]
-        mem, lay = servo.memory, self._layouts[servo.id]
+        mem = servo.memory
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
         key = (self._version, servo._pos, servo._vel, mem[64])
         if self._written.get(servo.id) == key:
             return
         self._written[servo.id] = key
-        profile = round(servo._pos)
-        profile_v = round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT)
+        if self._lists_version != self._version:
+            self._lists = (self._pos_ticks.astype(int).tolist(),
+                           self._vel_units.astype(int).tolist(), self._loads(),
+                           np.rint(self.duty * PWM_FULL).astype(int).tolist())
+            self._lists_version = self._version
+        positions, velocities, loads, pwms = self._lists
+        block, threshold_at, goal_at = self._layouts[servo.id]
         moving = servo._moving()
-        vel = int(self._vel_units[k])
-        pos = int(self._pos_ticks[k])
-        if servo.spec.has_current_sensor:
-            unit = servo.spec.current_unit_ma or 1.0
-            load = round(self.torque[k] / self.kt[k] * 1000.0 / unit)
-        else:
-            load = round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000)
+        vel, pos = velocities[k], positions[k]
         status = 0
-        if servo.torque_on and not moving and abs(servo._raw("Goal Position") - pos) <= 1:
+        goal = int.from_bytes(mem[goal_at:goal_at + 4], "little", signed=True)
+        if servo.torque_on and not moving and abs(goal - pos) <= 1:
             status |= 0x01
         if moving:
             status |= 0x02 | (servo._profile_type << 4)
-        threshold = mem[lay["Moving Threshold"][0]] | (mem[lay["Moving Threshold"][0] + 1] << 8)
-        values = {
-            "Present Position": pos, "Position Trajectory": profile,
-            "Present Velocity": vel, "Velocity Trajectory": profile_v,
-            "Present PWM": round(self.duty[k] * PWM_FULL), "Present Load": load,
-            "Present Input Voltage": round(self.supply_v[k] * 10),
-            "Moving": 1 if moving or abs(vel) > threshold else 0, "Moving Status": status,
-            "Present Temperature": round(servo.temperature_c),
-            "Realtime Tick": int(servo.clock.now() * 1000) % 32768,
-        }
-        for name, v in values.items():
-            a, size, signed = lay[name]
-            mem[a:a + size] = int(v).to_bytes(size, "little", signed=signed)
+        threshold = mem[threshold_at] | (mem[threshold_at + 1] << 8)
+        block.pack_into(
+            mem, int(servo.clock.now() * 1000) % 32768,
+            1 if moving or abs(vel) > threshold else 0, status, pwms[k], loads[k], vel, pos,
+            round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT), round(servo._pos),
+            self._voltage[k], round(servo.temperature_c))
+
+    def _loads(self) -> list[int]:
+        """Present Current (its units) or Present Load (0.1 %) of every servo, now."""
+        out = []
+        for k, s in enumerate(self.servos):
+            if s.spec.has_current_sensor:
+                unit = s.spec.current_unit_ma or 1.0
+                out.append(round(self.torque[k] / self.kt[k] * 1000.0 / unit))
+            else:
+                out.append(round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000))
+        return out
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, now: float) -> None:
@@ -211,12 +252,24 @@ class PhysicsWorld:
         for s in servos:
             s.update(now)  # the profile generators to now (their sync calls return at once)
         target = np.array([s._pos for s in servos])  # pulses, at `now`
-        on = np.array([s.torque_on and s.memory[11] in _POSITION_MODES for s in servos])
+        modes = [s.memory[11] for s in servos]
+        on = np.array([s.torque_on and mode in _POSITION_MODES
+                       for s, mode in zip(servos, modes, strict=True)])
+        # current-based position (Operating Mode 5): the position loop's output is a current,
+        # clipped at Goal Current, that the current loop drives within the PWM limit
+        cur = np.flatnonzero(on & (np.array(modes) == OperatingMode.CURRENT_BASED_POSITION))
+        goal_units = np.array([float(servos[k]._raw("Goal Current")) for k in cur])
+        jammed = np.array([s.grip.jammed for s in servos])
         self.ever_on |= on
         regs = self._read_registers()
         kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
         limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
         homing = regs[:, 5]
+        span_v = max(now - self._profile_t, 1e-9)
+        profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
+        ff = feedforward_pwm(regs[:, 6], regs[:, 7], profile_v,
+                             (profile_v - self._profile_v) / span_v)
+        self._profile_v = profile_v
         m, d, mj = self.model, self.data, self.mj
         steps = int((now - self.t) / self.dt + 1e-9)
         if steps > MAX_CATCHUP_STEPS:
@@ -228,42 +281,83 @@ class PhysicsWorld:
             steps = MAX_CATCHUP_STEPS
         start, span = self.t, max(now - self.t, 1e-12)
         previous = self._profile
+        delta = target - previous
         self.integral[~on] = 0.0
-        stand = ~self.ever_on
+        stuck = ~self.ever_on  # never driven: on its stand
+        pin_q, pin_dof, pin_val = self._jams(jammed)
         ms_per_step = self.dt * 1000.0
+        # constant over the batch (bitwise the same as computing them at every step: on a
+        # hinge gear is ±1, so dividing by it is exact)
+        base = self.centre + homing
+        scale = self.scale
+        drive = self.k_volt * self.supply_v
+        emf = np.where(on, self.k_emf / self.gear, 0.0)  # back-EMF per unit of joint speed
+        explicit = np.zeros(len(servos), dtype=bool)
+        explicit[cur] = True  # the current loop cancels back-EMF: applied as a force
+        per_joint = self.share / self.gear  # joint force per N·m of the servo
+        fric_per_joint = self.share / np.abs(self.gear)
+        damping = (self.viscous + np.where(on & ~explicit, self.k_emf, 0.0)) \
+            * fric_per_joint / np.abs(self.gear)
+        m.dof_damping[self.dof] = damping
+        m.dof_damping[self.twin_dof] = damping[self.twin]
+        c_limit = limit[cur] / PWM_FULL
+        qadr, dof, dt = self.qadr, self.dof, self.dt
+        twin, twin_dof = self.twin, self.twin_dof
         for k in range(steps):
-            frac = ((k + 1) * self.dt) / span
-            goal = previous + (target - previous) * min(1.0, frac)
-            q = d.qpos[self.qadr]
-            w = d.qvel[self.dof]
-            present = self.centre + homing + self.direction * q * PULSES_PER_RAD
+            frac = ((k + 1) * dt) / span
+            goal = previous + delta * min(1.0, frac)
+            q = d.qpos[qadr]
+            w = d.qvel[dof]
+            present = base + scale * q
             error = goal - present
             self.integral += error * ms_per_step
-            pwm = kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+            pwm = (kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
+                   + ff)
             self.last_error = error
             sat = on & (np.abs(pwm) >= limit)
+            # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated output
+            # does not integrate further in the direction that saturates it
+            wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))
+            self.integral[wind] -= error[wind] * ms_per_step
             duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
-            # the driven motor's own torque (back-EMF braking is the joint damping below,
+            # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
-            torque = self.k_volt * self.supply_v * duty
-            speed = np.abs(w)
-            friction = (self.coulomb + self.static * np.exp(-(speed / self.stribeck) ** 2)
+            torque = drive * duty
+            if cur.size:
+                command = pwm[cur]  # Goal Current units
+                amps = np.clip(command, -goal_units, goal_units) * self.amp_unit[cur]
+                # held at Goal Current (closed on food): the integral does not wind up
+                wind = (np.abs(command) >= goal_units) & (np.sign(command) == np.sign(error[cur]))
+                self.integral[cur[wind]] -= error[cur[wind]] * ms_per_step
+                want = (self.kt[cur] * amps + self.k_emf[cur] * w[cur] / self.gear[cur]) \
+                    / drive[cur]
+                sat[cur] = np.abs(want) >= c_limit
+                duty[cur] = np.clip(want, -c_limit, c_limit)
+                torque[cur] = drive[cur] * duty[cur]
+            friction = (self.coulomb + self.static * np.exp(-(np.abs(w) / self.stribeck) ** 2)
                         + self.load_fric * np.abs(torque))
-            m.dof_frictionloss[self.dof] = np.where(stand, _STAND_FRICTION_NM, friction)
-            m.dof_damping[self.dof] = self.viscous + np.where(on, self.k_emf, 0.0)
-            d.qfrc_applied[self.dof] = self.direction * torque
-            mj.mj_step(m, d)
-            self.monitor.hold()
-            self.saturated_s = np.where(sat, self.saturated_s + self.dt, 0.0)
+            friction = np.where(stuck, _STAND_FRICTION_NM, friction) * fric_per_joint
             # what the current sensor sees: drive minus back-EMF
-            self.torque = torque - np.where(on, self.k_emf * self.direction * w, 0.0)
+            self.torque = torque - emf * w
+            force = np.where(explicit, self.torque, torque) * per_joint
+            m.dof_frictionloss[dof] = friction
+            d.qfrc_applied[dof] = force
+            if twin.size:
+                m.dof_frictionloss[twin_dof] = friction[twin]
+                d.qfrc_applied[twin_dof] = force[twin]
+            mj.mj_step(m, d)
+            if pin_q.size:  # a jammed gear train does not turn, whatever the motor gives
+                d.qpos[pin_q] = pin_val
+                d.qvel[pin_dof] = 0.0
+            self.monitor.hold()
+            self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
             self.duty = duty
-            self.monitor.on_step(start + (k + 1) * self.dt, goal, present, np.abs(self.torque))
+            self.monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
         self.t = start + steps * self.dt
         self._profile = target
+        self._profile_t = now
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
-            servos[i]._pos = float(self.centre[i] + homing[i]
-                                   + self.direction[i] * d.qpos[self.qadr[i]] * PULSES_PER_RAD)
+            servos[i]._pos = float(base[i] + scale[i] * d.qpos[qadr[i]])
             servos[i]._vel = 0.0
         self._present(homing)
         self._version += 1
@@ -277,21 +371,30 @@ class PhysicsWorld:
                 s.raise_hardware_error(HardwareError.OVERLOAD)
             self.saturated_s[i] = 0.0
 
+    def _jams(self, jammed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(qpos addresses, dof addresses, positions) of the joints of jammed servos: each
+        held where it was when its servo jammed (fault ``jam``)."""
+        for k in np.flatnonzero(jammed):
+            if int(k) not in self._jammed:
+                adr = [int(self.qadr[k])] + [int(self.twin_qadr[i]) for i in
+                                             np.flatnonzero(self.twin == k)]
+                dof = [int(self.dof[k])] + [int(self.twin_dof[i]) for i in
+                                            np.flatnonzero(self.twin == k)]
+                self._jammed[int(k)] = (adr, dof, [float(self.data.qpos[a]) for a in adr])
+        q, v, val = [], [], []
+        for adr, dof, pos in self._jammed.values():
+            q += adr
+            v += dof
+            val += pos
+        return np.array(q, dtype=int), np.array(v, dtype=int), np.array(val)
+
     _REGISTERS = ("Position P Gain", "Position I Gain", "Position D Gain", "PWM Limit",
-                  "Goal PWM", "Homing Offset")
+                  "Goal PWM", "Homing Offset", "Feedforward 1st Gain", "Feedforward 2nd Gain")
 
     def _read_registers(self) -> np.ndarray:
-        """(S, 6): the `_REGISTERS` of every servo, straight from its memory (this runs on
-        every sync: the register objects' decode is too slow for it)."""
-        if not hasattr(self, "_layout"):
-            spec = self.servos[0].spec
-            self._layout = [(spec.register(n).address, spec.register(n).end,
-                             spec.register(n).signed) for n in self._REGISTERS]
-        out = np.empty((len(self.servos), len(self._REGISTERS)))
-        for k, s in enumerate(self.servos):
-            mem = s.memory
-            out[k] = [int.from_bytes(mem[a:e], "little", signed=sg) for a, e, sg in self._layout]
-        return out
+        """(S, 8): the `_REGISTERS` of every servo, straight from its memory (this runs on
+        every sync: one struct call a servo)."""
+        return np.array([snap.read(s.memory) for s, snap in self._snapshots], dtype=float)
 
     def _present(self, homing: np.ndarray | None = None) -> None:
         if homing is None:
@@ -299,14 +402,19 @@ class PhysicsWorld:
         self._index = {s.id: k for k, s in enumerate(self.servos)}
         q = self.data.qpos[self.qadr]
         w = self.data.qvel[self.dof]
-        self._pos_ticks = np.rint(self.centre + homing + self.direction * q * PULSES_PER_RAD)
-        self._vel_units = np.rint(self.direction * w * PULSES_PER_RAD
-                                  / PULSES_PER_S_PER_VELOCITY_UNIT)
+        self._pos_ticks = np.rint(self.centre + homing + self.scale * q)
+        self._vel_units = np.rint(self.scale * w / PULSES_PER_S_PER_VELOCITY_UNIT)
 
     # ------------------------------------------------------------------ views
     def joint_angles(self) -> np.ndarray:
         """The simulated joint angles (N, 2) rad."""
-        return self.data.qpos[self.qadr].reshape(-1, 2).copy()
+        return self.data.qpos[self.qadr[:self.n_trunk]].reshape(-1, 2).copy()
+
+    def finger_gap_m(self) -> float | None:
+        """The gap between the gripper's pads now (None: no gripper)."""
+        if not self.twin.size:
+            return None
+        return float(self.data.qpos[self.qadr[self.twin[0]]] + self.data.qpos[self.twin_qadr[0]])
 
     def report(self) -> dict[str, object]:
         return self.monitor.report()
