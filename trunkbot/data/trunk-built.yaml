@@ -104,6 +104,26 @@ servos:
   - {joint: 19, role: head,  id: 39, model: XL330-M288}
   - {joint: 19, role: pitch, id: 40, model: XL330-M288}
 
+# Position-loop gains by servo model (RAM registers, e-manual units), written at every
+# bring-up; a servo entry may set its own `gains`. The factory gains (P 400-1100, I 0) hold
+# gravity only by lagging 5-13 degrees; P a little above the factory value, I for the
+# gravity load and Feedforward 1st Gain for the back-EMF of a moving joint keep every servo
+# of this trunk within about 3.5 degrees under gravity (docs/physics.md has the figures).
+gains:
+  XM540-W270:  {position_p: 1560, position_i: 1500, feedforward_1st: 1550}
+  XM540-W150:  {position_p: 1560, position_i: 1500, feedforward_1st: 880}
+  XM430-W350:  {position_p: 1560, position_i: 1500, feedforward_1st: 1010}
+  XL430-W250:  {position_p: 1300, position_i: 1500, feedforward_1st: 820}
+  2XC430-W250: {position_p: 1300, position_i: 1500, feedforward_1st: 730}
+  XC330-M288:  {position_p: 1430, position_i: 1500, feedforward_1st: 570}
+  XL330-M288:  {position_p: 1170, position_i: 1500, feedforward_1st: 450}
+
+# Planned joint speeds: 30 % of each servo's no-load speed. A servo turning at a fraction f of
+# its no-load speed has only (1 - f) of its stall torque left, and the root servos hold up to
+# 60 % of theirs: at the default 50 % they could not keep up with the plan.
+motion_limits:
+  velocity_fraction: 0.3
+
 # The pinch's end effector: an XL330-M288 at the tip in current-based position mode. It closes
 # until Goal Current (the grip force) or until fully closed (nothing between the fingers).
 gripper:

@@ -94,6 +94,7 @@ servos:
 # of this trunk within about 3.5 degrees under gravity (docs/physics.md has the figures).
 gains:
   XM540-W270:  {position_p: 1560, position_i: 1500, feedforward_1st: 1550}
+  XM540-W150:  {position_p: 1560, position_i: 1500, feedforward_1st: 880}
   XM430-W350:  {position_p: 1560, position_i: 1500, feedforward_1st: 1010}
   XL430-W250:  {position_p: 1300, position_i: 1500, feedforward_1st: 820}
   2XC430-W250: {position_p: 1300, position_i: 1500, feedforward_1st: 730}
