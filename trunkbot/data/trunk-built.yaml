@@ -2,7 +2,8 @@
 # proportions are 0.4, 1.2 and 2.7 mm shorter than the thinnest servos that hold them (an X430
 # is 28.5 mm thick, an X330 20 mm): here those three bones are the servos' size, everything else
 # is the thesis trunk (radii tapering 5:1, the other bones w_i / 2, 25 degrees). The servos are
-# what `trunkbot size` chose for this geometry's own plans. docs/building.md says why.
+# trunk.yaml's, and an XC330-M288 at joint 19 pitch: `trunkbot size` on this geometry's own
+# plans asks for it there (the longer tip bone). docs/building.md says why.
 name: thesis-trunk-built
 
 geometry:                # the thesis radii; bones 13, 18 and 19 at their servos' size
@@ -102,7 +103,7 @@ servos:
   - {joint: 18, role: head,  id: 37, model: XL330-M288}
   - {joint: 18, role: pitch, id: 38, model: XL330-M288}
   - {joint: 19, role: head,  id: 39, model: XL330-M288}
-  - {joint: 19, role: pitch, id: 40, model: XL330-M288}
+  - {joint: 19, role: pitch, id: 40, model: XC330-M288}
 
 # Position-loop gains by servo model (RAM registers, e-manual units), written at every
 # bring-up; a servo entry may set its own `gains`. The factory gains (P 400-1100, I 0) hold
