@@ -139,10 +139,20 @@ def test_self_collision_sees_a_trunk_curled_onto_itself(model):
                 (1 - f) * model.radii[i] + f * model.radii[i + 1])
 
     (ca, ra), (cb, rb) = sample(a), sample(b)
-    assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01)
-    # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk)
-    assert np.all(fl.arc[w.pairs[:, 1]] - fl.arc[w.pairs[:, 0]]
-                  > 1.5 * (fl.radius[w.pairs[:, 0]] + fl.radius[w.pairs[:, 1]]))
+    # the capsule may reach fl.dip beyond the sample spheres: the requirement grows by it
+    assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01
+                                          - fl.dip[a] - fl.dip[b])
+    # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk,
+    # a sample standing for the capsule within half a spacing of it) ...
+    spacing = np.diff(fl.arc)
+    half = np.maximum(np.append(spacing, 0), np.insert(spacing, 0, 0)) / 2
+    pa, pb = w.pairs[:, 0], w.pairs[:, 1]
+    assert np.all(fl.arc[pb] - fl.arc[pa] + half[pa] + half[pb]
+                  > 1.5 * (fl.radius[pa] + fl.radius[pb]))
+    # ... and every pair of samples whose own arc distance passes the rule is one
+    far = {(int(i), int(j)) for i, j in zip(*np.triu_indices(fl.seg.size, 1), strict=True)
+           if fl.arc[j] - fl.arc[i] > 1.5 * (fl.radius[i] + fl.radius[j])}
+    assert far <= {(int(i), int(j)) for i, j in w.pairs}
 
 
 def test_the_shipped_heads_leave_the_rest_pose_and_the_mouth_free():

@@ -132,12 +132,47 @@ def velocity_reversals(traj: Trajectory, start_s: float, end_s: float,
     return out
 
 
+SUBDIVIDE_MAX = 64  # an interval between two samples is checked at up to this many poses
+
+
+def worst_between(world: Any, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest margin of each sample (K,) and, for each interval between samples (K−1,),
+    the smallest margin along the linear joint motion between them (m), as the controller
+    plays it: certified by `World.interval_bound` where the samples' margins leave room for
+    how far the flesh can travel; elsewhere the interval is checked at up to SUBDIVIDE_MAX
+    evenly spaced poses (enough that each piece's travel is half the room the end margins
+    leave), whose smallest margin counts."""
+    m = world.margins(angles)
+    at = m.worst()
+    if angles.shape[0] < 2:
+        return at, np.empty(0)
+    a, b = angles[:-1], angles[1:]
+    k = np.arange(angles.shape[0] - 1)
+    travel = world.travel_bound(a, b)
+    lower = world.interval_bound(world.take(m, k), world.take(m, k + 1), travel)
+    between = np.minimum(at[:-1], at[1:])
+    tight = np.flatnonzero(lower < 0.0)
+    if tight.size == 0:
+        return at, between
+    gap = np.maximum(at[tight] + at[tight + 1], 1e-4)
+    count = np.clip(np.ceil(travel[tight].max(axis=1) * 2 / gap), 2, SUBDIVIDE_MAX).astype(int)
+    # every tight interval's inner poses, evaluated in one batch
+    frac = np.concatenate([np.arange(1, c) / c for c in count])
+    owner = np.repeat(tight, count - 1)
+    sub = a[owner] + frac[:, None, None] * (b[owner] - a[owner])
+    worst = np.concatenate([world.worst(sub[i:i + 512]) for i in range(0, sub.shape[0], 512)])
+    starts = np.concatenate([[0], np.cumsum(count - 1)[:-1]])
+    between[tight] = np.minimum(between[tight], np.minimum.reduceat(worst, starts))
+    return at, between
+
+
 def check_worlds(worlds: Any, traj: Trajectory, above_t: float, grasp_t: float,
                  lift_t: float, eaten_t: float) -> float:
-    """Every sample against what its stretch keeps clear of (`phases.Worlds`): raises
-    PlanError (no_path) naming the pair, the time and the phase at the first sample closer
-    than its requirement; returns the smallest flesh clearance outside the grasp's own
-    contact (m)."""
+    """Every sample, and the motion between samples (`worst_between`), against what its
+    stretch keeps clear of (`phases.Worlds`; the interval that ends a stretch's first sample
+    counts to that stretch): raises PlanError (no_path) naming the pair, the time and the
+    phase at the first place closer than its requirement; returns the smallest flesh
+    clearance outside the grasp's own contact (m)."""
     t = traj.times
     eps = 1e-9
     stretches = [(worlds.approach, t < above_t - eps, True),
@@ -150,14 +185,23 @@ def check_worlds(worlds: Any, traj: Trajectory, above_t: float, grasp_t: float,
         idx = np.flatnonzero(sel)
         if idx.size == 0 or world is None:
             continue
-        worst = world.worst(traj.angles[idx])
-        k = int(np.argmin(worst))
-        if worst[k] < -CHECK_TOL_M:
+        if idx[0] > 0:  # the motion into this stretch's first sample
+            idx = np.insert(idx, 0, idx[0] - 1)
+        at, between = worst_between(world, traj.angles[idx])
+        k = int(np.argmin(at))
+        if at[k] < -CHECK_TOL_M:
             margin, what = world.describe_worst(traj.angles[idx[k]])
             tk = float(t[idx[k]])
             raise PlanError(f"{what} would come {-margin * 1000:.1f} mm closer than "
                             f"{world.clearance * 1000:.0f} mm at t={tk:.2f} s "
                             f"({traj.phase_at(tk)})", reason="no_path")
+        if between.size and between.min() < -CHECK_TOL_M:
+            j = int(np.argmin(between))
+            ta, tb = float(t[idx[j]]), float(t[idx[j + 1]])
+            raise PlanError(f"the flesh would come {-between[j] * 1000:.1f} mm closer than "
+                            f"{world.clearance * 1000:.0f} mm between t={ta:.2f} and "
+                            f"{tb:.2f} s ({traj.phase_at(ta)})", reason="no_path")
         if plain:
-            smallest = min(smallest, float(worst.min()) + world.clearance)
+            smallest = min(smallest, float(at.min()) + world.clearance,
+                           float(between.min(initial=math.inf)) + world.clearance)
     return smallest

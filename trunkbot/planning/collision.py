@@ -58,7 +58,10 @@ class Held:
 class Flesh:
     """Sample spheres of the trunk's flesh: ``seg`` (S,) the segment of each (N: the tip),
     ``frac`` (S,) how far along it, ``radius`` (S,) m, ``arc`` (S,) m from P0, ``mix``
-    (S, N+1): sample centres = mix @ points; ``pairs`` (P, 2) samples that may not touch."""
+    (S, N+1): sample centres = mix @ points; ``pairs`` (P, 2) samples that may not touch;
+    ``dip`` (S,) m: how far the capsule's surface can reach beyond the union of the sample
+    spheres near each sample (`sampling_dip`), added to every requirement so that a sampled
+    margin >= 0 holds for the whole capsule."""
 
     seg: np.ndarray
     frac: np.ndarray
@@ -66,6 +69,7 @@ class Flesh:
     arc: np.ndarray
     mix: np.ndarray
     pairs: np.ndarray
+    dip: np.ndarray
 
     def first_of(self, point: int) -> int:
         """The index of the sample at P_point."""
@@ -74,6 +78,18 @@ class Flesh:
     def name(self, s: int) -> str:
         i, f = int(self.seg[s]), float(self.frac[s])
         return f"P{i}" if f == 0.0 else f"the flesh between P{i} and P{i + 1}"
+
+
+def sampling_dip(r0: float, r1: float, h: float) -> float:
+    """How far (m) the tapered capsule between two sample spheres of radii r0, r1 whose
+    centres are h apart reaches beyond the two spheres: at axial offset u from the first
+    centre its radius is r0 + (r1 − r0) u / h, and the nearer sphere covers
+    sqrt(r² − d²) of it there (evaluated finely, the largest shortfall)."""
+    u = np.linspace(0.0, h, 65)
+    r = r0 + (r1 - r0) * u / h
+    cover = np.maximum(np.sqrt(np.maximum(r0 * r0 - u * u, 0.0)),
+                       np.sqrt(np.maximum(r1 * r1 - (h - u) ** 2, 0.0)))
+    return float(max(0.0, (r - cover).max()))
 
 
 def flesh(model: TrunkModel) -> Flesh:
@@ -89,9 +105,18 @@ def flesh(model: TrunkModel) -> Flesh:
     mix[np.arange(seg.size), i + 1] += f
     radius = mix @ w
     arc = mix @ np.concatenate([[0.0], np.cumsum(ll)])
+    # the spacing of the samples around each one, and the capsule's reach beyond them
+    gaps = np.diff(arc)
+    dips = np.array([sampling_dip(radius[j], radius[j + 1], gaps[j]) for j in range(gaps.size)])
+    dip = np.maximum(np.append(dips, 0.0), np.insert(dips, 0, 0.0))
+    half = np.maximum(np.append(gaps, 0.0), np.insert(gaps, 0, 0.0)) / 2
+    # Non-adjacent flesh: points of the capsule more than SELF_ARC (r_a + r_b) apart along
+    # it. A sample stands for the capsule within half a spacing of it, so a pair is kept when
+    # any two points they stand for are that far apart (a pair just inside the rule is then
+    # still checked, as a denser sampling would check it).
     a, b = np.triu_indices(seg.size, 1)
-    keep = (arc[b] - arc[a]) > SELF_ARC * (radius[a] + radius[b])
-    return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1))
+    keep = (arc[b] - arc[a]) + half[a] + half[b] > SELF_ARC * (radius[a] + radius[b])
+    return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1), dip)
 
 
 _FLESH: dict[int, Flesh] = {}
@@ -179,8 +204,10 @@ class World:
         self.radii = np.concatenate([fl.radius, [self.held.radius] if self.held else []])
         self.centres_o = (np.array([x.centre for x in self.balls]).reshape(-1, 3))
         self.radii_o = np.array([x.radius for x in self.balls])
-        req_t = np.full(b, self.clearance)
-        req_b = np.full((b, len(self.balls)), self.clearance)
+        dip = np.concatenate([fl.dip, [0.0] if self.held else []])
+        req_t = np.full(b, self.clearance)  # the table's top is a plane: no dip (see _evaluate)
+        self.dip_t = dip
+        req_b = np.repeat((self.clearance + dip)[:, None], len(self.balls), axis=1)
         if self.contact_from is not None:
             cf = self.contact_from
             contact = np.flatnonzero((fl.seg > cf) | ((fl.seg == cf) & (fl.frac > 0)))
@@ -191,7 +218,7 @@ class World:
         req_t[0] = -np.inf  # P0 is fixed to the head: nothing the planner can change
         req_b[0] = -np.inf
         self.req_t, self.req_b = req_t, req_b
-        self.req_p = np.full(self.pairs.shape[0], self.clearance)
+        self.req_p = self.clearance + fl.dip[self.pairs[:, 0]] + fl.dip[self.pairs[:, 1]]
         # the pairs' centre differences straight from the points: (P, N+1), one product
         self.pair_mix = fl.mix[self.pairs[:, 0]] - fl.mix[self.pairs[:, 1]]
         self.pair_radii = fl.radius[self.pairs[:, 0]] + fl.radius[self.pairs[:, 1]]
@@ -242,6 +269,10 @@ class World:
         r = self.radii
         dt, gt = table_distance(self.table, bodies)
         mt = dt - r - self.req_t
+        if self.table.edge_x_m is not None:
+            # Against a plane the capsule's lowest point is a sample (z − r is linear along
+            # a segment); near the table's edge it can dip between samples.
+            mt = mt - self.dip_t * (bodies[..., 0] < self.table.edge_x_m)
         if self.balls:
             diff = bodies[:, :, None, :] - self.centres_o[None, None]
             dist = np.linalg.norm(diff, axis=-1)
@@ -308,6 +339,46 @@ class World:
             u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
             out[p] = np.einsum("rj,rjd->rd", u, jb[pi] - jb[pj])
         return out
+
+    # -- between poses ----------------------------------------------------------------------
+
+    def levers(self) -> np.ndarray:
+        """(N, B) m: an upper bound on the distance of each body from joint i's pivot P_i, for
+        the joints that move it (the arc length along the trunk; 0 for joints that do not)."""
+        m, fl = self.model, self.flesh
+        arc_p = np.concatenate([[0.0], np.cumsum(m.lengths)])[:-1]  # (N,) P_i's arc
+        arcs, segs = fl.arc, np.minimum(fl.seg, m.n - 1)
+        if self.held is not None:
+            h = self.held
+            arcs = np.append(arcs, arc_p[h.hold - 1] + m.lengths[h.hold - 1]
+                             + float(np.linalg.norm(h.offset)))
+            segs = np.append(segs, h.hold - 1)
+        lever = arcs[None, :] - arc_p[:, None]
+        return np.where(np.arange(m.n)[:, None] <= segs[None, :], np.maximum(lever, 0.0), 0.0)
+
+    def travel_bound(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(K, B) m: an upper bound on how far each body travels as the joints move linearly
+        from poses ``a`` to ``b`` (K, N, 2): Σ_i (|Δhead_i| + |Δpitch_i|) · lever_i (a point
+        turned by an angle about an axis through P_i moves at most angle × its distance)."""
+        step = np.abs(np.asarray(b) - np.asarray(a)).sum(axis=2)  # (K, N)
+        return step @ self.levers()
+
+    def interval_bound(self, m0: Margins, m1: Margins, travel: np.ndarray) -> np.ndarray:
+        """(K,) a lower bound on every margin along the linear joint motions between poses
+        whose margins are ``m0`` and ``m1`` and whose bodies travel ``travel`` (K, B): a
+        margin changes by at most the travel of its bodies (of both, for a pair), so along a
+        motion it stays above (m0 + m1 − travel) / 2."""
+        parts = [((m0.table + m1.table - travel) / 2).min(axis=1)]
+        if m0.balls.size:
+            parts.append(((m0.balls + m1.balls - travel[:, :, None]) / 2).min(axis=(1, 2)))
+        if m0.self_.size:
+            tp = travel[:, self.pairs[:, 0]] + travel[:, self.pairs[:, 1]]
+            parts.append(((m0.self_ + m1.self_ - tp) / 2).min(axis=1))
+        return np.min(np.stack(parts), axis=0)
+
+    def take(self, m: Margins, rows: np.ndarray) -> Margins:
+        """The margins of poses ``rows`` of ``m``."""
+        return Margins(m.table[rows], m.balls[rows], m.self_[rows])
 
     # -- reports ----------------------------------------------------------------------------
 

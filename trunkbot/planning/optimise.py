@@ -1,6 +1,9 @@
 """Trajectory optimisation (CHOMP/TrajOpt-like) and constrained pose optimisation, by scipy.
 
-- `optimise_path`: the poses between two fixed ends. Cost: smoothness of the deformation
+- `optimise_path`: the control poses of a clamped cubic B-spline between two fixed ends (the
+  curve stays within the convex hull of its control poses, so within the joint limits, and
+  per joint it turns back no more often than its control polygon: no overshoot, no wiggle
+  the poses do not have). Cost: smoothness of the deformation
   (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
   replaced), style (Σ ||d_k||²), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
   midpoint); L-BFGS-B within the joint limits, analytic gradients (`collision.World.penalty`).
@@ -19,7 +22,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import BSpline
 from scipy.optimize import minimize
 
 from trunkbot.planning import kinematics as kin
@@ -67,15 +70,25 @@ class PathResult:
         return self.margin_m >= (ACCEPT_M if self.curve == "spline" else -CHECK_TOL_M)
 
 
+def bspline_knots(count: int) -> tuple[np.ndarray, int]:
+    """(knot vector, degree) of the clamped uniform B-spline with ``count`` control poses over
+    [0, 1]: cubic when there are four or more, else of degree count − 1 (a Bézier curve)."""
+    k = min(3, count - 1)
+    inner = np.linspace(0.0, 1.0, count - k + 1)
+    return np.concatenate([np.zeros(k), inner, np.ones(k)]), k
+
+
 def spline_basis(knots: int, samples: int) -> np.ndarray:
-    """B (S, K): the natural cubic spline through K knots at uniform parameters, sampled at
-    S uniform parameters, is B @ knots (the spline is linear in its knot values)."""
-    u = np.linspace(0.0, 1.0, knots)
-    return CubicSpline(u, np.eye(knots), bc_type="natural")(np.linspace(0.0, 1.0, samples))
+    """B (S, K): the clamped B-spline of K control poses (`bspline_knots`), sampled at S
+    uniform parameters, is B @ poses (the curve is linear in its control poses; it passes
+    through the first and the last)."""
+    t, k = bspline_knots(knots)
+    return BSpline(t, np.eye(knots), k)(np.linspace(0.0, 1.0, samples))
 
 
 def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
-    """The natural cubic spline through ``poses`` (K, N, 2), every ``step`` rad of travel."""
+    """The B-spline of control poses ``poses`` (K, N, 2), at least every ``step`` rad of
+    its control polygon's largest joint travel (the curve travels no farther)."""
     travel = float(np.abs(np.diff(poses, axis=0)).max(axis=(1, 2)).sum())
     s = max(2, int(np.ceil(2.0 * travel / step)) + 1)
     flat = poses.reshape(poses.shape[0], -1)
@@ -85,7 +98,7 @@ def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarra
 def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
                   buffer: float = BUFFER_M) -> PathResult:
     """Optimise the interior knots of ``seed`` (K, N, 2) (its first and last pose stay) for
-    a clear, smooth natural cubic spline near ``style`` (default: the seed). The obstacle cost
+    a clear, smooth B-spline (`spline_basis`) near ``style`` (default: the seed). The obstacle cost
     is taken at SUBSAMPLES points of the spline per knot interval (through `spline_basis`, so
     its gradient is exact), the result checked on the spline sampled densely."""
     model = world.model

@@ -16,11 +16,12 @@ import numpy as np
 import toppra
 import toppra.algorithm
 import toppra.constraint
-from scipy.interpolate import CubicSpline, PchipInterpolator
+from scipy.interpolate import BSpline, PchipInterpolator
 
 from trunkbot.motion import timing
 from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.planning.optimise import bspline_knots
 
 log = logging.getLogger(__name__)
 logging.getLogger("toppra").setLevel(logging.WARNING)
@@ -61,11 +62,12 @@ def arc_parameter(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Spline(_Pchip):
-    """A toppra path: the natural cubic spline through poses at uniform parameters (the curve
+    """A toppra path: the clamped B-spline of control poses q (the curve
     `trunkbot.planning.optimise.optimise_path` optimised and checked)."""
 
     def __init__(self, q: np.ndarray) -> None:
-        self._f = CubicSpline(np.linspace(0.0, 1.0, q.shape[0]), q, axis=0, bc_type="natural")
+        t, k = bspline_knots(q.shape[0])
+        self._f = BSpline(t, q, k)
         self._d1 = self._f.derivative(1)
         self._d2 = self._f.derivative(2)
         self._dof = q.shape[1]
@@ -108,7 +110,8 @@ def _constraints(limits: JointLimits) -> list[object]:
 def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float,
                curve: str = "linear") -> Trajectory:
     """The path through ``poses`` (K, N, 2), timed at ``rate_hz``, from rest to rest:
-    ``curve`` "linear" (PCHIP over arc length, no overshoot) or "spline"."""
+    ``curve`` "linear" (PCHIP over arc length, no overshoot) or "spline" (the B-spline of
+    control poses ``poses``)."""
     s, flat = arc_parameter(poses.reshape(poses.shape[0], -1))
     if flat.shape[0] < 2:  # nothing moves: hold the pose for the shortest scene
         k = max(2, int(np.ceil(MIN_SCENE_S * rate_hz)))
@@ -116,7 +119,8 @@ def time_poses(poses: np.ndarray, limits: JointLimits, name: str, rate_hz: float
         return Trajectory(t, np.repeat(poses[:1], t.size, axis=0), (Phase(name, 0.0, t[-1]),))
     path = _Pchip(s, flat) if curve != "spline" else _Spline(poses.reshape(len(poses), -1))
     cons = _constraints(limits)
-    knots = s if curve != "spline" else np.linspace(0.0, 1.0, poses.shape[0])
+    # the grid holds the curve's knots: there its second derivative jumps
+    knots = s if curve != "spline" else np.unique(bspline_knots(poses.shape[0])[0])
     grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, GRID_POINTS), knots]))
     algo = toppra.algorithm.TOPPRA(cons, path, gridpoints=grid,
                                    parametrizer="ParametrizeConstAccel")
