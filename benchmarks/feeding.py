@@ -227,11 +227,14 @@ def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
     rev = 0
     for _, a, b in phases:
         rev += motion.reversals(traj.times, traj.angles, b - 0.2 * (b - a), b)
+    goal = motion.goal_reversals(traj.times, traj.angles, spec, phases)
     step_limit = float((spec.velocity / spec.rate_hz).min())
     return {"faults": chk.faults, "clearance": chk.clearance_m, "where": chk.where,
             "press": chk.contact_press_m, "vel": chk.velocity_fraction,
             "acc": chk.acceleration_fraction, "step_deg": float(np.degrees(chk.max_step_rad)),
             "step_fraction": chk.max_step_rad / step_limit, "reversals": rev,
+            "rev_moving": goal.moving, "rev_small": goal.small, "rev_at_stops": goal.at_stops,
+            "rev_moving_deg": goal.moving_deg,
             "duration_s": float(traj.duration_s), "side": plan.side}
 
 

@@ -35,6 +35,26 @@ def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
     return out
 
 
+def _goal_reversal_rows(planned: list[dict]) -> list[str]:
+    """The back-and-forth measure (tests/oracle/motion.goal_reversals), when the rows have it."""
+    rows = [r for r in planned if "rev_moving" in r]
+    if not rows:
+        return []
+    moving = [r["rev_moving"] for r in rows]
+    small = [r.get("rev_small", 0) for r in rows]
+    stops = [r["rev_at_stops"] for r in rows]
+    return [f"| back-and-forth near goals (last 20 % of each scene, a servo's velocity changes "
+            f"sign with > 2 °/s and > 1° of travel on both sides without coming to rest "
+            f"between): plans with any; max per plan | "
+            f"{_pct(sum(m > 0 for m in moving), len(rows))}; {max(moving)} |",
+            f"| the same under 1° of travel: plans with any; largest travel (°) | "
+            f"{_pct(sum(m > 0 for m in small), len(rows))}; "
+            f"{max(r.get('rev_moving_deg', 0.0) for r in rows):.2f} |",
+            f"| direction changes at planned stops in those windows (a key pose, everything "
+            f"at rest, the next stretch turns a servo back): median; max per plan | "
+            f"{np.median(stops):.0f}; {max(stops)} |"]
+
+
 def summary(rows: list[dict]) -> dict:
     ex = [r for r in rows if r["exists"]]
     planned = [r for r in rows if r["reason"] == "planned"]
@@ -206,6 +226,7 @@ def _quality(rows: list[dict]) -> list[str]:
         f"max per plan | {_pct(sum(r['reversals'] > 0 for r in planned), len(planned))}; "
         f"{np.median([r['reversals'] for r in planned]):.0f}; "
         f"{max(r['reversals'] for r in planned)} |",
+        *_goal_reversal_rows(planned),
         f"| feed duration (s): median / max | "
         f"{np.median([r['duration_s'] for r in planned]):.1f} / "
         f"{max(r['duration_s'] for r in planned):.1f} |",

@@ -143,11 +143,11 @@ def test_self_collision_sees_a_trunk_curled_onto_itself(model):
     assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01
                                           - fl.dip[a] - fl.dip[b])
     # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk,
-    # a sample standing for the capsule within half a spacing of it) ...
+    # less a quarter of the sample spacing on each side) ...
     spacing = np.diff(fl.arc)
-    half = np.maximum(np.append(spacing, 0), np.insert(spacing, 0, 0)) / 2
+    quarter = np.maximum(np.append(spacing, 0), np.insert(spacing, 0, 0)) / 4
     pa, pb = w.pairs[:, 0], w.pairs[:, 1]
-    assert np.all(fl.arc[pb] - fl.arc[pa] + half[pa] + half[pb]
+    assert np.all(fl.arc[pb] - fl.arc[pa] + quarter[pa] + quarter[pb]
                   > 1.5 * (fl.radius[pa] + fl.radius[pb]))
     # ... and every pair of samples whose own arc distance passes the rule is one
     far = {(int(i), int(j)) for i, j in zip(*np.triu_indices(fl.seg.size, 1), strict=True)
@@ -276,3 +276,37 @@ def test_backprop_of_a_held_point_matches_finite_differences(seed):
         up[idx] += eps
         dn[idx] -= eps
         assert grad[idx] == pytest.approx((loss(up)[0] - loss(dn)[0]) / (2 * eps), abs=1e-6)
+
+
+def test_a_mouth_far_from_where_the_keyframes_end_is_refused_beyond_the_tolerance(tmp_path):
+    """A scene whose mouth is in reach but 20 cm above where the in-mouth keyframe can be
+    moved to: refused as mouth_unreachable naming the config key; with the key widened the
+    same request plans, and its food really ends that far from the mouth."""
+    import dataclasses
+    from pathlib import Path
+
+    from trunkbot.behaviors.feeding import FeedOptions, plan_feed
+    from trunkbot.behaviors.foods import load_scene
+    from trunkbot.errors import PlanError
+
+    scene = load_scene("table")
+    plan = plan_feed(THESIS, "nut", scene=scene, options=FeedOptions(load_check="off"))
+    assert plan.mouth_error_m < THESIS.config.planning.mouth_tolerance_m  # the default scene
+    high = dataclasses.replace(scene, mouth_m=np.asarray(THESIS.mouth) + np.array([0.0, 0.0, 0.2]))
+    with pytest.raises(PlanError) as exc:
+        plan_feed(THESIS, "nut", scene=high, options=FeedOptions(load_check="off"))
+    assert exc.value.reason == "mouth_unreachable"
+    assert "planning.mouth_tolerance_m" in str(exc.value)
+    text = (Path("trunkbot") / "data" / "trunk.yaml").read_text()
+    assert "\n  clearance_m: 0.010" in text
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(text.replace("\n  clearance_m: 0.010",
+                                 "\n  mouth_tolerance_m: 0.5\n  clearance_m: 0.010"))
+    model = trunkbot.load(str(wide)).model
+    plan = plan_feed(model, "nut", scene=high, options=FeedOptions(load_check="off"))
+    # the carried food where the food->mouth scene ends: it is not at this mouth
+    traj = plan.trajectory
+    k = int(np.argmin(np.abs(traj.times - traj.phases[1].end_s)))
+    food = plan.food_m[k]
+    assert np.all(np.isfinite(food))
+    assert np.linalg.norm(food - high.mouth_m) > 0.04

@@ -7,7 +7,13 @@ on the default trunk and prototype8, measured by the independent checker in test
   within the velocity and acceleration limits and takes the food from the side the thesis says
   (left for y >= 0);
 - and it keeps the margin: all those clearances at least `planning.clearance_m` (10 mm when
-  absent), the grasp's contact with the food excepted;
+  absent), the grasp's contact with the food excepted — at every control cycle, and between
+  cycles (the plan checked again at four times the control rate);
+- it is within every servo's velocity and acceleration limit as the controller plays it
+  (finite differences at the control rate, no tolerance);
+- and it has no back-and-forth near a goal (`oracle.motion.goal_reversals`: in the last 20 %
+  of a scene no servo's velocity changes sign with more than 2 °/s and 1° of travel on both
+  sides without the motion coming to rest between);
 - every refusal is a PlanError carrying a non-empty machine-readable ``reason``.
 
 Example counts are small (each example plans a whole feed): the whole file runs in well under
@@ -22,7 +28,7 @@ import importlib.util
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 from oracle import collision as co
 from oracle import motion
@@ -41,11 +47,14 @@ old_planner_fails = pytest.mark.xfail(
     OLD_PLANNER, strict=False,
     reason="the keyframe planner on main (no trunkbot.planning yet) passes the table closer "
     "than planning.clearance_m, ignores other items and refuses without a reason (issue #9)")
-# Found by these tests on the new planner (issue #9, open): on prototype8 some curls bring
-# non-adjacent flesh 8-9.5 mm together at a control cycle (between the planner's own samples).
-margin_not_kept = pytest.mark.xfail(
-    strict=False, reason="on prototype8 some of the planner's curls come 8-9.5 mm close to "
-    "themselves at a control cycle (issue #9)")
+DENSE = 4  # clearance checked again at this many times the control rate: between cycles
+# Placements where the planner once broke these rules (benchmarks/results/feeding.md, issue
+# #9), as fractions of the trunk's length: a plan 3.3x over the acceleration limit (the thesis
+# nut), prototype8 curls 6-9.5 mm close to themselves (flesh sampled too sparsely, a pair at
+# the edge of the non-adjacent rule), a cabbage 2.7x over.
+KNOWN = [("thesis", "nut", 0.33031, -0.76483, -0.40288), ("prototype8", "nut", 0.4, 0.0, -0.6),
+         ("prototype8", "banana", 0.4, 0.0, -0.45),
+         ("prototype8", "carrot", 0.25245, 0.53293, -0.32733)]
 
 PROPERTY = settings(max_examples=5, deadline=None, derandomize=True,
                     phases=(Phase.explicit, Phase.reuse, Phase.generate),
@@ -70,6 +79,18 @@ def _check_plan(spec, plan, food_at: np.ndarray, radius: float, table: Table,
     scene = co.Scene(table.top_z_m, table.edge_x_m, food_at, radius, others)
     res = motion.check(spec, traj.times, traj.angles, scene, plan.grasp, phases[0][2], phases)
     assert res.faults == [], res.faults
+    # as the controller plays it, within every limit (the check above allows 1 % / 5 %)
+    assert res.velocity_fraction <= 1.0 + 1e-9, res.velocity_fraction
+    assert res.acceleration_fraction <= 1.0 + 1e-9, res.acceleration_fraction
+    # clear between the control cycles too: the clearances at DENSE times the rate
+    dense = dataclasses.replace(spec, rate_hz=spec.rate_hz * DENSE,
+                                velocity=np.full_like(spec.velocity, np.inf),
+                                acceleration=np.full_like(spec.acceleration, np.inf))
+    between = motion.check(dense, traj.times, traj.angles, scene, plan.grasp, phases[0][2],
+                           phases)
+    assert between.faults == [], between.faults
+    goal = motion.goal_reversals(traj.times, traj.angles, spec, phases)
+    assert goal.moving == 0, goal.where
     assert plan.side == ("left" if food_at[1] >= 0 else "right")
 
 
@@ -105,11 +126,14 @@ def test_every_plan_at_a_placement_touches_nothing_and_is_within_limits(p) -> No
     _at_placement(p, margin=False)
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(240)
 @old_planner_fails
-@margin_not_kept
 @PROPERTY
 @given(placement)
+@example(KNOWN[0]).via("a known failure")
+@example(KNOWN[1]).via("a known failure")
+@example(KNOWN[2]).via("a known failure")
+@example(KNOWN[3]).via("a known failure")
 def test_every_plan_at_a_placement_keeps_the_clearance_margin(p) -> None:
     _at_placement(p, margin=True)
 
@@ -176,7 +200,6 @@ def test_every_plan_in_a_scene_touches_nothing_and_is_within_limits(s) -> None:
 
 @pytest.mark.timeout(150)
 @old_planner_fails
-@margin_not_kept
 @PROPERTY
 @given(scenes())
 def test_every_plan_in_a_scene_keeps_the_clearance_margin(s) -> None:

@@ -116,9 +116,12 @@ class PlanningConfig:
     ``clearance_m``: the flesh keeps at least this far from the table, the other scene items,
     the head and itself at every control-rate sample (a real trunk is off its plan by backlash,
     encoder resolution and sag); only the grasp's own contact with its food is exempt.
+    ``mouth_tolerance_m``: a plan whose food ends farther than this from the mouth is refused
+    (``mouth_unreachable``): how near counts as in the mouth depends on the elephant's mouth.
     """
 
     clearance_m: float = 0.010
+    mouth_tolerance_m: float = 0.04
 
 
 @dataclass(frozen=True)
@@ -324,7 +327,8 @@ def parse_config(raw: Any, source: str, base_dir: Path | None = None) -> TrunkCo
                         segments_kg=None if m.segments_kg is None else tuple(m.segments_kg),
                         max_load_fraction=m.max_load_fraction),
         motion_limits=MotionLimits(**ml.model_dump()),
-        planning=PlanningConfig(clearance_m=f.planning.clearance_m),
+        planning=PlanningConfig(clearance_m=f.planning.clearance_m,
+                                mouth_tolerance_m=f.planning.mouth_tolerance_m),
         head=_head(f.head),
         gripper=None if f.gripper is None else GripperConfig(**f.gripper.model_dump()),
     )

@@ -8,6 +8,7 @@ turns them into the list of broken rules (empty: the plan is acceptable).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,3 +163,71 @@ def phase_distance(a: tuple[np.ndarray, np.ndarray, list], b: tuple[np.ndarray, 
         d = np.linalg.norm(xa[:, None, :] - xb[None, :, :], axis=2)
         worst = max(worst, float(d.min(axis=1).max()), float(d.min(axis=0).max()))
     return worst
+
+
+REVERSAL_DPS = 2.0  # a servo moving faster than this (°/s) on both sides of a sign change ...
+REVERSAL_DEG = 1.0  # ... and travelling farther than this (°) each way
+STOP_FRACTION = 0.05  # every servo slower than this fraction of its limit: at rest (within a
+# control cycle of a stop a servo that brakes at its limit has shed all but dt/ramp of it)
+
+
+@dataclass
+class Reversals:
+    """Velocity reversals near each scene's goal (the last ``window`` of every scene, played
+    at the control rate): a servo's velocity changes sign with more than REVERSAL_DPS on both
+    sides. ``moving``: the motion does not come to rest in between and the servo travels
+    more than REVERSAL_DEG each way (a back-and-forth: an overshoot or a wiggle on the way
+    to the goal); ``small``: the same, travelling less; ``at_stops``: it comes to rest in
+    between (the next stretch from a key pose turns that servo back). ``where``: the first
+    back-and-forth, in words; ``moving_deg``: the largest travel of any sign change that did
+    not come to rest (the smaller of its two sides, °)."""
+
+    moving: int
+    small: int
+    at_stops: int
+    where: str = ""
+    moving_deg: float = 0.0
+
+
+def goal_reversals(times: np.ndarray, angles: np.ndarray, spec: TrunkSpec,
+                   phases: list[tuple[str, float, float]], window: float = 0.2,
+                   min_dps: float = REVERSAL_DPS, min_deg: float = REVERSAL_DEG) -> Reversals:
+    tc = control_times(np.asarray(times, float), spec.rate_hz)
+    qc = sample(np.asarray(times, float), np.asarray(angles, float), tc)
+    dt = np.diff(tc)
+    v = np.degrees(np.diff(qc, axis=0) / dt[:, None, None]).reshape(tc.size - 1, -1)
+    mid = (tc[1:] + tc[:-1]) / 2
+    slow = STOP_FRACTION * np.degrees(spec.velocity).ravel()
+    rest = (np.abs(v) < slow[None]).all(axis=1)  # (C,) cycles at which everything is at rest
+    out = Reversals(0, 0, 0)
+    for name, a, b in phases:
+        sel = np.flatnonzero((mid >= b - window * (b - a)) & (mid <= b))
+        for j in range(v.shape[1]):
+            x = v[sel, j]
+            fast = np.flatnonzero(np.abs(x) > min_dps)
+            for p, q in itertools.pairwise(fast):
+                if np.sign(x[p]) == np.sign(x[q]):
+                    continue
+                if rest[sel[p]:sel[q] + 1].any():
+                    out.at_stops += 1
+                    continue
+                amp = min(_travel(x * dt[sel], p, -1), _travel(x * dt[sel], q, 1))
+                out.moving_deg = max(out.moving_deg, amp)
+                if amp <= min_deg:
+                    out.small += 1
+                    continue
+                out.moving += 1
+                if not out.where:
+                    out.where = (f"servo {j} ({'head' if j % 2 == 0 else 'pitch'} of joint "
+                                 f"{j // 2}) {x[p]:+.1f} then {x[q]:+.1f} °/s, {amp:.1f}° "
+                                 f"back at t={mid[sel[p]]:.2f} s ({name})")
+    return out
+
+
+def _travel(x: np.ndarray, k: int, step: int) -> float:
+    """Σ |x| over the run of x's sign that holds at index k, going ``step`` (±1) from it."""
+    total, sign = 0.0, np.sign(x[k])
+    while 0 <= k < x.size and np.sign(x[k]) == sign:
+        total += abs(float(x[k]))
+        k += step
+    return total

@@ -408,15 +408,24 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         raise PlanError(f"cannot bring the {food.kind} to the mouth by IK (error "
                         f"{mouth_error * 1000:.1f} mm); try --mouth keyframes",
                         reason="mouth_unreachable", tried=route.tried)
+    tolerance = model.config.planning.mouth_tolerance_m
+    if mouth_error > tolerance:
+        raise PlanError(f"the {food.kind} would end {mouth_error * 1000:.0f} mm from the mouth "
+                        f"at {np.round(mouth, 3).tolist()} (planning.mouth_tolerance_m is "
+                        f"{tolerance * 1000:.0f} mm in {model.config.source}): no clear pose "
+                        f"near the in-mouth keyframe puts it there; try --mouth ik, or move "
+                        f"the mouth", reason="mouth_unreachable", tried=route.tried)
 
     # -- timing --------------------------------------------------------------------------------
     limits = timing.joint_limits(model.config)
     rate = opt.rate_hz or model.config.bus.rate_hz
     with threadpool_limits(1):
         parts = _time_parts(route, limits, rate, opt, model)
-    traj = Trajectory.concatenate(parts)
-    traj = Trajectory(traj.times, np.clip(traj.angles, model.lower(), model.upper()),
-                      checks.merge_phases(traj.phases))
+    # clipped to the joint limits, checked at the control rate, a part slowed where needed
+    # (a time scaling the user chose is played as it is: a warning says if it is too hard)
+    traj, excess = ptiming.join_within(parts, limits, rate, model.lower(), model.upper(),
+                                       slow=scaling_of(route, opt) == "toppra")
+    traj = Trajectory(traj.times, traj.angles, checks.merge_phases(traj.phases))
     scene_reports = [PhaseReport(p.name, p.start_s, p.duration_s, ok) for p, ok in
                      zip(traj.phases, (route.reach_ok, route.mouth_ok,
                                        route.mouth_ok if opt.mouth == "ik" else True),
@@ -442,6 +451,10 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         min_clear = _baseline_clearance(model, traj, food, grasp, position, scene, food_m,
                                         grasp_t, eaten_t, opt)
     warnings: list[str] = []
+    if excess > 1.0:
+        warnings.append(f"the {scaling_of(route, opt)} time scaling reaches {excess:.0%} of a "
+                        f"velocity or acceleration limit: the last stage before the bus "
+                        f"clamps it; the default (toppra) keeps within")
     speed = timing.velocity_margin(traj, limits)
     if speed > 1.0 + 1e-6:
         raise PlanError(f"the timed motion exceeds a velocity limit ({speed:.0%} of it)",

@@ -33,6 +33,7 @@ CONTACT_TOL_M = 0.003  # a grasping sphere may press this far into its food (sof
 TABLE_TOUCH_TOL_M = 0.001  # the held food may sink this far into the table as it is lifted
 SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk may not touch
 SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
+PAIR_SLACK = 0.5  # of each sample's half spacing: pairs this far inside SELF_ARC still count
 CHECK_TOL_M = 1e-4  # numerical slack of the final checks
 
 
@@ -110,12 +111,12 @@ def flesh(model: TrunkModel) -> Flesh:
     dips = np.array([sampling_dip(radius[j], radius[j + 1], gaps[j]) for j in range(gaps.size)])
     dip = np.maximum(np.append(dips, 0.0), np.insert(dips, 0, 0.0))
     half = np.maximum(np.append(gaps, 0.0), np.insert(gaps, 0, 0.0)) / 2
-    # Non-adjacent flesh: points of the capsule more than SELF_ARC (r_a + r_b) apart along
-    # it. A sample stands for the capsule within half a spacing of it, so a pair is kept when
-    # any two points they stand for are that far apart (a pair just inside the rule is then
-    # still checked, as a denser sampling would check it).
+    # Non-adjacent flesh: more than SELF_ARC (r_a + r_b) apart along the trunk. A pair up to
+    # a quarter spacing on each side inside that rule is kept too: a denser sampling (the
+    # continuum) pairs flesh there, and on a tight curl it meets.
     a, b = np.triu_indices(seg.size, 1)
-    keep = (arc[b] - arc[a]) + half[a] + half[b] > SELF_ARC * (radius[a] + radius[b])
+    keep = (arc[b] - arc[a]) + PAIR_SLACK * (half[a] + half[b]) \
+        > SELF_ARC * (radius[a] + radius[b])
     return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1), dip)
 
 

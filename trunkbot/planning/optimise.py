@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
-from scipy.optimize import minimize
+from scipy.optimize import isotonic_regression, minimize
 
 from trunkbot.planning import kinematics as kin
 from trunkbot.planning.collision import CHECK_TOL_M, World
@@ -35,11 +35,13 @@ ACCEPT_M = 0.0005  # an optimised spline is taken with this much to spare at its
 # (the timed motion samples it elsewhere)
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
+BACK_WEIGHT = 100.0  # (× the smoothness's scale) per rad² a servo turns back beyond the style
 PENALTIES = (1e3, 1e4, 1e5, 1e6, 1e7)
 MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop once clear):
 # the result is then a smooth function of the scene, and close scenes give close paths
 SUBSAMPLES = 3  # obstacle cost points per knot interval of an optimised spline
 ACTIVE_M = 0.04  # clear_pose constrains the pairs within this of contact at the seed
+SMALL_BACK_RAD = np.radians(3.0)  # a servo turning back less than this in a leg: a wiggle
 
 
 def densify(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
@@ -115,6 +117,8 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
     basis = spline_basis(kk, (kk - 1) * SUBSAMPLES + 1)  # (S, K)
     inner_basis = basis[:, 1:-1]
     fixed = basis[:, [0, -1]] @ seed[[0, -1]].reshape(2, -1)  # the ends' share, (S, D)
+    way = np.sign(seed[-1] - seed[0])  # (N, 2) each servo's direction from start to end
+    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0)  # the style's own
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -130,7 +134,15 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         samples = (fixed + inner_basis @ x.reshape(k, -1)).reshape(-1, model.n, 2)
         pv, pg = world.penalty(samples, buffer)
         g += mu * (inner_basis.T @ pg.reshape(pg.shape[0], -1)).reshape(shape)
-        return smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv, g.ravel()
+        # a servo turned back farther than the style turns it: a back-and-forth on the way
+        # (the B-spline turns back only where its control poses do)
+        poly = np.concatenate([seed[:1], inner, seed[-1:]])
+        over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
+        gb = -2 * BACK_WEIGHT * scale * over * way[None]  # d/d(step)
+        g += gb[:-1] - gb[1:]
+        back = BACK_WEIGHT * scale * float(np.sum(over * over))
+        return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,
+                g.ravel())
 
     def knots(x: np.ndarray) -> np.ndarray:
         return np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
@@ -148,7 +160,32 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
         if margin >= ACCEPT_M:
             break
+    if margin >= ACCEPT_M:
+        # each servo one way from its start to its end when that is still clear: the optimiser
+        # may bend a servo out and back by a degree or two where nothing needs it, which the
+        # timed motion shows as a back-and-forth on the way to the goal
+        mono = monotone(poses, SMALL_BACK_RAD)
+        m_mono = float(world.worst(spline_samples(mono)).min())
+        if m_mono >= ACCEPT_M:
+            poses, margin = mono, m_mono
     return PathResult(poses, margin, rounds, "spline")
+
+
+def monotone(poses: np.ndarray, small: float = np.inf) -> np.ndarray:
+    """Control poses (K, N, 2) with each servo that turns back by less than ``small`` rad in
+    all made monotone from its first value to its last (the nearest such sequence, by
+    isotonic regression, kept between the two). The B-spline of monotone control values is
+    monotone: it turns back no more often than they do. A servo that turns back farther does
+    so on purpose (around an obstacle, or the keyframes' style) and is left as it is."""
+    flat = poses.reshape(poses.shape[0], -1).copy()
+    step = np.diff(flat, axis=0)
+    way = np.sign(flat[-1] - flat[0])
+    back = np.where(np.sign(step) == way[None], 0.0, np.abs(step)).sum(axis=0)
+    for j in np.flatnonzero((back > 0) & (back < small)):
+        a, b = flat[0, j], flat[-1, j]
+        fit = isotonic_regression(flat[:, j], increasing=bool(b >= a)).x
+        flat[1:-1, j] = np.clip(fit[1:-1], min(a, b), max(a, b))
+    return flat.reshape(poses.shape)
 
 
 @dataclass

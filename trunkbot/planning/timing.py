@@ -18,6 +18,7 @@ import toppra.algorithm
 import toppra.constraint
 from scipy.interpolate import BSpline, PchipInterpolator
 
+from trunkbot.errors import PlanError
 from trunkbot.motion import timing
 from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
@@ -163,3 +164,72 @@ def _excess(traj: Trajectory, limits: JointLimits) -> float:
     ev = float((np.abs(v) / limits.velocity[None]).max()) if v.size else 0.0
     ea = float((np.abs(acc) / limits.acceleration[None]).max()) if acc.size else 0.0
     return max(ev, ea)
+
+
+# ---------------------------------------------------------------------------------------------
+# The whole feed at the control rate
+
+STRETCH_ROUNDS = 8
+MAX_STRETCH = 4.0  # a part slowed more than this in all: the plan is refused (``limits``)
+
+
+def control_rate_excess(traj: Trajectory, limits: JointLimits, rate_hz: float
+                        ) -> tuple[float, float]:
+    """(worst, t): the largest |v|/v_max or |a|/a_max over servos (finite differences) of
+    ``traj`` as the controller plays it — sampled every 1/rate_hz s from its start, linear
+    between the plan's samples — and the time of that worst cycle."""
+    n = int(np.floor(traj.duration_s * rate_hz + 1e-9))
+    ts = traj.start_s + np.arange(n + 1) / rate_hz
+    if ts.size < 3:
+        return 0.0, traj.start_s
+    q = traj.sample(ts)
+    v = np.diff(q, axis=0) * rate_hz
+    a = np.diff(v, axis=0) * rate_hz
+    ev = (np.abs(v) / limits.velocity[None]).reshape(v.shape[0], -1).max(axis=1)
+    ea = (np.abs(a) / limits.acceleration[None]).reshape(a.shape[0], -1).max(axis=1)
+    worst_v, worst_a = int(np.argmax(ev)), int(np.argmax(ea))
+    if ev[worst_v] >= ea[worst_a]:
+        return float(ev[worst_v]), float(ts[worst_v])
+    return float(ea[worst_a]), float(ts[worst_a + 1])
+
+
+def stretched(part: Trajectory, factor: float, rate_hz: float) -> Trajectory:
+    """``part`` played ``factor`` (> 1) times slower along the same path: speeds / factor,
+    accelerations / factor², resampled at ``rate_hz``; it still starts and ends at rest."""
+    duration = part.duration_s * factor
+    k = max(2, int(np.ceil(duration * rate_hz)))
+    t = np.linspace(0.0, duration, k + 1)
+    q = part.sample(part.start_s + t / factor)
+    phases = tuple(Phase(p.name, (p.start_s - part.start_s) * factor,
+                         (p.end_s - part.start_s) * factor) for p in part.phases)
+    return Trajectory(t, q, phases)
+
+
+def join_within(parts: list[Trajectory], limits: JointLimits, rate_hz: float,
+                lower: np.ndarray, upper: np.ndarray, slow: bool = True
+                ) -> tuple[Trajectory, float]:
+    """The timed parts (each from rest to rest), clipped to the joint limits (N, 2) and played
+    one after another, checked as the controller plays the whole (`control_rate_excess`);
+    returns it and its worst fraction of a limit. With ``slow``, while a cycle exceeds a
+    velocity or acceleration limit the part it falls in is slowed (`stretched`, at most
+    MAX_STRETCH times in all) and the whole checked again; PlanError (``limits``) if that does
+    not bring it within. Without (a time scaling the user chose), it is left as it is."""
+    parts = [Trajectory(p.times, np.clip(p.angles, lower, upper), p.phases) for p in parts]
+    total = np.ones(len(parts))
+    for _ in range(STRETCH_ROUNDS + 1):
+        whole = Trajectory.concatenate(parts)
+        worst, at = control_rate_excess(whole, limits, rate_hz)
+        if worst <= 1.0 or not slow:
+            return whole, worst
+        ends = np.cumsum([p.duration_s for p in parts])
+        k = min(int(np.searchsorted(ends, at - 1e-9)), len(parts) - 1)
+        # speeds fall as 1/f and accelerations as 1/f² (a kink's as 1/f): a little over √
+        factor = min(float(np.sqrt(worst)) * 1.05, 2.0)
+        if total[k] * factor > MAX_STRETCH:
+            break
+        log.debug("part %d (%s) at %.0f%% of a limit at t=%.2f s: %.2fx slower", k,
+                  parts[k].phases[0].name if parts[k].phases else "?", worst * 100, at, factor)
+        parts[k] = stretched(parts[k], factor, rate_hz)
+        total[k] *= factor
+    raise PlanError(f"the timed motion exceeds a velocity or acceleration limit ({worst:.0%} "
+                    f"of it at t={at:.2f} s) even slowed down", reason="limits")

@@ -231,6 +231,9 @@ class MotionLimitsFile(Strict):
 class Planning(Strict):
     clearance_m: float = Field(0.010, ge=0, le=0.1, description="the flesh keeps this far from "
                                "the table, the other items, the head and itself")
+    mouth_tolerance_m: float = Field(0.04, gt=0, le=0.5, description="the food's centre this "
+                                     "near the mouth, or the plan is refused "
+                                     "(mouth_unreachable)")
 
 
 class HeadSphereFile(Strict):
