@@ -310,3 +310,38 @@ def test_a_mouth_far_from_where_the_keyframes_end_is_refused_beyond_the_toleranc
     food = plan.food_m[k]
     assert np.all(np.isfinite(food))
     assert np.linalg.norm(food - high.mouth_m) > 0.04
+
+
+def test_a_motion_that_sweeps_through_an_obstacle_between_two_clear_samples_is_caught():
+    """The tip swings from one side of a ball to the other between two samples, each clear
+    of it: the check between samples finds the motion in between inside it."""
+    from trunkbot.planning.checks import worst_between
+
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[0, 0] = 0.12
+    b = -a
+    ball = Ball("post", model.fk(np.zeros((model.n, 2)))[-1], 0.01)
+    w = World(model, Table(-5.0), [ball], 0.01)
+    at, between = worst_between(w, np.stack([a, b]))
+    assert at.min() > 0.0  # both samples clear
+    assert between[0] < 0.0  # ... the swing between them is not
+    # the same motion sampled finely: the ball really is hit, as deep as reported or deeper
+    f = np.linspace(0.0, 1.0, 201)[:, None, None]
+    assert w.worst(a[None] + f * (b - a)[None]).min() <= between[0] + 1e-9
+
+
+@pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
+def test_the_travel_bound_covers_how_far_the_flesh_moves_between_two_poses(model):
+    """World.travel_bound (joint step × lever arm) is at least the path length of every flesh
+    sample along the linear joint motion, measured by FK at fine steps."""
+    w = World(model, Table(-5.0), [], 0.01)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a = rng.uniform(model.lower(), model.upper()) * 0.5
+        b = a + rng.normal(0.0, 0.03, a.shape)
+        bound = w.travel_bound(a[None], b[None])[0]
+        f = np.linspace(0.0, 1.0, 401)
+        centres = np.stack([w.flesh.mix @ model.fk(a + t * (b - a)) for t in f])
+        path = np.linalg.norm(np.diff(centres, axis=0), axis=2).sum(axis=0)
+        assert np.all(path <= bound + 1e-9)

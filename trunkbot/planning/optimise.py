@@ -5,10 +5,12 @@
   per joint it turns back no more often than its control polygon: no overshoot, no wiggle
   the poses do not have). Cost: smoothness of the deformation
   (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
-  replaced), style (Σ ||d_k||²), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
-  midpoint); L-BFGS-B within the joint limits, analytic gradients (`collision.World.penalty`).
-  The obstacle weight μ is raised until the densely sampled path is clear (TrajOpt's penalty
-  loop), each round warm-started from the last.
+  replaced), style (Σ ||d_k||²), turning back (a servo's control poses stepping against its
+  start-to-end direction farther than the style's do: a back-and-forth on the way to the
+  goal; dropped when no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
+  SUBSAMPLES points per knot interval); L-BFGS-B within the joint limits, analytic gradients
+  (`collision.World.penalty`). The obstacle weight μ is raised until the densely sampled path
+  is clear (TrajOpt's penalty loop), each round warm-started from the last.
 - `clear_pose`: one pose, as close as possible to a seed, holding its goals (equalities) and
   clear of everything (inequalities, one per pair near contact): SLSQP.
 
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
-from scipy.optimize import isotonic_regression, minimize
+from scipy.optimize import minimize
 
 from trunkbot.planning import kinematics as kin
 from trunkbot.planning.collision import CHECK_TOL_M, World
@@ -41,7 +43,6 @@ MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop 
 # the result is then a smooth function of the scene, and close scenes give close paths
 SUBSAMPLES = 3  # obstacle cost points per knot interval of an optimised spline
 ACTIVE_M = 0.04  # clear_pose constrains the pairs within this of contact at the seed
-SMALL_BACK_RAD = np.radians(3.0)  # a servo turning back less than this in a leg: a wiggle
 
 
 def densify(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
@@ -98,11 +99,23 @@ def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarra
 
 
 def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
-                  buffer: float = BUFFER_M) -> PathResult:
+                  buffer: float = BUFFER_M, own_turns: bool = True) -> PathResult:
+    """`_optimise_path` with the cost of turning back (a path with no back-and-forth on the
+    way), and, when that finds no clear path, without it (a clear path first)."""
+    res = _optimise_path(world, seed, style, buffer, own_turns, BACK_WEIGHT)
+    if res.clear or res.rounds == 0:
+        return res
+    return _optimise_path(world, seed, style, buffer, own_turns, 0.0)
+
+
+def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
+                   buffer: float, own_turns: bool, back_weight: float) -> PathResult:
     """Optimise the interior knots of ``seed`` (K, N, 2) (its first and last pose stay) for
-    a clear, smooth B-spline (`spline_basis`) near ``style`` (default: the seed). The obstacle cost
-    is taken at SUBSAMPLES points of the spline per knot interval (through `spline_basis`, so
-    its gradient is exact), the result checked on the spline sampled densely."""
+    a clear, smooth B-spline (`spline_basis`) near ``style`` (default: the seed). The obstacle
+    cost is taken at SUBSAMPLES points of the spline per knot interval (through
+    `spline_basis`, so its gradient is exact), the result checked on the spline sampled
+    densely. A servo turning back between control poses farther than the style does (any
+    turn, without ``own_turns``) costs ``back_weight`` × scale per rad²."""
     model = world.model
     seed = np.asarray(seed, dtype=float)
     kk = seed.shape[0]
@@ -118,7 +131,9 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
     inner_basis = basis[:, 1:-1]
     fixed = basis[:, [0, -1]] @ seed[[0, -1]].reshape(2, -1)  # the ends' share, (S, D)
     way = np.sign(seed[-1] - seed[0])  # (N, 2) each servo's direction from start to end
-    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0)  # the style's own
+    # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
+    # path's are not (its zig-zags are chance)
+    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -138,9 +153,9 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         # (the B-spline turns back only where its control poses do)
         poly = np.concatenate([seed[:1], inner, seed[-1:]])
         over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
-        gb = -2 * BACK_WEIGHT * scale * over * way[None]  # d/d(step)
+        gb = -2 * back_weight * scale * over * way[None]  # d/d(step)
         g += gb[:-1] - gb[1:]
-        back = BACK_WEIGHT * scale * float(np.sum(over * over))
+        back = back_weight * scale * float(np.sum(over * over))
         return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,
                 g.ravel())
 
@@ -160,32 +175,7 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
         if margin >= ACCEPT_M:
             break
-    if margin >= ACCEPT_M:
-        # each servo one way from its start to its end when that is still clear: the optimiser
-        # may bend a servo out and back by a degree or two where nothing needs it, which the
-        # timed motion shows as a back-and-forth on the way to the goal
-        mono = monotone(poses, SMALL_BACK_RAD)
-        m_mono = float(world.worst(spline_samples(mono)).min())
-        if m_mono >= ACCEPT_M:
-            poses, margin = mono, m_mono
     return PathResult(poses, margin, rounds, "spline")
-
-
-def monotone(poses: np.ndarray, small: float = np.inf) -> np.ndarray:
-    """Control poses (K, N, 2) with each servo that turns back by less than ``small`` rad in
-    all made monotone from its first value to its last (the nearest such sequence, by
-    isotonic regression, kept between the two). The B-spline of monotone control values is
-    monotone: it turns back no more often than they do. A servo that turns back farther does
-    so on purpose (around an obstacle, or the keyframes' style) and is left as it is."""
-    flat = poses.reshape(poses.shape[0], -1).copy()
-    step = np.diff(flat, axis=0)
-    way = np.sign(flat[-1] - flat[0])
-    back = np.where(np.sign(step) == way[None], 0.0, np.abs(step)).sum(axis=0)
-    for j in np.flatnonzero((back > 0) & (back < small)):
-        a, b = flat[0, j], flat[-1, j]
-        fit = isotonic_regression(flat[:, j], increasing=bool(b >= a)).x
-        flat[1:-1, j] = np.clip(fit[1:-1], min(a, b), max(a, b))
-    return flat.reshape(poses.shape)
 
 
 @dataclass

@@ -154,7 +154,7 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
 
     path = sampling.plan(world, a, b)
     if path is not None:
-        res = opt.optimise_path(world, path)
+        res = opt.optimise_path(world, path, own_turns=False)
         if res.clear:
             return Part(scene, list(res.poses), res.curve)
     tried.append(f"{what}: {sampling.describe()}")
