@@ -45,6 +45,7 @@ from trunkbot.sim.faults import (
     ScheduledFault,
     parse_fault_spec,
 )
+from trunkbot.sim.grip import Jam
 from trunkbot.sim.protocol import (
     BROADCAST_ID,
     HEADER,
@@ -216,6 +217,9 @@ class Chain:
                     if not s.plugged:
                         s.plugged = True
                         s.reboot()
+                elif event.kind == "jam":
+                    s.update()
+                    s.grip = Jam(s._pos)
                 else:
                     s.raise_hardware_error(HARDWARE_ERROR_NAMES[event.kind])
 
@@ -275,7 +279,9 @@ class Chain:
             return self._status(target, ErrorCode.CRC)
         self.packets_received += 1
         for s in listeners:
-            if item.id in (BROADCAST_ID, s.id, s.get("Secondary(Shadow) ID")):
+            if s.plant is not None and s._present_stale:
+                s.plant.sync(s._t, force=True)  # every packet brings a plant up to its servos
+            if item.id in (BROADCAST_ID, s.id, s._raw("Secondary(Shadow) ID")):
                 s.note_instruction()
         handler = _HANDLERS.get(item.instruction)
         if handler is None:
