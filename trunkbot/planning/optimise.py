@@ -130,7 +130,10 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     basis = spline_basis(kk, (kk - 1) * SUBSAMPLES + 1)  # (S, K)
     inner_basis = basis[:, 1:-1]
     fixed = basis[:, [0, -1]] @ seed[[0, -1]].reshape(2, -1)  # the ends' share, (S, D)
-    way = np.sign(seed[-1] - seed[0])  # (N, 2) each servo's direction from start to end
+    # (N, 2) each servo's direction from start to end (none for one that ends where it
+    # starts: rounding must not pick a side, or mirrored scenes would plan unmirrored paths)
+    travel = seed[-1] - seed[0]
+    way = np.where(np.abs(travel) > 1e-9, np.sign(travel), 0.0)
     # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
     # path's are not (its zig-zags are chance)
     seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
