@@ -2,22 +2,29 @@
 
     nice .venv/bin/python benchmarks/physics.py     # writes benchmarks/results/physics.md
 
-The README's main feed (`feed apple --scene table --dry-run`) is planned once (load check off,
-as a dry run does) and run twice through the real bus on the emulated chain in virtual time:
-kinematic (the ideal position loop) and `--physics` (MuJoCo, the firmware's position loop).
-For each: the motion's virtual duration, the wall time and the process CPU time of the run
-(every thread: the emulator runs on the pty thread), and their ratio, the real-time factor.
-The machine is shared: CPU time is the figure that does not depend on the other processes.
+Speed. The README's main feed (`feed apple --scene table --dry-run`) is planned once, as the
+command plans it, and run ``--repeats`` times each through the real bus on the
+emulated chain in virtual time: kinematic (the ideal position loop) and `--physics` (MuJoCo,
+the firmware's position loop). For each run: the motion's virtual duration, the wall time and
+the process CPU time of the whole run (bring-up included; every thread: the emulator serves
+the pty from a thread), the CPU time of the motion loop alone, and their ratios, the real-time
+factors. The machine is shared: the CPU-time ratio is the figure that does not depend on the
+other processes, and the one the goal (>= 5x) is judged by; the wall ratio is shown with the
+load average.
 
-The torque table compares, for every servo, the static gravity estimate along the plan
-(`trunkbot.behaviors.load.gravity_torques`, the static load check, no payload) with the
-largest torque its motor gave in physics (the drive minus back-EMF at the shaft; stall-limited).
+Torque. For the plan of every food of the built-in table scene, the static load check's
+estimate (`trunkbot.behaviors.load.gravity_torques`: gravity on the plan's poses, the gripper
+at the tip, the food while it is held) against the largest torque each servo's motor gave in
+the physics run of the same plan (drive minus back-EMF at the shaft, stall-limited), per servo
+class (model), as fractions of stall torque; and, for the main feed, per servo.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import os
+import statistics
 import time
 from pathlib import Path
 
@@ -25,109 +32,190 @@ import numpy as np
 from machine import describe
 
 import trunkbot
-from trunkbot.behaviors.feeding import FeedOptions, plan_feed
 from trunkbot.behaviors.foods import load_scene
-from trunkbot.behaviors.load import gravity_torques, segment_masses, stall_torques
+from trunkbot.behaviors.load import gravity_torques, segment_masses, stall_torques, tip_mass_kg
+from trunkbot.cli import build_parser
 from trunkbot.commands.feed import physics_scene
+from trunkbot.commands.plan import make_plan
+from trunkbot.controller import Controller
+from trunkbot.errors import TrunkbotError
 from trunkbot.execute import Target, run_trajectory
-from trunkbot.sim import physics
 
 HERE = Path(__file__).resolve().parent
+SCENE = "table"
 
 
-def timed_run(trunk, plan, use_physics: bool) -> dict[str, object]:
+def feed_plan(kind: str):
+    """(trunk, plan) exactly as `trunkbot feed KIND --scene table --dry-run` plans it (the
+    gripper channel and its dwells included)."""
+    return make_plan(build_parser().parse_args(["feed", kind, "--scene", SCENE, "--dry-run"]))
+
+
+def timed_run(trunk, plan, use_physics: bool, check_grip: bool = False) -> dict[str, object]:
     target = Target(dry_run=True, physics=use_physics)
-    scene = physics_scene(argparse.Namespace(scene="table"), plan) if use_physics else None
-    spent = {"s": 0.0}
-    original = physics.PhysicsWorld._advance
+    scene = physics_scene(argparse.Namespace(scene=SCENE), plan) if use_physics else None
+    loop = {"cpu_s": 0.0}
+    original = Controller.run
 
-    def counted(self, now):  # the physics' own share of the run
+    def counted(self, trajectory):  # the motion loop's own CPU time (the whole process)
         t0 = time.process_time()
-        original(self, now)
-        spent["s"] += time.process_time() - t0
+        try:
+            return original(self, trajectory)
+        finally:
+            loop["cpu_s"] += time.process_time() - t0
 
-    physics.PhysicsWorld._advance = counted
+    Controller.run = counted
     try:
         wall0, cpu0 = time.perf_counter(), time.process_time()
-        ex = run_trajectory(trunk.config, plan.trajectory, target,
+        ex = run_trajectory(trunk.config, plan.trajectory, target, check_grip=check_grip,
                             dry_run_start=plan.trajectory.angles[0], physics_scene=scene)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     finally:
-        physics.PhysicsWorld._advance = original
+        Controller.run = original
     virtual = float(ex.report.telemetry.t_s[-1])
-    return {"virtual_s": virtual, "wall_s": wall, "cpu_s": cpu, "physics_cpu_s": spent["s"],
+    return {"virtual_s": virtual, "wall_s": wall, "cpu_s": cpu, "loop_cpu_s": loop["cpu_s"],
             "completed": ex.report.completed, "stopped": ex.report.stopped,
             "physics": ex.physics}
 
 
 def static_worst(trunk, plan) -> np.ndarray:
-    """(N, 2) N·m: the largest |gravity torque| of each servo along the plan."""
+    """(N, 2) N·m: the largest |gravity torque| of each servo along the plan, as the static
+    load check counts it (the gripper at the tip, the food from the grasp to the mouth)."""
+    model = trunk.model
     masses = segment_masses(trunk.config)
+    tip = tip_mass_kg(trunk.config)
+    grasp = next((k.t_s for k in plan.key_poses if k.name in ("grasp", "wrapped")), None)
+    food_m = np.nan_to_num(np.asarray(plan.food_m, dtype=float))
     worst = np.zeros((trunk.n_joints, 2))
-    for q in plan.trajectory.angles[::5]:
-        worst = np.maximum(worst, np.abs(gravity_torques(trunk.model, q, masses)))
+    traj = plan.trajectory
+    for k in range(0, traj.times.size, 5):
+        t = traj.times[k]
+        held = grasp is not None and grasp <= t <= plan.eaten_s
+        tau = gravity_torques(model, traj.angles[k], masses,
+                              plan.food.mass_kg if held else 0.0, food_m[k] if held else None,
+                              tip)
+        worst = np.maximum(worst, np.abs(tau))
     return worst
 
 
-def main() -> None:
-    trunk = trunkbot.load()
-    plan = plan_feed(trunk.model, "apple", scene=load_scene("table"),
-                     options=FeedOptions(load_check="warn"))
-    kin = timed_run(trunk, plan, False)
-    phys = timed_run(trunk, plan, True)
-    static = static_worst(trunk, plan)
+def speed_section(trunk, plan, repeats: int) -> tuple[str, dict[str, object]]:
+    runs: dict[str, list[dict[str, object]]] = {"kinematic": [], "physics": []}
+    loads = [os.getloadavg()[0]]
+    for _ in range(repeats):
+        runs["kinematic"].append(timed_run(trunk, plan, False, check_grip=True))
+        runs["physics"].append(timed_run(trunk, plan, True, check_grip=True))
+        loads.append(os.getloadavg()[0])
+    lines = []
+    for name, rs in runs.items():
+        for k, r in enumerate(rs):
+            lines.append(f"| {name} | {k + 1} | {r['virtual_s']:.2f} | {r['wall_s']:.2f} | "
+                         f"{r['cpu_s']:.2f} | {r['loop_cpu_s']:.2f} | "
+                         f"{r['virtual_s'] / r['wall_s']:.1f}x | "
+                         f"{r['virtual_s'] / r['cpu_s']:.1f}x | "
+                         f"{r['virtual_s'] / r['loop_cpu_s']:.1f}x |")
+
+    def median(name: str, key: str) -> float:
+        return statistics.median(r["virtual_s"] / r[key] for r in runs[name])
+
+    summary = "\n".join(
+        f"- {name}: median {median(name, 'cpu_s'):.1f}x real time by CPU "
+        f"({median(name, 'loop_cpu_s'):.1f}x for the motion loop alone), "
+        f"{median(name, 'wall_s'):.1f}x by wall clock" for name in runs)
+    text = f"""## Speed: the README's main feed
+
+`feed apple --scene {SCENE} --dry-run`, planned once ({len(plan.trajectory.times)} samples at
+{trunk.config.bus.rate_hz:g} Hz), each run through the real bus on the emulated chain in
+virtual time. x real time = the motion's virtual duration / the run's time: wall, the
+process's CPU time over all its threads (bring-up included), or the CPU time of the motion
+loop alone. Load average (1 min) over the runs: {min(loads):.1f}–{max(loads):.1f} on
+{os.cpu_count()} CPUs, so wall time is shared; the CPU ratio is the fair figure.
+
+| run | # | virtual s | wall s | CPU s | loop CPU s | x real time (wall) | x (CPU) | x (loop CPU) |
+|---|---|---|---|---|---|---|---|---|
+""" + "\n".join(lines) + "\n\n" + summary + "\n"
+    return text, runs["physics"][0]
+
+
+def torque_section(trunk, scene, main_food: str, main_run: dict[str, object]) -> str:
     stall = stall_torques(trunk.config)
-    rows = []
-    for k, s in enumerate(phys["physics"]["servos"]):
-        j, r = divmod(k, 2)
-        given = s["worst_torque_fraction"] * stall[j, r]
-        rows.append(f"| {s['servo']} | {stall[j, r]:.2f} | {static[j, r]:.2f} | "
-                    f"{static[j, r] / stall[j, r]:.0%} | {given:.2f} | "
-                    f"{s['worst_torque_fraction']:.0%} | {s['worst_tracking_deg']:.1f} |")
+    models = sorted({s.model for s in trunk.config.servos},
+                    key=lambda m: -max(stall[s.joint, 0 if s.role == "head" else 1]
+                                       for s in trunk.config.servos if s.model == m))
+    cells: dict[str, dict[str, str]] = {}
+    outcomes = []
+    per_servo = None
+    for kind in dict.fromkeys(it.kind for it in scene.items):
+        try:
+            _, plan = feed_plan(kind)
+        except TrunkbotError as exc:
+            outcomes.append(f"- {kind}: not planned ({exc})")
+            continue
+        run = main_run if kind == main_food else timed_run(trunk, plan, True,
+                                                           check_grip=True)
+        phys = run["physics"]
+        food = phys["food"]
+        stop = "" if run["stopped"] is None else f", stopped: {run['stopped'][:90]}"
+        outcomes.append(f"- {kind} ({plan.grasp}): completed {run['completed']}{stop}; "
+                        f"{food['fate']}, eaten {food['eaten']}; tip sag up to "
+                        f"{phys['tip_sag_max_m'] * 1000:.0f} mm")
+        static = static_worst(trunk, plan) / stall
+        given = np.array([s["worst_torque_fraction"] for s in phys["servos"]]).reshape(-1, 2)
+        cells[kind] = {}
+        for model in models:
+            mask = np.zeros_like(static, dtype=bool)
+            for s in trunk.config.servos:
+                if s.model == model:
+                    mask[s.joint, 0 if s.role == "head" else 1] = True
+            cells[kind][model] = (f"{static[mask].max():.0%} → {given[mask].max():.0%}")
+        if kind == main_food:
+            per_servo = (static, given, phys)
+    foods = list(cells)
+    header = "| servo class | " + " | ".join(foods) + " |"
+    rows = [f"| {m} ({sum(s.model == m for s in trunk.config.servos)}) | "
+            + " | ".join(cells[f][m] for f in foods) + " |" for m in models]
+    text = f"""## Torque: the static estimate against physics, same plan
 
-    def line(name: str, r: dict[str, object]) -> str:
-        return (f"| {name} | {r['virtual_s']:.2f} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
-                f"{r['physics_cpu_s']:.2f} | {r['virtual_s'] / r['wall_s']:.1f}x | "
-                f"{r['virtual_s'] / r['cpu_s']:.1f}x |")
-
-    p = phys["physics"]
-    food = p["food"]
-    stopped = "" if phys["stopped"] is None else f" (stopped: {phys['stopped']})"
-    header = ("| servo | stall N·m | static worst N·m | static / stall | physics worst N·m | "
-              "physics / stall | worst tracking deg |")
-    text = f"""# Physics dry runs: speed and torque
-
-`nice .venv/bin/python benchmarks/physics.py` ({dt.date.today().isoformat()}); machine:
-{describe("mujoco", "dynamixel-sdk")}.
-
-The README's main feed, `feed apple --scene table --dry-run`, planned once
-({len(plan.trajectory.times)} samples at {trunk.config.bus.rate_hz:g} Hz), run through the real
-bus on the emulated chain in virtual time. Real-time factor = the motion's virtual duration /
-the run's time (wall, or the process's CPU time over all its threads; the machine is shared, so
-wall time depends on the other processes).
-"physics" is the CPU time spent stepping MuJoCo and the firmware model.
-
-| run | virtual s | wall s | CPU s | physics CPU s | x real time (wall) | x real time (CPU) |
-|---|---|---|---|---|---|---|
-{line("kinematic", kin)}
-{line("physics", phys)}
-
-Physics run: completed {phys["completed"]}{stopped};
-the apple {food["fate"]}, eaten {food["eaten"]}, closest flesh-to-apple gap
-{food["trunk_gap_min_m"]} m; tip sag against the plan up to {p["tip_sag_max_m"]:.3f} m at
-t={p["tip_sag_t_s"]:.2f} s.
-
-## Torque: static estimate against physics, same plan
-
-Static: the largest gravity torque of the plan's poses (the load check's estimate, no payload,
-no inertia). Physics: the largest torque the motor gave (stall-limited, so a servo at 100 % was
-asked for more than it has). Tracking: the servo's worst |profile - present|.
+Each cell: the worst servo of that class, static estimate → physics, as fractions of stall
+torque. Static: the load check's gravity torque on the plan's poses (gripper at the tip, the
+food from the grasp to the mouth; no inertia, no friction, no servo lagging its profile).
+Physics: the largest torque the motor gave while the dry run played the same plan (drive minus
+back-EMF; a servo at 100 % was asked for more than it has).
 
 {header}
-|---|---|---|---|---|---|---|
-""" + "\n".join(rows) + "\n"
-    out = HERE / "results" / "physics.md"
-    out.write_text(text)
+|---|{"---|" * len(foods)}
+""" + "\n".join(rows) + "\n\nThe physics runs:\n" + "\n".join(outcomes) + "\n"
+    if per_servo is not None:
+        static, given, phys = per_servo
+        lines = []
+        for k, s in enumerate(phys["servos"]):
+            j, r = divmod(k, 2)
+            lines.append(f"| {s['servo']} | {stall[j, r]:.2f} | {static[j, r]:.0%} | "
+                         f"{given[j, r]:.0%} | {s['worst_tracking_deg']:.1f} |")
+        text += f"""
+### Per servo, the main feed ({main_food})
+
+| servo | stall N·m | static / stall | physics / stall | worst tracking deg |
+|---|---|---|---|---|
+""" + "\n".join(lines) + "\n"
+    return text
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="runs of each kind (default 3)")
+    ap.add_argument("--out", type=Path, default=HERE / "results" / "physics.md")
+    args = ap.parse_args()
+    trunk, plan = feed_plan("apple")
+    scene = load_scene(SCENE)
+    speed, main_run = speed_section(trunk, plan, max(1, args.repeats))
+    torque = torque_section(trunk, scene, "apple", main_run)
+    text = (f"""# Physics dry runs: speed and torque
+
+`nice .venv/bin/python benchmarks/physics.py` ({dt.date.today().isoformat()}, trunkbot
+{trunkbot.__version__}); machine: {describe("mujoco", "dynamixel-sdk")}.
+
+""" + speed + "\n" + torque)
+    args.out.write_text(text)
     print(text)
 
 
