@@ -204,15 +204,17 @@ class PhysicsWorld:
         """The servo's Present* registers from the simulation (its profile gives Position and
         Velocity Trajectory, Moving Status's profile bits). Straight into memory: this runs
         after every write and before every read."""
-        self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
-        k = self._index[servo.id]
+        if servo._t >= self.t + self.dt:
+            self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
+        sid = servo.id
         mem = servo.memory
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
         key = (self._version, servo._pos, servo._vel, mem[64])
-        if self._written.get(servo.id) == key:
+        if self._written.get(sid) == key:
             return
-        self._written[servo.id] = key
+        self._written[sid] = key
+        k = self._index[sid]
         if self._lists_version != self._version:
             self._lists = (self._pos_ticks.astype(int).tolist(),
                            self._vel_units.astype(int).tolist(), self._loads(),
@@ -249,17 +251,21 @@ class PhysicsWorld:
     # ------------------------------------------------------------------ stepping
     def _advance(self, now: float) -> None:
         servos = self.servos
+        pos, modes, torque_on, jams = [], [], [], []
         for s in servos:
             s.update(now)  # the profile generators to now (their sync calls return at once)
-        target = np.array([s._pos for s in servos])  # pulses, at `now`
-        modes = [s.memory[11] for s in servos]
-        on = np.array([s.torque_on and mode in _POSITION_MODES
-                       for s, mode in zip(servos, modes, strict=True)])
+            pos.append(s._pos)
+            modes.append(s.memory[11])  # Operating Mode
+            torque_on.append(s.torque_on)
+            jams.append(s.grip.jammed)
+        target = np.array(pos)  # pulses, at `now`
+        on = np.array([t and mode in _POSITION_MODES
+                       for t, mode in zip(torque_on, modes, strict=True)])
         # current-based position (Operating Mode 5): the position loop's output is a current,
         # clipped at Goal Current, that the current loop drives within the PWM limit
         cur = np.flatnonzero(on & (np.array(modes) == OperatingMode.CURRENT_BASED_POSITION))
         goal_units = np.array([float(servos[k]._raw("Goal Current")) for k in cur])
-        jammed = np.array([s.grip.jammed for s in servos])
+        jammed = np.array(jams)
         self.ever_on |= on
         regs = self._read_registers()
         kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
