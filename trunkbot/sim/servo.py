@@ -146,6 +146,8 @@ class EmulatedServo:
             if reg.name.startswith("Indirect Data "):
                 n = reg.name.removeprefix("Indirect Data ")
                 self._indirect[reg.address] = spec.register(f"Indirect Address {n}").address
+        self._indirect_lo = min(self._indirect, default=0)  # first/last Indirect Data byte
+        self._indirect_hi = max(self._indirect, default=0)
         self._goal_position = spec.register("Goal Position")
         self._factory_reset_eeprom(keep_id=False, keep_baud=False)
         baud_value = baud_to_value(baud)
@@ -268,7 +270,7 @@ class EmulatedServo:
         if self._present_stale:
             self._refresh_present()
         data = bytearray(self.memory[address: address + length])
-        if self._indirect and address + length > min(self._indirect):
+        if self._indirect and address + length > self._indirect_lo:
             for i in range(length):
                 target = self._indirect_target(address + i)
                 if target is not None:
@@ -307,7 +309,8 @@ class EmulatedServo:
         touches_offset = address < offset_at[1] and address + len(data) > offset_at[0]
         before_offset = self._raw("Homing Offset") if touches_offset else None
         self.memory[address: address + len(data)] = data
-        if self._indirect:
+        if self._indirect and self._indirect_lo < address + len(data) and address <= \
+                self._indirect_hi:  # the write reaches an Indirect Data byte
             for i, b in enumerate(data):
                 target = self._indirect_target(address + i)
                 if target is not None and target < self.spec.table_size:
