@@ -90,3 +90,50 @@ def test_a_violation_without_a_time_is_reported_at_t_0():
     goal[1, 0] = LIM[1, 0, 1] + 0.2
     s.limit(goal, DT)
     assert " at t=0.00 s: " in s.counts.first_violation
+
+
+def trapezoid(t: np.ndarray, a: float, v: float, cruise_s: float) -> np.ndarray:
+    """A rest-to-rest move: ``a`` rad/s² up to ``v`` rad/s, ``cruise_s`` at it, ``a`` down."""
+    ta = v / a
+    up = np.clip(t, 0.0, ta)
+    cruise = np.clip(t - ta, 0.0, cruise_s)
+    down = np.clip(t - ta - cruise_s, 0.0, ta)
+    return 0.5 * a * up ** 2 + v * cruise + v * down - 0.5 * a * down ** 2
+
+
+def test_a_request_exactly_at_the_speed_and_acceleration_limits_is_no_violation():
+    """A planner's output that uses the limits to the full must not be reported as clamped:
+    8 rad/s² from rest up to 2 rad/s, 0.1 s at 2 rad/s, 8 rad/s² back to rest."""
+    t = np.arange(100) * DT
+    goals = np.zeros((100, N, 2))
+    goals[:, 1, 0] = trapezoid(t, 8.0, 2.0, 0.1)  # 0 .. 0.7 rad
+    s = stage()
+    q = sent_by(s, goals)
+    assert s.counts.speed_clamps == s.counts.acceleration_clamps == 0
+    assert s.counts.position_clamps == 0 and s.counts.first_dynamics_violation is None
+    assert np.abs(q[1:, 1, 0] - goals[:, 1, 0]).max() < 1e-12  # followed exactly
+
+
+@pytest.mark.parametrize("factor", [1.01, 1.5, 1.99])
+def test_a_request_faster_than_the_speed_limit_is_counted(factor):
+    t = np.arange(100) * DT
+    goals = np.zeros((100, N, 2))
+    goals[:, 6, 1] = -trapezoid(t, 100.0, 2.0 * factor, 0.1)  # no more than 0.7 rad
+    s = SafetyStage(JM, VMAX, np.full((N, 2), 100.0))  # only the speed is too high
+    s.reset(np.zeros((N, 2)))
+    q = sent_by(s, goals)
+    assert s.counts.speed_clamps > 0 and s.counts.acceleration_clamps == 0
+    assert s.counts.position_clamps == 0
+    assert s.counts.first_dynamics_violation.startswith("joint 6 pitch at t=")
+    assert np.abs(np.diff(q[:, 6, 1])).max() / DT <= 2.0 * (1 + 1e-9) + 1e-9
+
+
+@pytest.mark.parametrize("factor", [1.01, 1.5])
+def test_a_request_accelerating_beyond_the_limit_is_counted(factor):
+    t = np.arange(60) * DT
+    goals = np.zeros((60, N, 2))
+    goals[:, 0, 1] = trapezoid(t, 8.0 * factor, 1.0, 0.1)  # 1 rad/s: within the speed limit
+    s = stage()
+    sent_by(s, goals)
+    assert s.counts.acceleration_clamps > 0 and s.counts.speed_clamps == 0
+    assert s.counts.position_clamps == 0

@@ -1,0 +1,128 @@
+"""Mutation testing of the safety path with mutmut (benchmarks/results/mutation.md).
+
+    nice -n 19 .venv/bin/python benchmarks/mutation.py run      # mutmut on every target (slow)
+    .venv/bin/python benchmarks/mutation.py report              # the table, from mutants/
+
+``run`` calls ``mutmut run`` (configuration: ``[tool.mutmut]`` in pyproject.toml, the test
+selection there) for the functions of each target below; ``report`` reads mutmut's results in
+``mutants/`` and prints, per target, how many mutants were killed, survived, timed out, and
+how many of the survivors are listed in ``benchmarks/mutation_equivalent.toml`` as equivalent
+(they cannot change what a user sees; each with its reason). A listed mutant that no longer
+survives is reported as stale, so that the list cannot hide a change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MUTANTS = ROOT / "mutants"
+EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
+
+# target: (meta file, mutant-name prefixes)
+TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "trunkbot/safety.py": ("trunkbot/safety.py.meta", ("trunkbot.safety.",)),
+    "goal path (ServoBus.write_goals, Transport.sync_write)": (
+        "trunkbot/hardware/servo_bus.py.meta",
+        ("trunkbot.hardware.servo_bus.xǁServoBusǁwrite_goals__",)),
+    "trunkbot/controller.py": ("trunkbot/controller.py.meta", ("trunkbot.controller.",)),
+    "trunkbot/brake.py": ("trunkbot/brake.py.meta", ("trunkbot.brake.",)),
+}
+EXTRA = {"goal path (ServoBus.write_goals, Transport.sync_write)": (
+    "trunkbot/hardware/transport.py.meta",
+    ("trunkbot.hardware.transport.xǁTransportǁsync_write__",))}
+PATTERNS = ["trunkbot.safety.*", "trunkbot.hardware.servo_bus.xǁServoBusǁwrite_goals*",
+            "trunkbot.hardware.transport.xǁTransportǁsync_write*", "trunkbot.controller.*",
+            "trunkbot.brake.*"]
+
+KILLED = {1, 3, -11, -9}  # a test failed, pytest crashed, or the mutant crashed the process
+TIMEOUT = {36, 24, -24, 152, 255}
+SURVIVED = {0}
+NO_TESTS = {5, 33}
+
+
+def statuses(meta: str, prefixes: tuple[str, ...]) -> dict[str, int | None]:
+    path = MUTANTS / meta
+    if not path.exists():
+        return {}
+    codes = json.loads(path.read_text())["exit_code_by_key"]
+    return {k: v for k, v in codes.items() if k.startswith(prefixes)}
+
+
+def classify(code: int | None) -> str:
+    if code in KILLED:
+        return "killed"
+    if code in TIMEOUT:
+        return "timeout"
+    if code in SURVIVED:
+        return "survived"
+    if code in NO_TESTS:
+        return "no tests"
+    return "not run" if code is None else f"other ({code})"
+
+
+def load_equivalent() -> dict[str, str]:
+    """``"name" = "reason"`` lines of the list (a TOML subset: Python 3.10 has no tomllib)."""
+    pairs = re.findall(r'^"([^"]+)"\s*=\s*"(.*)"\s*$', EQUIVALENT.read_text(), re.MULTILINE)
+    return dict(pairs)
+
+
+def report() -> int:
+    equivalent = load_equivalent()
+    print("| target | mutants | killed | timeout | survived | of which equivalent | "
+          "no tests | not run | killed / non-equivalent | killed / all |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    stale, open_survivors = [], []
+    for name, (meta, prefixes) in TARGETS.items():
+        codes = statuses(meta, prefixes)
+        if name in EXTRA:
+            codes.update(statuses(*EXTRA[name]))
+        kinds = {k: classify(v) for k, v in codes.items()}
+        c = Counter(kinds.values())
+        eq = [k for k, kind in kinds.items() if kind == "survived" and k in equivalent]
+        stale += [k for k in equivalent if k in kinds and kinds[k] != "survived"]
+        open_survivors += [k for k, kind in kinds.items()
+                           if kind in ("survived", "no tests") and k not in equivalent]
+        total = len(codes)
+        detected = c["killed"] + c["timeout"]
+        score = detected / max(total - len(eq), 1)
+        raw = detected / max(total, 1)
+        print(f"| {name} | {total} | {c['killed']} | {c['timeout']} | {c['survived']} | "
+              f"{len(eq)} | {c['no tests']} | {c['not run']} | **{100 * score:.1f} %** | "
+              f"{100 * raw:.1f} % |")
+    print("\n(killed includes timeouts; equivalent: benchmarks/mutation_equivalent.toml)")
+    if stale:
+        print("\nListed as equivalent but no longer surviving (remove from the list):")
+        print("\n".join(f"- {k}" for k in stale))
+    if open_survivors:
+        print(f"\nSurvivors not classified ({len(open_survivors)}): `mutmut show NAME`")
+        print("\n".join(f"- {k}" for k in sorted(open_survivors)))
+    return 0
+
+
+def run(children: int) -> int:
+    cmd = [str(ROOT / ".venv" / "bin" / "mutmut"), "run", "--max-children", str(children),
+           *PATTERNS]
+    return subprocess.call(["nice", "-n", "19", *cmd], cwd=ROOT)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=["run", "report"])
+    ap.add_argument("--max-children", type=int, default=2)
+    args = ap.parse_args()
+    if args.what == "run":
+        rc = run(args.max_children)
+        if rc:
+            return rc
+    return report()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
