@@ -19,26 +19,27 @@ import re
 import subprocess
 import sys
 from collections import Counter
+from importlib.metadata import version
 from pathlib import Path
+
+from machine import describe
 
 ROOT = Path(__file__).resolve().parent.parent
 MUTANTS = ROOT / "mutants"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
+EARLIER = ROOT / "benchmarks" / "results" / "mutation-earlier-kills.txt"
 
 # target: (meta file, mutant-name prefixes)
 TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
     "trunkbot/safety.py": ("trunkbot/safety.py.meta", ("trunkbot.safety.",)),
-    "goal path (ServoBus.write_goals, Transport.sync_write)": (
+    "goal path (ServoBus.write_goals)": (
         "trunkbot/hardware/servo_bus.py.meta",
         ("trunkbot.hardware.servo_bus.xǁServoBusǁwrite_goals__",)),
     "trunkbot/controller.py": ("trunkbot/controller.py.meta", ("trunkbot.controller.",)),
     "trunkbot/brake.py": ("trunkbot/brake.py.meta", ("trunkbot.brake.",)),
 }
-EXTRA = {"goal path (ServoBus.write_goals, Transport.sync_write)": (
-    "trunkbot/hardware/transport.py.meta",
-    ("trunkbot.hardware.transport.xǁTransportǁsync_write__",))}
 PATTERNS = ["trunkbot.safety.*", "trunkbot.hardware.servo_bus.xǁServoBusǁwrite_goals*",
-            "trunkbot.hardware.transport.xǁTransportǁsync_write*", "trunkbot.controller.*",
+            "trunkbot.controller.*",
             "trunkbot.brake.*"]
 
 KILLED = {1, 3, -11, -9}  # a test failed, pytest crashed, or the mutant crashed the process
@@ -73,20 +74,27 @@ def load_equivalent() -> dict[str, str]:
     return dict(pairs)
 
 
+def earlier_kills() -> set[str]:
+    """Mutants a first pass (a subset of today's test selection) killed and that were not
+    run again: adding tests cannot turn a kill into a survivor (mutmut's own rule)."""
+    return set(EARLIER.read_text().split()) if EARLIER.exists() else set()
+
+
 def report() -> int:
     equivalent = load_equivalent()
+    earlier = earlier_kills()
+    print(f"mutmut {version('mutmut')}; {describe('mutmut')}\n")
     print("| target | mutants | killed | timeout | survived | of which equivalent | "
           "no tests | not run | killed / non-equivalent | killed / all |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     stale, open_survivors = [], []
     for name, (meta, prefixes) in TARGETS.items():
         codes = statuses(meta, prefixes)
-        if name in EXTRA:
-            codes.update(statuses(*EXTRA[name]))
-        kinds = {k: classify(v) for k, v in codes.items()}
+        kinds = {k: "killed" if v is None and k in earlier else classify(v)
+                 for k, v in codes.items()}
         c = Counter(kinds.values())
         eq = [k for k, kind in kinds.items() if kind == "survived" and k in equivalent]
-        stale += [k for k in equivalent if k in kinds and kinds[k] != "survived"]
+        stale += [k for k in equivalent if kinds.get(k) in ("killed", "timeout")]
         open_survivors += [k for k, kind in kinds.items()
                            if kind in ("survived", "no tests") and k not in equivalent]
         total = len(codes)

@@ -1,7 +1,7 @@
-"""The last stage before the bus at its edges: motions that run into a limit at a legal speed,
-a servo that sagged beyond its limit while limp, the first goal of a stage. Fast and
-deterministic (the stage alone, no bus); part of the mutation-testing selection
-(benchmarks/results/mutation.md)."""
+"""The last stage before the bus and the brake at their edges: motions that run into a limit at
+a legal speed, a servo that sagged beyond its limit while limp, requests exactly at the
+limits, a plan that speeds up just after the stop. Fast and deterministic (no bus); part of
+the mutation-testing selection (benchmarks/results/mutation.md)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import trunkbot
+from trunkbot.brake import PathBrake, brake_for
 from trunkbot.hardware.joint_map import JointMap
+from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import SafetyStage
 
 CFG = trunkbot.load("trunkbot/data/prototype8.yaml").config
@@ -137,3 +139,48 @@ def test_a_request_accelerating_beyond_the_limit_is_counted(factor):
     sent_by(s, goals)
     assert s.counts.acceleration_clamps > 0 and s.counts.speed_clamps == 0
     assert s.counts.position_clamps == 0
+
+
+# -- the brake's look-ahead ----------------------------------------------------------------
+
+
+def speeding_up(v0: float = 0.6, v1: float = 3.0, at: float = 1.0, accel: float = 8.0
+                ) -> Trajectory:
+    """Joint 2 head at ``v0`` rad/s until ``at`` s, then speeding up at ``accel`` to ``v1``."""
+    t = np.linspace(0.0, 4.0, 8001)
+    v = np.clip(v0 + accel * (t - at), v0, v1)
+    q = np.zeros((t.size, N, 2))
+    q[:, 2, 0] = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 * np.diff(t))])
+    return Trajectory(t, q, (Phase("faster", 0.0, 4.0),))
+
+
+def brake_deceleration(plan: Trajectory, b: PathBrake) -> float:
+    """The largest |q'(s) s''| (rad/s²) along the brake: the deceleration it adds to the
+    plan's own (finite differences on the brake's plan time s and on the plan)."""
+    h = 0.002
+    s = np.array([b.path_time(x) for x in np.arange(0.0, b.duration_s + h, h)])
+    sdd = np.gradient(np.gradient(s, h), h)
+    e = 1e-4
+    qp = (plan.sample(np.minimum(s + e, plan.end_s)) - plan.sample(np.maximum(s - e, 0.0))) / (
+        2 * e)
+    return float(np.abs(qp * sdd[:, None, None]).max())
+
+
+@pytest.mark.parametrize("t_stop", [0.8, 1.0, 1.1])
+def test_a_stop_just_before_the_plan_speeds_up_brakes_within_the_deceleration(t_stop):
+    """Ctrl-C while the plan is slow but about to speed up: the brake covers some of the
+    faster part, and must be gentle enough for it too."""
+    plan = speeding_up()
+    decel = np.full((N, 2), 2.0)
+    b = brake_for(plan, t_stop, plan.sample(t_stop), np.zeros((N, 2)), decel)
+    assert isinstance(b, PathBrake)
+    assert brake_deceleration(plan, b) <= 2.0 * 1.01
+    assert b.goal(b.duration_s)[1] and not b.goal(0.5 * b.duration_s)[1]
+
+
+def test_the_brakes_default_jerk_time_is_50_ms():
+    plan = speeding_up(v0=0.6, v1=0.6)
+    decel = np.full((N, 2), 2.0)
+    b = brake_for(plan, 1.0, plan.sample(1.0), np.zeros((N, 2)), decel)
+    # from 0.6 rad/s at 2 rad/s² (path: ṡ from 1 at 1/0.3 s⁻²): 0.3 s, plus the 50 ms ramp
+    assert b.duration_s == pytest.approx(0.3 + 0.05, abs=0.005)
