@@ -411,3 +411,41 @@ def test_after_the_window_a_sigint_does_what_it_did_before(then, sigint_restored
     else:
         signal.raise_signal(signal.SIGINT)  # ignored, as before the run
     assert signal.getsignal(signal.SIGINT) == before
+
+
+def stop_during_a_jump(t_stop: float, accel: bool = True):
+    """A 30° jump of joint 3 head at 0.5 s, and a stop at ``t_stop`` while the stage ramps to
+    it: (report, the goals sent (T, 2N) ticks, the goals the servos hold 0.1 s later)."""
+    t = np.linspace(0.0, 1.5, 151)
+    q = np.zeros((t.size, N, 2))
+    q[t >= 0.5, 3, 0] = math.radians(30.0)
+    with emulated() as (bus, chain, clock):
+        c = ctl(bus, clock, accel=accel)
+        c.on_cycle = lambda t, q, ph: c.stop.set("stop") if t >= t_stop else None
+        report = c.run(Trajectory(t, q, (Phase("jump", 0.0, 1.5),)))
+        sent = np.array([[g for _, g in chain.received_goals[int(i)]] for i in JM.ids]).T
+        chain.clock.advance(0.1)
+        chain.update()
+        held = np.array([chain.servo(int(i)).get("Goal Position") for i in JM.ids])
+        within_limits_on_the_emulator(chain) if accel else None
+    return report, sent, held
+
+
+@pytest.mark.parametrize("t_stop", [0.55, 0.65, 0.75, 0.8])
+def test_a_stop_while_the_stage_ramps_to_a_jump_never_carries_the_joint_past_it(t_stop):
+    """Off the plan's path (the stage still ramping to the jump's target) the brake works in
+    joint space; it must not carry the joint beyond the target, which no plan asked to pass
+    (a gentler brake than the stage's ramp did: 13° past it at 0.75 s). What remains is the
+    brake's jerk ramp: at most half the jerk time at the joint's top speed."""
+    report, sent, held = stop_during_a_jump(t_stop)
+    assert report.interrupted and report.telemetry.phase[-1] == "stopping"
+    peak = JM.to_angles(sent.max(axis=0))[3, 0]
+    ramp = SPEED[3, 0] * ControllerSettings().stop_jerk_time_s / 2
+    assert peak <= math.radians(30.0) + ramp + 2 * RAD_PER_TICK
+    assert (held == sent[-1]).all()  # and the chain holds where the brake ended
+
+
+def test_without_an_acceleration_limit_a_stop_off_the_path_brakes_and_holds():
+    report, sent, held = stop_during_a_jump(0.55, accel=False)
+    assert report.interrupted and report.telemetry.phase[-1] == "stopping"
+    assert (held == sent[-1]).all()

@@ -132,11 +132,14 @@ class JointBrake:
 
 
 def brake_for(plan: Trajectory, t: float, sent: np.ndarray, velocity: np.ndarray,
-              decel: np.ndarray, jerk_time_s: float = 0.05) -> PathBrake | JointBrake:
+              decel: np.ndarray, jerk_time_s: float = 0.05,
+              joint_decel: np.ndarray | None = None) -> PathBrake | JointBrake:
     """The brake from cycle time ``t``: along ``plan`` where the sent goal ``sent`` (N, 2) is
-    on it, else in joint space from ``sent`` moving at ``velocity`` (N, 2) rad/s."""
+    on it, else in joint space from ``sent`` moving at ``velocity`` (N, 2) rad/s, at
+    ``joint_decel`` (default ``decel``)."""
     if plan.start_s <= t <= plan.end_s:
         on_path = np.abs(plan.sample(t) - sent).max() <= _TRACKS_PATH_RAD
         if on_path:
             return PathBrake(plan, t, decel, jerk_time_s)
-    return JointBrake(sent, velocity, decel, jerk_time_s)
+    return JointBrake(sent, velocity, decel if joint_decel is None else joint_decel,
+                      jerk_time_s)

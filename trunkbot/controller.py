@@ -434,12 +434,19 @@ class Controller:
 
     def _brake(self, plan: Trajectory, t: float, safety: SafetyStage, dt: float
                ) -> PathBrake | JointBrake:
-        """The brake from the last goal sent (at plan time ``t - dt``) to rest."""
+        """The brake from the last goal sent (at plan time ``t - dt``) to rest.
+
+        Off the path (the stage still ramping to a goal that jumped) the brake decelerates as
+        hard as the stage's acceleration limit allows: the stage's ramp was one that can stop
+        at its goal at that limit, so a gentler brake would carry the joint past the goal,
+        beyond anything the plan asked for."""
         limit = np.full_like(safety.previous, self.settings.stop_decel_rad_s2)
+        joint = None
         if self.max_accel_rad_s2 is not None:
             limit = np.minimum(limit, self.max_accel_rad_s2)
+            joint = np.broadcast_to(self.max_accel_rad_s2, limit.shape)
         return brake_for(plan, t - dt, safety.previous, safety.velocity, limit,
-                         self.settings.stop_jerk_time_s)
+                         self.settings.stop_jerk_time_s, joint_decel=joint)
 
     def _retries(self) -> int:
         return int(getattr(getattr(self.bus, "stats", None), "retries", 0))
