@@ -27,7 +27,7 @@ from machine import describe
 ROOT = Path(__file__).resolve().parent.parent
 MUTANTS = ROOT / "mutants"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
-EARLIER = ROOT / "benchmarks" / "results" / "mutation-earlier-kills.txt"
+EARLIER = ROOT / "benchmarks" / "results" / "mutation-earlier.txt"
 
 # target: (meta file, mutant-name prefixes)
 TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -74,23 +74,28 @@ def load_equivalent() -> dict[str, str]:
     return dict(pairs)
 
 
-def earlier_kills() -> set[str]:
-    """Mutants a first pass (a subset of today's test selection) killed and that were not
-    run again: adding tests cannot turn a kill into a survivor (mutmut's own rule)."""
-    return set(EARLIER.read_text().split()) if EARLIER.exists() else set()
+def earlier_verdicts() -> dict[str, str]:
+    """``status name`` lines: verdicts of earlier passes (on a subset of today's tests) for
+    mutants the last pass did not run again. A kill stays a kill when tests are added
+    (mutmut's own rule); an earlier survivor may since be killed, so it counts as survived."""
+    if not EARLIER.exists():
+        return {}
+    pairs = (line.split(None, 1) for line in EARLIER.read_text().splitlines()
+             if line.strip() and not line.startswith("#"))
+    return {name.strip(): status for status, name in pairs}
 
 
 def report() -> int:
     equivalent = load_equivalent()
-    earlier = earlier_kills()
+    earlier = earlier_verdicts()
     print(f"mutmut {version('mutmut')}; {describe('mutmut')}\n")
     print("| target | mutants | killed | timeout | survived | of which equivalent | "
-          "no tests | not run | killed / non-equivalent | killed / all |")
+          "no tests | not run | killed / checked non-equivalent | killed / checked |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     stale, open_survivors = [], []
     for name, (meta, prefixes) in TARGETS.items():
         codes = statuses(meta, prefixes)
-        kinds = {k: "killed" if v is None and k in earlier else classify(v)
+        kinds = {k: earlier.get(k, "not run") if v is None else classify(v)
                  for k, v in codes.items()}
         c = Counter(kinds.values())
         eq = [k for k, kind in kinds.items() if kind == "survived" and k in equivalent]
@@ -98,13 +103,15 @@ def report() -> int:
         open_survivors += [k for k, kind in kinds.items()
                            if kind in ("survived", "no tests") and k not in equivalent]
         total = len(codes)
+        checked = total - c["not run"]
         detected = c["killed"] + c["timeout"]
-        score = detected / max(total - len(eq), 1)
-        raw = detected / max(total, 1)
+        score = detected / max(checked - len(eq), 1)
+        raw = detected / max(checked, 1)
         print(f"| {name} | {total} | {c['killed']} | {c['timeout']} | {c['survived']} | "
               f"{len(eq)} | {c['no tests']} | {c['not run']} | **{100 * score:.1f} %** | "
               f"{100 * raw:.1f} % |")
-    print("\n(killed includes timeouts; equivalent: benchmarks/mutation_equivalent.toml)")
+    print("\n(killed includes timeouts; checked = every mutant but those not run; equivalent: "
+          "benchmarks/mutation_equivalent.toml)")
     if stale:
         print("\nListed as equivalent but no longer surviving (remove from the list):")
         print("\n".join(f"- {k}" for k in stale))
