@@ -122,3 +122,25 @@ def test_a_squeeze_out_of_range_names_its_key(tmp_path):
     with pytest.raises(ConfigError) as info:
         load_foods(p)
     assert "defaults.squeeze_m" in str(info.value)
+
+
+def test_the_plan_says_how_far_around_the_food_the_wrap_reaches(trunk, plans):
+    """On the shipped trunk the wrap's flesh lies on one side of the apple: the bearings of the
+    wrapping points that touch it (within the hold rule's 25 mm) span well under 180°, which is
+    why no squeeze holds it by friction (docs/physics.md)."""
+    m, sq = trunk.model, plans[0.01]
+    t = sq.trajectory.times
+    grasp_t = next(k.t_s for k in sq.key_poses if k.name == "wrapped")
+    speed = np.abs(np.diff(sq.trajectory.angles, axis=0)).max(axis=(1, 2))
+    after = np.flatnonzero(t[:-1] > grasp_t + 1e-9)
+    moving = after[speed[after] > 1e-3]
+    k = int(after[(after > moving[0]) & (speed[after] <= 2e-4)][0])  # closed, standing
+    pts = m.fk(sq.trajectory.angles[k])
+    ks = g.contact_points(m, "wrap")
+    food = sq.food_start_m  # still on the table
+    near = [i for i in ks
+            if np.linalg.norm(pts[i] - food) - m.radii[i] - sq.food.radius_m <= 0.025]
+    bearings = np.degrees(np.arctan2(pts[near, 1] - food[1], pts[near, 0] - food[0]))
+    span = float(bearings.max() - bearings.min())  # one side: no wrap past ±180°
+    assert 30.0 < span < 180.0
+    assert sq.wrap_arc_deg == pytest.approx(span, abs=10.0)

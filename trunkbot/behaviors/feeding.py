@@ -110,6 +110,7 @@ class FeedPlan:
     warnings: list[str] = field(default_factory=list)
     planner: str = "optimise"
     squeeze_m: float = 0.0  # how far inside the food the wrap points aim once wrapped
+    wrap_arc_deg: float = 0.0  # how far around the food the closed wrap's flesh reaches
 
     @property
     def duration_s(self) -> float:
@@ -149,6 +150,7 @@ class FeedPlan:
                            "stall_torque_nm": self.load.stall_nm, "ok": self.load_ok},
             "samples": int(self.trajectory.times.size),
             "squeeze_m": self.squeeze_m,
+            "wrap_arc_deg": round(self.wrap_arc_deg, 1),
             "warnings": self.warnings,
         }
 
@@ -487,6 +489,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         eaten_s=eaten_t, scaling=scaling_of(route, opt),
         warnings=warnings, planner=opt.planner,
         squeeze_m=sq.depth_m if grasp == "wrap" else 0.0,
+        wrap_arc_deg=sq.arc_deg if grasp == "wrap" else 0.0,
     )
 
 

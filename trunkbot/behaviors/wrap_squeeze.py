@@ -90,6 +90,22 @@ def squeeze_offset(model: TrunkModel, q_wrapped: np.ndarray, food_at: np.ndarray
     return Squeeze(q - q0, goals, float(np.mean(inside)))
 
 
+def wrap_arc_deg(model: TrunkModel, angles: np.ndarray, food_at: np.ndarray, radius_m: float
+                 ) -> float:
+    """How far around the food (degrees, about its vertical axis) the wrapping flesh that
+    touches it (within the hold rule's tolerance) reaches. Friction holds a ball only between
+    flesh on opposite sides: below 180° a squeeze pushes the food away instead of holding it."""
+    ks = g.contact_points(model, "wrap")
+    pts = model.fk(angles)[ks]
+    c = np.asarray(food_at, dtype=float)
+    near = np.linalg.norm(pts - c, axis=1) - model.radii[ks] - radius_m <= g.WRAP_HOLD_TOL_M
+    if np.count_nonzero(near) < 2:
+        return 0.0
+    bearings = np.sort(np.arctan2(pts[near, 1] - c[1], pts[near, 0] - c[0]))
+    gaps = np.diff(np.concatenate([bearings, bearings[:1] + 2 * math.pi]))
+    return float(np.degrees(2 * math.pi - gaps.max()))  # the circle less its widest gap
+
+
 def _min_jerk(s: np.ndarray) -> np.ndarray:
     s = np.clip(s, 0.0, 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
@@ -180,6 +196,7 @@ class Squeezed:
     close_s: float
     open_s: float
     warning: str | None = None
+    arc_deg: float = 0.0  # `wrap_arc_deg` once closed
 
     def shift(self, t: float, grasp_t: float, release_t: float) -> float:
         """Where a time ``t`` of the unsqueezed plan lies in the squeezed one."""
@@ -204,20 +221,22 @@ def squeeze_plan(model: TrunkModel, traj: Trajectory, grasp_t: float, release_t:
     (a `trunkbot.planning.collision.World` without the food) must hold every squeezed sample
     clear: the bend must not push other flesh into the table or the trunk into itself. If it
     does, half the depth is tried, then a quarter; then the plan goes unsqueezed, saying so."""
-    if depth_m <= 0.0:
-        return Squeezed(traj, 0.0, 0.0, 0.0)
     q = traj.angles[int(np.argmin(np.abs(traj.times - grasp_t)))]
+    if depth_m <= 0.0:
+        return Squeezed(traj, 0.0, 0.0, 0.0, arc_deg=wrap_arc_deg(model, q, food_at, radius_m))
     for depth in (depth_m, depth_m / 2, depth_m / 4):
         sq = squeeze_offset(model, q, food_at, radius_m, depth)
         out, close_s, open_s = squeeze(model, traj, sq, grasp_t, release_t, rate_hz, limits)
         if limits is not None and not _as_fast(out, traj, limits):
             continue  # a joint's bend ran into its limit and jumps back: less depth
+        arc = wrap_arc_deg(model, q + sq.offset, food_at, radius_m)
         if clear_of is None:
-            return Squeezed(out, sq.depth_m, close_s, open_s)
+            return Squeezed(out, sq.depth_m, close_s, open_s, arc_deg=arc)
         held = (out.times > grasp_t) & (out.times < release_t + close_s + open_s)
         if float(clear_of.worst(out.angles[held]).min()) >= -CHECK_TOL_M:
-            return Squeezed(out, sq.depth_m, close_s, open_s)
+            return Squeezed(out, sq.depth_m, close_s, open_s, arc_deg=arc)
     return Squeezed(traj, 0.0, 0.0, 0.0,
                     f"the wrap is not squeezed: closing it by even {depth_m / 4 * 1000:.1f} mm "
                     f"would bring its flesh closer than the clearance to the table or to "
-                    f"itself; it holds the food only by the kinematic rule")
+                    f"itself; it holds the food only by the kinematic rule",
+                    wrap_arc_deg(model, q, food_at, radius_m))
