@@ -1,7 +1,7 @@
-"""The last stage before the bus at its edges: motions that run into a limit at a legal speed,
-a servo that sagged beyond its limit while limp, the first goal of a stage. Fast and
-deterministic (the stage alone, no bus); part of the mutation-testing selection
-(benchmarks/results/mutation.md)."""
+"""The last stage before the bus and the brake at their edges: motions that run into a limit at
+a legal speed, a servo that sagged beyond its limit while limp, requests exactly at the
+limits, a plan that speeds up just after the stop. Fast and deterministic (no bus); part of
+the mutation-testing selection (benchmarks/results/mutation.md)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import trunkbot
+from trunkbot.brake import PathBrake, brake_for
 from trunkbot.hardware.joint_map import JointMap
+from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import SafetyStage
 
 CFG = trunkbot.load("trunkbot/data/prototype8.yaml").config
@@ -90,3 +92,95 @@ def test_a_violation_without_a_time_is_reported_at_t_0():
     goal[1, 0] = LIM[1, 0, 1] + 0.2
     s.limit(goal, DT)
     assert " at t=0.00 s: " in s.counts.first_violation
+
+
+def trapezoid(t: np.ndarray, a: float, v: float, cruise_s: float) -> np.ndarray:
+    """A rest-to-rest move: ``a`` rad/s² up to ``v`` rad/s, ``cruise_s`` at it, ``a`` down."""
+    ta = v / a
+    up = np.clip(t, 0.0, ta)
+    cruise = np.clip(t - ta, 0.0, cruise_s)
+    down = np.clip(t - ta - cruise_s, 0.0, ta)
+    return 0.5 * a * up ** 2 + v * cruise + v * down - 0.5 * a * down ** 2
+
+
+def test_a_request_exactly_at_the_speed_and_acceleration_limits_is_no_violation():
+    """A planner's output that uses the limits to the full must not be reported as clamped:
+    8 rad/s² from rest up to 2 rad/s, 0.1 s at 2 rad/s, 8 rad/s² back to rest."""
+    t = np.arange(100) * DT
+    goals = np.zeros((100, N, 2))
+    goals[:, 1, 0] = trapezoid(t, 8.0, 2.0, 0.1)  # 0 .. 0.7 rad
+    s = stage()
+    q = sent_by(s, goals)
+    assert s.counts.speed_clamps == s.counts.acceleration_clamps == 0
+    assert s.counts.position_clamps == 0 and s.counts.first_dynamics_violation is None
+    assert np.abs(q[1:, 1, 0] - goals[:, 1, 0]).max() < 1e-12  # followed exactly
+
+
+@pytest.mark.parametrize("factor", [1.01, 1.5, 1.99])
+def test_a_request_faster_than_the_speed_limit_is_counted(factor):
+    t = np.arange(100) * DT
+    goals = np.zeros((100, N, 2))
+    goals[:, 6, 1] = -trapezoid(t, 100.0, 2.0 * factor, 0.1)  # no more than 0.7 rad
+    s = SafetyStage(JM, VMAX, np.full((N, 2), 100.0))  # only the speed is too high
+    s.reset(np.zeros((N, 2)))
+    q = sent_by(s, goals)
+    assert s.counts.speed_clamps > 0 and s.counts.acceleration_clamps == 0
+    assert s.counts.position_clamps == 0
+    assert s.counts.first_dynamics_violation.startswith("joint 6 pitch at t=")
+    assert np.abs(np.diff(q[:, 6, 1])).max() / DT <= 2.0 * (1 + 1e-9) + 1e-9
+
+
+@pytest.mark.parametrize("factor", [1.01, 1.5])
+def test_a_request_accelerating_beyond_the_limit_is_counted(factor):
+    t = np.arange(60) * DT
+    goals = np.zeros((60, N, 2))
+    goals[:, 0, 1] = trapezoid(t, 8.0 * factor, 1.0, 0.1)  # 1 rad/s: within the speed limit
+    s = stage()
+    sent_by(s, goals)
+    assert s.counts.acceleration_clamps > 0 and s.counts.speed_clamps == 0
+    assert s.counts.position_clamps == 0
+
+
+# -- the brake's look-ahead ----------------------------------------------------------------
+
+
+def speeding_up(v0: float = 0.6, v1: float = 3.0, at: float = 1.0, accel: float = 8.0
+                ) -> Trajectory:
+    """Joint 2 head at ``v0`` rad/s until ``at`` s, then speeding up at ``accel`` to ``v1``."""
+    t = np.linspace(0.0, 4.0, 8001)
+    v = np.clip(v0 + accel * (t - at), v0, v1)
+    q = np.zeros((t.size, N, 2))
+    q[:, 2, 0] = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 * np.diff(t))])
+    return Trajectory(t, q, (Phase("faster", 0.0, 4.0),))
+
+
+def brake_deceleration(plan: Trajectory, b: PathBrake) -> float:
+    """The largest |q'(s) s''| (rad/s²) along the brake: the deceleration it adds to the
+    plan's own (finite differences on the brake's plan time s and on the plan)."""
+    h = 0.002
+    s = np.array([b.path_time(x) for x in np.arange(0.0, b.duration_s + h, h)])
+    sdd = np.gradient(np.gradient(s, h), h)
+    e = 1e-4
+    qp = (plan.sample(np.minimum(s + e, plan.end_s)) - plan.sample(np.maximum(s - e, 0.0))) / (
+        2 * e)
+    return float(np.abs(qp * sdd[:, None, None]).max())
+
+
+@pytest.mark.parametrize("t_stop", [0.8, 1.0, 1.1])
+def test_a_stop_just_before_the_plan_speeds_up_brakes_within_the_deceleration(t_stop):
+    """Ctrl-C while the plan is slow but about to speed up: the brake covers some of the
+    faster part, and must be gentle enough for it too."""
+    plan = speeding_up()
+    decel = np.full((N, 2), 2.0)
+    b = brake_for(plan, t_stop, plan.sample(t_stop), np.zeros((N, 2)), decel)
+    assert isinstance(b, PathBrake)
+    assert brake_deceleration(plan, b) <= 2.0 * 1.01
+    assert b.goal(b.duration_s)[1] and not b.goal(0.5 * b.duration_s)[1]
+
+
+def test_the_brakes_default_jerk_time_is_50_ms():
+    plan = speeding_up(v0=0.6, v1=0.6)
+    decel = np.full((N, 2), 2.0)
+    b = brake_for(plan, 1.0, plan.sample(1.0), np.zeros((N, 2)), decel)
+    # from 0.6 rad/s at 2 rad/s² (path: ṡ from 1 at 1/0.3 s⁻²): 0.3 s, plus the 50 ms ramp
+    assert b.duration_s == pytest.approx(0.3 + 0.05, abs=0.005)
