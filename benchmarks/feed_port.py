@@ -11,7 +11,8 @@ For every item of every built-in scene, and for the feeding benchmark's placemen
 independent oracle (tests/oracle/) finds a grasp pose there, read from its cache
 benchmarks/results/feeding-grasp-poses.json — it runs, as a user would:
 
-1. ``trunkbot plan FOOD (--scene S | --at X Y Z) --load-check refuse --json``;
+1. ``trunkbot plan FOOD (--scene S | --at X Y Z) --load-check refuse --json`` (with
+   ``--feed-only`` this step is left out: feed's own plan, the same call, says the same);
 2. if that plans: ``trunkbot feed ... --port PTY --json`` against ``trunkbot virtual-bus
    --grip-width W`` (the emulated chain on a pseudo-terminal, an object of the food's width
    between the gripper's fingers at every close; a new emulator per feed, the trunk at power-up),
@@ -146,14 +147,17 @@ def patient_config(config: str | None) -> str:
     return str(out)
 
 
-def one(p: dict, via: str, foods, config: list[str]) -> dict:
+def one(p: dict, via: str, foods, config: list[str], feed_only: bool = False) -> dict:
     food = foods.food(p["food"])
     row = {"placement": describe_placement(p), "set": p["set"], "food": p["food"],
            "scene": p.get("scene"), "pos": p.get("pos"),
            "grasp": food.grasp}
     t0 = time.monotonic()
-    code, plan, err = run_json(["plan", p["food"], *where(p), "--load-check", "refuse",
-                                "--json", *config], timeout=600)
+    if feed_only:  # feed plans with the same default (refuse) load check: its JSON says
+        code, plan, err = 0, {}, ""
+    else:
+        code, plan, err = run_json(["plan", p["food"], *where(p), "--load-check", "refuse",
+                                    "--json", *config], timeout=600)
     row["plan_s"] = round(time.monotonic() - t0, 1)
     row["plan_exit"] = code
     if code != 0:
@@ -177,6 +181,13 @@ def one(p: dict, via: str, foods, config: list[str]) -> dict:
     row["feed_s"] = round(time.monotonic() - t0, 1)
     row["feed_exit"] = code
     ex = fed.get("executed") or {}
+    if feed_only:
+        row["worst_load_margin"] = fed.get("worst_load_margin")
+        if code == 3:  # the plan was refused: the same tally as a refused `plan`
+            reason = fed.get("reason") or "exit 3"
+            row.update(result="load" if reason == "unsafe_load" else COVERAGE, reason=reason,
+                       why=fed.get("error") or err)
+            return row
     if code == 0 and fed.get("ok"):
         row.update(result="pass", reason="eaten")
     else:
@@ -240,6 +251,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--via", choices=("port", "dry-run"), default="port")
     ap.add_argument("--limit", type=int, default=None, help="only the first N placements")
     ap.add_argument("--scenes-only", action="store_true", help="only the built-in scenes")
+    ap.add_argument("--feed-only", action="store_true",
+                    help="no separate `plan`: feed's own plan (the same planner, the same "
+                         "refusing load check) gives the refusals and margins (half the time)")
     ap.add_argument("--config", default=None, help="run every command with this config")
     ap.add_argument("--patient-bus", action="store_true",
                     help="10 bus retries, 2 s watchdog, 3 s communication timeout")
@@ -258,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     rows = []
     for k, p in enumerate(todo):
-        row = one(p, args.via, foods, config)
+        row = one(p, args.via, foods, config, args.feed_only)
         rows.append(row)
         print(f"[{k + 1}/{len(todo)}] {row['placement']}: {row['result']} ({row['reason']})",
               file=sys.stderr, flush=True)
@@ -269,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
                        + ("" if args.via == "port" else f" --via {args.via}")
                        + ("" if args.limit is None else f" --limit {args.limit}")
                        + (" --scenes-only" if args.scenes_only else "")
+                       + (" --feed-only" if args.feed_only else "")
                        + ("" if args.config is None else f" --config {args.config}")
                        + (" --patient-bus" if args.patient_bus else ""),
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
