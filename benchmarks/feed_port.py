@@ -172,12 +172,14 @@ def one(p: dict, via: str, foods, config: list[str], feed_only: bool = False) ->
         proc, port = virtual_bus(width, config)
         try:
             code, fed, err = run_json(["feed", p["food"], *where(p), "--port", port,
-                                       "--no-progress", "--json", *config], timeout=900)
+                                       "--load-check", "refuse", "--no-progress", "--json",
+                                       *config], timeout=900)
         finally:
             stop(proc)
     else:
-        code, fed, err = run_json(["feed", p["food"], *where(p), "--dry-run", "--no-progress",
-                                   "--json", *config], timeout=900)
+        # a dry run only warns about the load by default; --port refuses: refuse here too
+        code, fed, err = run_json(["feed", p["food"], *where(p), "--dry-run", "--load-check",
+                                   "refuse", "--no-progress", "--json", *config], timeout=900)
     row["feed_s"] = round(time.monotonic() - t0, 1)
     row["feed_exit"] = code
     ex = fed.get("executed") or {}
