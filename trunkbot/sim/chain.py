@@ -278,10 +278,12 @@ class Chain:
                 return []
             return self._status(target, ErrorCode.CRC)
         self.packets_received += 1
+        pid = item.id
         for s in listeners:
             if s.plant is not None and s._present_stale:
                 s.plant.sync(s._t, force=True)  # every packet brings a plant up to its servos
-            if item.id in (BROADCAST_ID, s.id, s._raw("Secondary(Shadow) ID")):
+            mem, at = s.memory, s._at
+            if pid == BROADCAST_ID or pid == mem[at.id] or pid == mem[at.shadow_id]:
                 s.note_instruction()
         handler = _HANDLERS.get(item.instruction)
         if handler is None:

@@ -95,13 +95,14 @@ class _Addresses:
     torque_enable: int
     status_return_level: int
     hardware_error: int
+    shadow_id: int
 
     @classmethod
     def of(cls, spec: ModelSpec) -> _Addresses:
         names = {"id": "ID", "baud_rate": "Baud Rate", "return_delay": "Return Delay Time",
                  "drive_mode": "Drive Mode", "operating_mode": "Operating Mode",
                  "torque_enable": "Torque Enable", "status_return_level": "Status Return Level",
-                 "hardware_error": "Hardware Error Status"}
+                 "hardware_error": "Hardware Error Status", "shadow_id": "Secondary(Shadow) ID"}
         regs = {field: spec.register(name) for field, name in names.items()}
         assert all(r.size == 1 for r in regs.values())  # read as one byte below
         return cls(**{field: r.address for field, r in regs.items()})
