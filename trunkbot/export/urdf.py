@@ -14,7 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from trunkbot.export.bodies import SceneBodies, TrunkBodies, table_box
+from trunkbot.export.bodies import FINGER_MASS_SHARE, SceneBodies, TrunkBodies, table_box
 
 _MASSLESS = '<inertial><mass value="1e-6"/><inertia ixx="1e-9" iyy="1e-9" izz="1e-9" ixy="0" ' \
             'ixz="0" iyz="0"/></inertial>'
@@ -75,13 +75,15 @@ def to_urdf(trunk: TrunkBodies, scene: SceneBodies | None = None) -> str:
       f'<origin xyz="0 0 {trunk.lengths[last]:.9g}"/></joint>')
     g = trunk.gripper
     if g is not None:  # the servo on the tip, two pads on slides (the second mimics the first)
-        w(f'  <link name="gripper_servo"><inertial><mass value="{g.mass_kg * 0.8:.9g}"/><inertia '
+        servo_kg = g.mass_kg * (1 - 2 * FINGER_MASS_SHARE)
+        pad_kg = g.mass_kg * FINGER_MASS_SHARE
+        w(f'  <link name="gripper_servo"><inertial><mass value="{servo_kg:.9g}"/><inertia '
           f'ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial></link>')
         w('  <joint name="gripper_servo" type="fixed"><parent link="tip"/>'
           '<child link="gripper_servo"/></joint>')
         depth, thick = g.pad_m
         for name, side in (("gripper", 1), ("gripper_b", -1)):
-            w(f'  <link name="{name}"><inertial><mass value="{g.mass_kg * 0.1:.9g}"/><inertia '
+            w(f'  <link name="{name}"><inertial><mass value="{pad_kg:.9g}"/><inertia '
               f'ixx="1e-7" iyy="1e-7" izz="1e-7" ixy="0" ixz="0" iyz="0"/></inertial>'
               f'<collision><origin xyz="0 {side * thick / 2:.9g} {g.length_m / 2:.9g}"/>'
               f'<geometry><box size="{2 * depth:.9g} {thick:.9g} {g.length_m:.9g}"/>'
