@@ -121,6 +121,9 @@ def speed_section(trunk, plan, repeats: int) -> tuple[str, dict[str, object]]:
         f"- {name}: median {median(name, 'cpu_s'):.1f}x real time by CPU "
         f"({median(name, 'loop_cpu_s'):.1f}x for the motion loop alone), "
         f"{median(name, 'wall_s'):.1f}x by wall clock" for name in runs)
+    goal = median("physics", "cpu_s")
+    summary += (f"\n- the goal, the physics run at >= 5x real time by CPU: "
+                f"{'met' if goal >= 5.0 else 'not met'} ({goal:.1f}x)")
     text = f"""## Speed: the README's main feed
 
 `feed apple --scene {SCENE} --dry-run`, planned once ({len(plan.trajectory.times)} samples at
