@@ -28,6 +28,9 @@ ROOT = Path(__file__).resolve().parent.parent
 MUTANTS = ROOT / "mutants"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
 EARLIER = ROOT / "benchmarks" / "results" / "mutation-earlier.txt"
+# A uniform random sample of a target's mutants, when the machine could not run them all.
+SAMPLES = {"trunkbot/controller.py":
+           ROOT / "benchmarks" / "results" / "mutation-controller-sample.txt"}
 
 # target: (meta file, mutant-name prefixes)
 TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -85,6 +88,15 @@ def earlier_verdicts() -> dict[str, str]:
     return {name.strip(): status for status, name in pairs}
 
 
+def first_pass_kills() -> set[str]:
+    """The kills of the first pass (the lines before the second pass's header)."""
+    if not EARLIER.exists():
+        return set()
+    text = EARLIER.read_text().split("\n# Pass 2", 1)[0]
+    return {line.split(None, 1)[1].strip() for line in text.splitlines()
+            if line.startswith("killed ")}
+
+
 def report() -> int:
     equivalent = load_equivalent()
     earlier = earlier_verdicts()
@@ -112,6 +124,9 @@ def report() -> int:
               f"{100 * raw:.1f} % |")
     print("\n(killed includes timeouts; checked = every mutant but those not run; equivalent: "
           "benchmarks/mutation_equivalent.toml)")
+    for name, path in SAMPLES.items():
+        if path.exists():
+            estimate(name, set(path.read_text().split()), earlier, equivalent)
     if stale:
         print("\nListed as equivalent but no longer surviving (remove from the list):")
         print("\n".join(f"- {k}" for k in stale))
@@ -119,6 +134,37 @@ def report() -> int:
         print(f"\nSurvivors not classified ({len(open_survivors)}): `mutmut show NAME`")
         print("\n".join(f"- {k}" for k in sorted(open_survivors)))
     return 0
+
+
+def estimate(name: str, sample: set[str], earlier: dict[str, str],
+             equivalent: dict[str, str]) -> None:
+    """The score of ``name`` estimated from a uniform random sample of its mutants, stratified:
+    those an earlier pass killed are known kills; the rest's kill rate is the sample's."""
+    meta, prefixes = TARGETS[name]
+    codes = statuses(meta, prefixes)
+    known = {k for k in codes if k in first_pass_kills()}  # fixed before the sample was drawn
+    rest = [k for k in codes if k not in known]
+    verdict = {k: earlier.get(k) if codes[k] is None else classify(codes[k]) for k in rest}
+    seen = [k for k in rest if k in sample and verdict[k] not in (None, "not run")]
+    if not seen:
+        return
+    kinds = Counter("equivalent" if verdict[k] == "survived" and k in equivalent
+                    else verdict[k] for k in seen)
+    n = len(seen)
+    p_kill = (kinds["killed"] + kinds["timeout"]) / n
+    p_eq = kinds["equivalent"] / n
+    half = 1.96 * (p_kill * (1 - p_kill) / n) ** 0.5
+    total = len(codes)
+
+    def score(p: float) -> float:
+        return (len(known) + p * len(rest)) / (total - p_eq * len(rest))
+
+    print(f"\n{name}: {len(known)} mutants killed by the first pass; of the other {len(rest)}, "
+          f"a uniform random sample of {len(sample & set(rest))} was run, {n} of them "
+          f"finished: {dict(kinds)}. Estimated killed / non-equivalent: "
+          f"**{100 * score(p_kill):.1f} %** (95 % interval {100 * score(p_kill - half):.1f}-"
+          f"{100 * min(score(p_kill + half), 1.0):.1f} %); killed / all: "
+          f"{100 * (len(known) + p_kill * len(rest)) / total:.1f} %.")
 
 
 def run(children: int) -> int:

@@ -60,6 +60,8 @@ def test_a_completed_run_reports_its_loop_health_and_what_the_servos_did():
     assert loop.missed == 0 and loop.rate_hz == pytest.approx(100.0, rel=0.01)
     assert loop.max_gap_ms == pytest.approx(10.0, abs=1.0)
     assert loop.cycles == report.telemetry.t_s.size > 150
+    assert report.telemetry.cycle_ms.shape == report.telemetry.t_s.shape
+    assert report.telemetry.cycle_ms.dtype == float and (report.telemetry.cycle_ms >= 0).all()
     # progress once every 0.5 s of the run: when, toward which end, at which rate
     assert [round(p[1], 2) for p in progress] == [0.5, 1.0, 1.5]
     assert all(p[0] == "move" and p[2] == pytest.approx(1.5) for p in progress)
@@ -86,9 +88,9 @@ def test_a_completed_run_reports_its_loop_health_and_what_the_servos_did():
 
 def test_the_loop_figures_in_a_report_are_rounded_for_reading():
     stats = LoopStats(cycles=151, missed=2, max_cycle_ms=1.23456, p99_cycle_ms=0.98765,
-                      max_gap_ms=10.00049, rate_hz=99.98765)
+                      max_gap_ms=10.25049, rate_hz=99.98765)
     assert stats.as_dict() == {"rate_hz": 99.99, "missed": 2, "max_cycle_ms": 1.235,
-                               "p99_cycle_ms": 0.988, "max_gap_ms": 10.0, "cycles": 151}
+                               "p99_cycle_ms": 0.988, "max_gap_ms": 10.25, "cycles": 151}
 
 
 def test_a_trajectory_without_phases_is_recorded_with_no_phase_name():
@@ -449,3 +451,21 @@ def test_without_an_acceleration_limit_a_stop_off_the_path_brakes_and_holds():
     report, sent, held = stop_during_a_jump(0.55, accel=False)
     assert report.interrupted and report.telemetry.phase[-1] == "stopping"
     assert (held == sent[-1]).all()
+
+
+def test_a_port_that_fails_mid_run_ends_the_run_naming_it():
+    from trunkbot.errors import PortFailure
+
+    class Failing(Wrapped):
+        def write_goals(self, ticks):
+            self.writes += 1
+            if self.writes >= 80:
+                raise PortFailure("emulated-chain: the serial port failed during a Sync Write")
+            return self.bus.write_goals(ticks)
+
+    with emulated() as (bus, _, clock):
+        report = Controller(Failing(bus), JM, clock, SPEED, ACCEL).run(move())
+    assert not report.completed and not report.interrupted
+    assert report.stopped == "emulated-chain: the serial port failed during a Sync Write"
+    assert isinstance(report.fault, PortFailure)
+    assert [k for _, k, _ in report.telemetry.events] == ["fault"]

@@ -184,3 +184,12 @@ def test_the_brakes_default_jerk_time_is_50_ms():
     b = brake_for(plan, 1.0, plan.sample(1.0), np.zeros((N, 2)), decel)
     # from 0.6 rad/s at 2 rad/s² (path: ṡ from 1 at 1/0.3 s⁻²): 0.3 s, plus the 50 ms ramp
     assert b.duration_s == pytest.approx(0.3 + 0.05, abs=0.005)
+
+
+def test_a_stop_in_the_plans_last_cycle_is_at_rest_at_once():
+    plan = speeding_up(v0=0.6, v1=0.6)
+    b = brake_for(plan, plan.end_s, plan.sample(plan.end_s), np.zeros((N, 2)),
+                  np.full((N, 2), 2.0))
+    assert b.duration_s < 0.02  # within two cycles: the path is over, there is nothing to slow
+    goal, at_rest = b.goal(0.02)
+    assert at_rest and np.array_equal(goal, plan.sample(plan.end_s))
