@@ -138,7 +138,7 @@ FOODS = (REPO / "trunkbot" / "data" / "foods.yaml").read_text()
     (FOODS + "  7: {radius_m: 0.01, grasp: pinch, sequence: pinch_small}\n",
      "foods: 7 is not a name (names are text)"),
     (FOODS.replace("lift_m:", "lift:"), "defaults.lift: unknown key (allowed here: "
-                                        "approach_m, lift_m, wrap_gap_m)"),
+                                        "approach_m, lift_m, wrap_gap_m, squeeze_m)"),
 ])
 def test_bad_foods_files(tmp_path, text, words):
     assert words in loader_refuses(load_foods, write(tmp_path, "foods.yaml", text))
