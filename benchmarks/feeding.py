@@ -268,8 +268,10 @@ def _plan_group(args: tuple[str | None, dict, list[dict], str]) -> list[dict]:
     out = []
     for p in group:
         pos = np.array(p["pos"], dtype=float)
+        cpu = time.process_time()  # CPU time: the machine is shared, wall time is not ours
         plan, reason, msg, secs = _plan(p["trunk"], p["food"], pos, planner)
-        row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs}
+        row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs,
+               "cpu_s": time.process_time() - cpu}
         if plan is not None:
             row.update(_measure(p["trunk"], p["food"], pos, plan))
             if p["stable"]:

@@ -53,8 +53,9 @@ def table(runs: list[dict], todo: list[dict]) -> list[str]:
     lines = ["| planner | trunk | planned / with a grasp pose | checker faults | max v/limit | "
              "max a/limit | min self clearance (mm) | min clearance, any (mm) | "
              "back-and-forth: plans; max | under 1°: plans | at stops: median | "
-             "stability median / max (°) | time median / p95 (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "stability median / max (°) | wall time median / p95 (s) | "
+             "CPU time median / p95 (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         for t in fb.TRUNKS:
             rows = [run["rows"][key_of(p)] for p in todo if p["trunk"] == t]
@@ -65,6 +66,7 @@ def table(runs: list[dict], todo: list[dict]) -> list[str]:
             anyc = [min(r["clearance"].values()) * 1000 for r in ok]
             stab = [r["stability_deg"] for r in ok if "stability_deg" in r]
             secs = [r["seconds"] for r in rows]
+            cpu = [r["cpu_s"] for r in rows]
             lines.append(
                 f"| {run['label']} | {t} | {len(ok)}/{len(rows)} | "
                 f"{sum(bool(r['faults']) for r in ok)} | {max(r['vel'] for r in ok):.2f} | "
@@ -73,7 +75,7 @@ def table(runs: list[dict], todo: list[dict]) -> list[str]:
                 f"{sum(r['rev_small'] > 0 for r in ok)} | "
                 f"{np.median([r['rev_at_stops'] for r in ok]):.0f} | "
                 f"{_q(stab, 50)} / {max(stab) if stab else float('nan'):.2f} | "
-                f"{_q(secs, 50)} / {_q(secs, 95)} |")
+                f"{_q(secs, 50)} / {_q(secs, 95)} | {_q(cpu, 50)} / {_q(cpu, 95)} |")
     return lines
 
 
@@ -83,11 +85,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--against", default="main", help="a git ref ('' for none)")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "motion-quality.md")
+    ap.add_argument("--rows", type=Path, help="also write the raw rows here (JSON)")
     args = ap.parse_args(argv)
     todo = sample(args.per_trunk, args.seed)
     runs = [fb.run_planner("current", None, todo, fb.WORKERS)]
     if args.against:
         runs.append(fb.run_planner(args.against, fb.export_ref(args.against), todo, fb.WORKERS))
+    if args.rows:
+        args.rows.write_text(json.dumps(runs))
     faults = [f"- {run['label']} {k}: {'; '.join(r['faults'])}" for run in runs
               for k, r in run["rows"].items() if r.get("faults")]
     text = "\n".join([
