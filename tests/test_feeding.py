@@ -161,10 +161,8 @@ def test_mirror_symmetry():
         left = planned(kind, 0.18, 0.12, -0.64).trajectory
         right = planned(kind, 0.18, -0.12, -0.64).trajectory
         assert np.allclose(left.times, right.times)
-        # to far below one encoder tick (0.088° = 1.5e-3 rad): the optimiser's iterations may
-        # round differently on the two sides
-        assert np.allclose(left.angles[:, :, 0], right.angles[:, :, 0], atol=1e-4)
-        assert np.allclose(left.angles[:, :, 1], -right.angles[:, :, 1], atol=1e-4)
+        assert np.allclose(left.angles[:, :, 0], right.angles[:, :, 0], atol=1e-6)
+        assert np.allclose(left.angles[:, :, 1], -right.angles[:, :, 1], atol=1e-6)
 
 
 def test_centre_food_is_taken_from_the_left():

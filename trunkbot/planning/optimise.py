@@ -117,12 +117,15 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     densely. A servo turning back between control poses farther than the style does (any
     turn, without ``own_turns``) costs ``back_weight`` × scale per rad²."""
     model = world.model
-    seed = np.asarray(seed, dtype=float)
+    # rounded far below any servo's resolution: the two sides of a mirrored scene then start
+    # from exactly mirrored seeds (their blends differ in the last bits), and the optimiser,
+    # whose iterations amplify such bits, plans exactly mirrored paths
+    seed = np.round(np.asarray(seed, dtype=float), 12)
     kk = seed.shape[0]
     k = kk - 2
     if k <= 0:
         return PathResult(seed, path_margin(world, seed), 0)
-    style = seed if style is None else style
+    style = seed if style is None else np.round(np.asarray(style, dtype=float), 12)
     shape = (k, model.n, 2)
     lo = np.broadcast_to(model.lower(), shape).ravel()
     hi = np.broadcast_to(model.upper(), shape).ravel()
