@@ -251,11 +251,14 @@ def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
     rev = 0
     for _, a, b in phases:
         rev += motion.reversals(traj.times, traj.angles, b - 0.2 * (b - a), b)
+    goal = motion.goal_reversals(traj.times, traj.angles, spec, phases)
     step_limit = float((spec.velocity / spec.rate_hz).min())
     return {"faults": chk.faults, "clearance": chk.clearance_m, "where": chk.where,
             "press": chk.contact_press_m, "vel": chk.velocity_fraction,
             "acc": chk.acceleration_fraction, "step_deg": float(np.degrees(chk.max_step_rad)),
             "step_fraction": chk.max_step_rad / step_limit, "reversals": rev,
+            "rev_moving": goal.moving, "rev_small": goal.small, "rev_at_stops": goal.at_stops,
+            "rev_moving_deg": goal.moving_deg,
             "duration_s": float(traj.duration_s), "side": plan.side}
 
 
@@ -265,8 +268,10 @@ def _plan_group(args: tuple[str | None, dict, list[dict], str]) -> list[dict]:
     out = []
     for p in group:
         pos = np.array(p["pos"], dtype=float)
+        cpu = time.process_time()  # CPU time: the machine is shared, wall time is not ours
         plan, reason, msg, secs = _plan(p["trunk"], p["food"], pos, planner)
-        row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs}
+        row = {"key": key_of(p), "reason": reason, "message": msg, "seconds": secs,
+               "cpu_s": time.process_time() - cpu}
         if plan is not None:
             row.update(_measure(p["trunk"], p["food"], pos, plan))
             if p["stable"]:
