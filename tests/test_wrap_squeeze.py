@@ -12,10 +12,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from oracle import motion as om
 
 import trunkbot
 from trunkbot.behaviors import grasp as g
-from trunkbot.behaviors.feeding import plan_feed
+from trunkbot.behaviors.feeding import FeedOptions, plan_feed
 from trunkbot.behaviors.foods import load_foods, load_scene
 from trunkbot.errors import ConfigError
 from trunkbot.files import data_path
@@ -144,3 +145,28 @@ def test_the_plan_says_how_far_around_the_food_the_wrap_reaches(trunk, plans):
     span = float(bearings.max() - bearings.min())  # one side: no wrap past ±180°
     assert 30.0 < span < 180.0
     assert sq.wrap_arc_deg == pytest.approx(span, abs=10.0)
+
+
+def _control_rate_excess(cfg, traj) -> float:
+    """The worst |v|/v_max or |a|/a_max of ``traj`` sampled every 10 ms the way the controller
+    plays it (the independent checker's sampling, tests/oracle/motion.py)."""
+    lim = timing.joint_limits(cfg)
+    tc = om.control_times(traj.times, 100.0)
+    q = om.sample(traj.times, traj.angles, tc)
+    v = np.diff(q, axis=0) * 100.0
+    a = np.diff(v, axis=0) * 100.0
+    return float(max((np.abs(v) / lim.velocity).max(), (np.abs(a) / lim.acceleration).max()))
+
+
+@pytest.mark.parametrize("config, kind, at", [
+    (None, "cabbage", None),  # the table scene's cabbage: its squeeze once passed 1.005x
+    ("prototype8", "apple", (0.219, 0.057, -0.329)),  # and this one 1.0065x
+])
+def test_the_squeezed_wrap_is_within_the_limits_at_every_control_cycle(config, kind, at):
+    t = trunkbot.load(config)
+    if at is None:
+        p = plan_feed(t.model, kind, scene=load_scene(data_path("scenes/table.yaml")))
+    else:
+        p = plan_feed(t.model, kind, np.array(at), options=FeedOptions(load_check="off"))
+    assert p.squeeze_m > 0.0  # the case is a squeezed wrap
+    assert _control_rate_excess(t.config, p.trajectory) <= 1.0 + 1e-9

@@ -31,6 +31,7 @@ from trunkbot.model import TrunkModel
 from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.planning.collision import CHECK_TOL_M
+from trunkbot.planning.timing import control_rate_excess
 
 CLOSE_S = 0.4  # the dwell at the wrapped pose while the wrap closes (min-jerk)
 OPEN_S = 0.3  # the dwell at the mouth while it opens
@@ -170,21 +171,14 @@ def squeeze(model: TrunkModel, traj: Trajectory, sq: Squeeze, grasp_t: float,
                        out.gripper), close_s, open_s)
 
 
-def _margins(traj: Trajectory, limits: JointLimits) -> tuple[float, float]:
-    """The largest |q̇| / limit and |q̈| / limit (finite differences)."""
-    t, q = traj.times, traj.angles
-    v = np.diff(q, axis=0) / np.diff(t)[:, None, None]
-    a = np.diff(v, axis=0) / (0.5 * (t[2:] - t[:-2]))[:, None, None]
-    return (float((np.abs(v) / limits.velocity).max()) if v.size else 0.0,
-            float((np.abs(a) / limits.acceleration).max()) if a.size else 0.0)
-
-
-def _as_fast(squeezed: Trajectory, plain: Trajectory, limits: JointLimits) -> bool:
+def _as_fast(squeezed: Trajectory, plain: Trajectory, limits: JointLimits, rate_hz: float
+             ) -> bool:
     """The squeeze asks no joint for more speed or acceleration than the limits, or than the
-    plan it was added to already asked (its corners are the timing's matter, not ours)."""
-    sv, sa = _margins(squeezed, limits)
-    pv, pa = _margins(plain, limits)
-    return sv <= max(1.0, pv) + 1e-6 and sa <= max(1.0, pa) + 1e-6
+    plan it was added to already asked (its corners are the timing's matter, not ours),
+    measured the way the controller plays it: every control cycle."""
+    worst, _ = control_rate_excess(squeezed, limits, rate_hz)
+    before, _ = control_rate_excess(plain, limits, rate_hz)
+    return worst <= max(1.0, before) + 1e-6
 
 
 @dataclass(frozen=True)
@@ -227,7 +221,7 @@ def squeeze_plan(model: TrunkModel, traj: Trajectory, grasp_t: float, release_t:
     for depth in (depth_m, depth_m / 2, depth_m / 4):
         sq = squeeze_offset(model, q, food_at, radius_m, depth)
         out, close_s, open_s = squeeze(model, traj, sq, grasp_t, release_t, rate_hz, limits)
-        if limits is not None and not _as_fast(out, traj, limits):
+        if limits is not None and not _as_fast(out, traj, limits, rate_hz):
             continue  # a joint's bend ran into its limit and jumps back: less depth
         arc = wrap_arc_deg(model, q + sq.offset, food_at, radius_m)
         if clear_of is None:
