@@ -150,6 +150,17 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
                          f"{len(pl)} | "
                          f"{_pct(sum(r['reason'] == 'planned' for r in ex), len(ex))} | "
                          f"{sum(not r['pose'] for r in pl)} |")
+        from trunkbot.behaviors.foods import load_foods
+        grasp_of = {k: f.grasp for k, f in load_foods().foods.items()}
+        by_grasp = []
+        for grasp in ("pinch", "wrap"):
+            ex = [r for r in rows if r["exists"] and grasp_of.get(r["food"]) == grasp]
+            if ex:
+                n = sum(r["reason"] == "planned" for r in ex)
+                by_grasp.append(f"{grasp} {_pct(n, len(ex))}")
+        if by_grasp:
+            lines += ["", "Coverage (of feasible) by the food's grasp: " + ", ".join(by_grasp)
+                      + "."]
         reasons = Counter(r["reason"] for r in rows if r["reason"] != "planned")
         lines += ["", "Refusals by reason (all placements): " +
                   (", ".join(f"`{k}` {v}" for k, v in reasons.most_common()) or "none") + "."]

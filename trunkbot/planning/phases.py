@@ -3,10 +3,13 @@
 rest -> above the food -> grasp -> lift -> (the keyframes, or IK) -> mouth -> rest.
 
 1. **Goal poses** (`_grasp_poses`): the grasp and the pose above it by IK (the thesis's goals,
-   `trunkbot.behaviors.grasp`), from several starts (rest, the raised ``ready`` shape,
-   straight); a pose that IK leaves within the clearance of anything is moved clear with its
-   goals held (`optimise.clear_pose`, SLSQP). No clear grasp pose from any start: the food
-   is out of reach (``out_of_reach``), and the refusal lists what was tried.
+   `trunkbot.behaviors.grasp`), from rest; a pose that IK leaves within the clearance of
+   anything is moved clear with its goals held (`optimise.clear_pose`, SLSQP). When that
+   gives no clear grasp, the least-squares search (`grasp_search`: what a grasp must be, not
+   the thesis's exact goals) from rest, the raised ``ready`` shape, straight and seeded random
+   starts, its way down the same grasp raised step by step; the thesis's goals from the other
+   starts only when the first reached the food but would not hold it. No clear grasp pose:
+   the food is out of reach (``out_of_reach``), and the refusal lists what was tried.
 2. **Key poses**: the thesis's keyframes for the kind of food (its *style*), each moved clear
    the same way (no goals: the nearest clear shape) when it is not.
 3. **Paths** between consecutive poses (`_leg`): the quaternion blend of the thesis seeds a
