@@ -119,8 +119,8 @@ def _ratios(todo: list[dict], oracle: dict, runs: list[dict]) -> str:
     b = summary(_joined(todo, oracle, new))
     return (f"Ratios, {new['label']} / {base['label']} over both trunks: median time per feed "
             f"{b['t_med'] / a['t_med']:.2f}×, p95 {b['t_p95'] / a['t_p95']:.2f}×; coverage "
-            f"{b['planned_where_exists']} vs {a['planned_where_exists']} of {a['exists']} "
-            f"placements with a grasp pose.")
+            f"{b['planned_where_exists']} vs {a['planned_where_exists']} of {a['exists']} feasible "
+            f"placements.")
 
 
 def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -> list[str]:
