@@ -139,10 +139,20 @@ def test_self_collision_sees_a_trunk_curled_onto_itself(model):
                 (1 - f) * model.radii[i] + f * model.radii[i + 1])
 
     (ca, ra), (cb, rb) = sample(a), sample(b)
-    assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01)
-    # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk)
-    assert np.all(fl.arc[w.pairs[:, 1]] - fl.arc[w.pairs[:, 0]]
-                  > 1.5 * (fl.radius[w.pairs[:, 0]] + fl.radius[w.pairs[:, 1]]))
+    # the capsule may reach fl.dip beyond the sample spheres: the requirement grows by it
+    assert m.self_[0, p] == pytest.approx(np.linalg.norm(ca - cb) - ra - rb - 0.01
+                                          - fl.dip[a] - fl.dip[b])
+    # only flesh far apart along the trunk is paired (more than 1.5 (r_a + r_b) of trunk,
+    # less a quarter of the sample spacing on each side) ...
+    spacing = np.diff(fl.arc)
+    quarter = np.maximum(np.append(spacing, 0), np.insert(spacing, 0, 0)) / 4
+    pa, pb = w.pairs[:, 0], w.pairs[:, 1]
+    assert np.all(fl.arc[pb] - fl.arc[pa] + quarter[pa] + quarter[pb]
+                  > 1.5 * (fl.radius[pa] + fl.radius[pb]))
+    # ... and every pair of samples whose own arc distance passes the rule is one
+    far = {(int(i), int(j)) for i, j in zip(*np.triu_indices(fl.seg.size, 1), strict=True)
+           if fl.arc[j] - fl.arc[i] > 1.5 * (fl.radius[i] + fl.radius[j])}
+    assert far <= {(int(i), int(j)) for i, j in w.pairs}
 
 
 def test_the_shipped_heads_leave_the_rest_pose_and_the_mouth_free():
@@ -266,3 +276,72 @@ def test_backprop_of_a_held_point_matches_finite_differences(seed):
         up[idx] += eps
         dn[idx] -= eps
         assert grad[idx] == pytest.approx((loss(up)[0] - loss(dn)[0]) / (2 * eps), abs=1e-6)
+
+
+def test_a_mouth_far_from_where_the_keyframes_end_is_refused_beyond_the_tolerance(tmp_path):
+    """A scene whose mouth is in reach but 20 cm above where the in-mouth keyframe can be
+    moved to: refused as mouth_unreachable naming the config key; with the key widened the
+    same request plans, and its food really ends that far from the mouth."""
+    import dataclasses
+    from pathlib import Path
+
+    from trunkbot.behaviors.feeding import FeedOptions, plan_feed
+    from trunkbot.behaviors.foods import load_scene
+    from trunkbot.errors import PlanError
+
+    scene = load_scene("table")
+    plan = plan_feed(THESIS, "nut", scene=scene, options=FeedOptions(load_check="off"))
+    assert plan.mouth_error_m < THESIS.config.planning.mouth_tolerance_m  # the default scene
+    high = dataclasses.replace(scene, mouth_m=np.asarray(THESIS.mouth) + np.array([0.0, 0.0, 0.2]))
+    with pytest.raises(PlanError) as exc:
+        plan_feed(THESIS, "nut", scene=high, options=FeedOptions(load_check="off"))
+    assert exc.value.reason == "mouth_unreachable"
+    assert "planning.mouth_tolerance_m" in str(exc.value)
+    text = (Path("trunkbot") / "data" / "trunk.yaml").read_text()
+    assert "\n  clearance_m: 0.010" in text
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(text.replace("\n  clearance_m: 0.010",
+                                 "\n  mouth_tolerance_m: 0.5\n  clearance_m: 0.010"))
+    model = trunkbot.load(str(wide)).model
+    plan = plan_feed(model, "nut", scene=high, options=FeedOptions(load_check="off"))
+    # the carried food where the food->mouth scene ends: it is not at this mouth
+    traj = plan.trajectory
+    k = int(np.argmin(np.abs(traj.times - traj.phases[1].end_s)))
+    food = plan.food_m[k]
+    assert np.all(np.isfinite(food))
+    assert np.linalg.norm(food - high.mouth_m) > 0.04
+
+
+def test_a_motion_that_sweeps_through_an_obstacle_between_two_clear_samples_is_caught():
+    """The tip swings from one side of a ball to the other between two samples, each clear
+    of it: the check between samples finds the motion in between inside it."""
+    from trunkbot.planning.checks import worst_between
+
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[0, 0] = 0.12
+    b = -a
+    ball = Ball("post", model.fk(np.zeros((model.n, 2)))[-1], 0.01)
+    w = World(model, Table(-5.0), [ball], 0.01)
+    at, between = worst_between(w, np.stack([a, b]))
+    assert at.min() > 0.0  # both samples clear
+    assert between[0] < 0.0  # ... the swing between them is not
+    # the same motion sampled finely: the ball really is hit, as deep as reported or deeper
+    f = np.linspace(0.0, 1.0, 201)[:, None, None]
+    assert w.worst(a[None] + f * (b - a)[None]).min() <= between[0] + 1e-9
+
+
+@pytest.mark.parametrize("model", [THESIS, PROTO], ids=["thesis", "prototype8"])
+def test_the_travel_bound_covers_how_far_the_flesh_moves_between_two_poses(model):
+    """World.travel_bound (joint step × lever arm) is at least the path length of every flesh
+    sample along the linear joint motion, measured by FK at fine steps."""
+    w = World(model, Table(-5.0), [], 0.01)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a = rng.uniform(model.lower(), model.upper()) * 0.5
+        b = a + rng.normal(0.0, 0.03, a.shape)
+        bound = w.travel_bound(a[None], b[None])[0]
+        f = np.linspace(0.0, 1.0, 401)
+        centres = np.stack([w.flesh.mix @ model.fk(a + t * (b - a)) for t in f])
+        path = np.linalg.norm(np.diff(centres, axis=0), axis=2).sum(axis=0)
+        assert np.all(path <= bound + 1e-9)

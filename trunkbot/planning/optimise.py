@@ -1,11 +1,16 @@
 """Trajectory optimisation (CHOMP/TrajOpt-like) and constrained pose optimisation, by scipy.
 
-- `optimise_path`: the poses between two fixed ends. Cost: smoothness of the deformation
+- `optimise_path`: the control poses of a clamped cubic B-spline between two fixed ends (the
+  curve stays within the convex hull of its control poses, so within the joint limits, and
+  per joint it turns back no more often than its control polygon: no overshoot, no wiggle
+  the poses do not have). Cost: smoothness of the deformation
   (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
-  replaced), style (Σ ||d_k||²), and obstacles (μ Σ max(0, buffer − margin)² at every pose and every
-  midpoint); L-BFGS-B within the joint limits, analytic gradients (`collision.World.penalty`).
-  The obstacle weight μ is raised until the densely sampled path is clear (TrajOpt's penalty
-  loop), each round warm-started from the last.
+  replaced), style (Σ ||d_k||²), turning back (a servo's control poses stepping against its
+  start-to-end direction farther than the style's do: a back-and-forth on the way to the
+  goal; dropped when no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
+  SUBSAMPLES points per knot interval); L-BFGS-B within the joint limits, analytic gradients
+  (`collision.World.penalty`). The obstacle weight μ is raised until the densely sampled path
+  is clear (TrajOpt's penalty loop), each round warm-started from the last.
 - `clear_pose`: one pose, as close as possible to a seed, holding its goals (equalities) and
   clear of everything (inequalities, one per pair near contact): SLSQP.
 
@@ -19,7 +24,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import BSpline
 from scipy.optimize import minimize
 
 from trunkbot.planning import kinematics as kin
@@ -32,6 +37,7 @@ ACCEPT_M = 0.0005  # an optimised spline is taken with this much to spare at its
 # (the timed motion samples it elsewhere)
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
+BACK_WEIGHT = 100.0  # (× the smoothness's scale) per rad² a servo turns back beyond the style
 PENALTIES = (1e3, 1e4, 1e5, 1e6, 1e7)
 MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop once clear):
 # the result is then a smooth function of the scene, and close scenes give close paths
@@ -67,15 +73,25 @@ class PathResult:
         return self.margin_m >= (ACCEPT_M if self.curve == "spline" else -CHECK_TOL_M)
 
 
+def bspline_knots(count: int) -> tuple[np.ndarray, int]:
+    """(knot vector, degree) of the clamped uniform B-spline with ``count`` control poses over
+    [0, 1]: cubic when there are four or more, else of degree count − 1 (a Bézier curve)."""
+    k = min(3, count - 1)
+    inner = np.linspace(0.0, 1.0, count - k + 1)
+    return np.concatenate([np.zeros(k), inner, np.ones(k)]), k
+
+
 def spline_basis(knots: int, samples: int) -> np.ndarray:
-    """B (S, K): the natural cubic spline through K knots at uniform parameters, sampled at
-    S uniform parameters, is B @ knots (the spline is linear in its knot values)."""
-    u = np.linspace(0.0, 1.0, knots)
-    return CubicSpline(u, np.eye(knots), bc_type="natural")(np.linspace(0.0, 1.0, samples))
+    """B (S, K): the clamped B-spline of K control poses (`bspline_knots`), sampled at S
+    uniform parameters, is B @ poses (the curve is linear in its control poses; it passes
+    through the first and the last)."""
+    t, k = bspline_knots(knots)
+    return BSpline(t, np.eye(knots), k)(np.linspace(0.0, 1.0, samples))
 
 
 def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
-    """The natural cubic spline through ``poses`` (K, N, 2), every ``step`` rad of travel."""
+    """The B-spline of control poses ``poses`` (K, N, 2), at least every ``step`` rad of
+    its control polygon's largest joint travel (the curve travels no farther)."""
     travel = float(np.abs(np.diff(poses, axis=0)).max(axis=(1, 2)).sum())
     s = max(2, int(np.ceil(2.0 * travel / step)) + 1)
     flat = poses.reshape(poses.shape[0], -1)
@@ -83,18 +99,33 @@ def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarra
 
 
 def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
-                  buffer: float = BUFFER_M) -> PathResult:
+                  buffer: float = BUFFER_M, own_turns: bool = True) -> PathResult:
+    """`_optimise_path` with the cost of turning back (a path with no back-and-forth on the
+    way), and, when that finds no clear path, without it (a clear path first)."""
+    res = _optimise_path(world, seed, style, buffer, own_turns, BACK_WEIGHT)
+    if res.clear or res.rounds == 0:
+        return res
+    return _optimise_path(world, seed, style, buffer, own_turns, 0.0)
+
+
+def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
+                   buffer: float, own_turns: bool, back_weight: float) -> PathResult:
     """Optimise the interior knots of ``seed`` (K, N, 2) (its first and last pose stay) for
-    a clear, smooth natural cubic spline near ``style`` (default: the seed). The obstacle cost
-    is taken at SUBSAMPLES points of the spline per knot interval (through `spline_basis`, so
-    its gradient is exact), the result checked on the spline sampled densely."""
+    a clear, smooth B-spline (`spline_basis`) near ``style`` (default: the seed). The obstacle
+    cost is taken at SUBSAMPLES points of the spline per knot interval (through
+    `spline_basis`, so its gradient is exact), the result checked on the spline sampled
+    densely. A servo turning back between control poses farther than the style does (any
+    turn, without ``own_turns``) costs ``back_weight`` × scale per rad²."""
     model = world.model
-    seed = np.asarray(seed, dtype=float)
+    # rounded far below any servo's resolution: the two sides of a mirrored scene then start
+    # from exactly mirrored seeds (their blends differ in the last bits), and the optimiser,
+    # whose iterations amplify such bits, plans exactly mirrored paths
+    seed = np.round(np.asarray(seed, dtype=float), 12)
     kk = seed.shape[0]
     k = kk - 2
     if k <= 0:
         return PathResult(seed, path_margin(world, seed), 0)
-    style = seed if style is None else style
+    style = seed if style is None else np.round(np.asarray(style, dtype=float), 12)
     shape = (k, model.n, 2)
     lo = np.broadcast_to(model.lower(), shape).ravel()
     hi = np.broadcast_to(model.upper(), shape).ravel()
@@ -102,6 +133,13 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
     basis = spline_basis(kk, (kk - 1) * SUBSAMPLES + 1)  # (S, K)
     inner_basis = basis[:, 1:-1]
     fixed = basis[:, [0, -1]] @ seed[[0, -1]].reshape(2, -1)  # the ends' share, (S, D)
+    # (N, 2) each servo's direction from start to end (none for one that ends where it
+    # starts: rounding must not pick a side, or mirrored scenes would plan unmirrored paths)
+    travel = seed[-1] - seed[0]
+    way = np.where(np.abs(travel) > 1e-9, np.sign(travel), 0.0)
+    # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
+    # path's are not (its zig-zags are chance)
+    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -117,7 +155,15 @@ def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = Non
         samples = (fixed + inner_basis @ x.reshape(k, -1)).reshape(-1, model.n, 2)
         pv, pg = world.penalty(samples, buffer)
         g += mu * (inner_basis.T @ pg.reshape(pg.shape[0], -1)).reshape(shape)
-        return smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv, g.ravel()
+        # a servo turned back farther than the style turns it: a back-and-forth on the way
+        # (the B-spline turns back only where its control poses do)
+        poly = np.concatenate([seed[:1], inner, seed[-1:]])
+        over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
+        gb = -2 * back_weight * scale * over * way[None]  # d/d(step)
+        g += gb[:-1] - gb[1:]
+        back = back_weight * scale * float(np.sum(over * over))
+        return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,
+                g.ravel())
 
     def knots(x: np.ndarray) -> np.ndarray:
         return np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])

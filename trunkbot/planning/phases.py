@@ -167,7 +167,7 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
 
     path = sampling.plan(world, a, b)
     if path is not None:
-        part = _as_timed(world, scene, opt.optimise_path(world, path))
+        part = _as_timed(world, scene, opt.optimise_path(world, path, own_turns=False))
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}")
