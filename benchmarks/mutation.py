@@ -107,7 +107,9 @@ def report() -> int:
     stale, open_survivors = [], []
     for name, (meta, prefixes) in TARGETS.items():
         codes = statuses(meta, prefixes)
-        kinds = {k: earlier.get(k, "not run") if v is None else classify(v)
+        # a kill recorded in any pass stands (tests were only added since)
+        kinds = {k: "killed" if earlier.get(k) == "killed" else
+                 earlier.get(k, "not run") if v is None else classify(v)
                  for k, v in codes.items()}
         c = Counter(kinds.values())
         eq = [k for k, kind in kinds.items() if kind == "survived" and k in equivalent]
@@ -144,7 +146,8 @@ def estimate(name: str, sample: set[str], earlier: dict[str, str],
     codes = statuses(meta, prefixes)
     known = {k for k in codes if k in first_pass_kills()}  # fixed before the sample was drawn
     rest = [k for k in codes if k not in known]
-    verdict = {k: earlier.get(k) if codes[k] is None else classify(codes[k]) for k in rest}
+    verdict = {k: "killed" if earlier.get(k) == "killed" else
+               earlier.get(k) if codes[k] is None else classify(codes[k]) for k in rest}
     seen = [k for k in rest if k in sample and verdict[k] not in (None, "not run")]
     if not seen:
         return

@@ -5,6 +5,8 @@ the mutation-testing selection (benchmarks/results/mutation.md)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -193,3 +195,16 @@ def test_a_stop_in_the_plans_last_cycle_is_at_rest_at_once():
     assert b.duration_s < 0.02  # within two cycles: the path is over, there is nothing to slow
     goal, at_rest = b.goal(0.02)
     assert at_rest and np.array_equal(goal, plan.sample(plan.end_s))
+
+
+def test_off_the_path_the_brake_takes_the_jerk_time_it_is_given():
+    plan = speeding_up(v0=0.6, v1=0.6)
+    off = plan.sample(1.0) + math.radians(3.0)  # not on the plan: the joint brake
+    v = np.zeros((N, 2))
+    v[2, 0] = 0.6
+    decel = np.full((N, 2), 2.0)
+    quick = brake_for(plan, 1.0, off, v, decel, jerk_time_s=0.05)
+    gentle = brake_for(plan, 1.0, off, v, decel, jerk_time_s=0.4)
+    # 0.6 rad/s at 2 rad/s²: 0.3 s, plus about the ramp time
+    assert quick.duration_s == pytest.approx(0.35, abs=0.01)
+    assert gentle.duration_s > quick.duration_s + 0.2
