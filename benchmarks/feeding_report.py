@@ -39,6 +39,26 @@ def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
     return out
 
 
+def _goal_reversal_rows(planned: list[dict]) -> list[str]:
+    """The back-and-forth measure (tests/oracle/motion.goal_reversals), when the rows have it."""
+    rows = [r for r in planned if "rev_moving" in r]
+    if not rows:
+        return []
+    moving = [r["rev_moving"] for r in rows]
+    small = [r.get("rev_small", 0) for r in rows]
+    stops = [r["rev_at_stops"] for r in rows]
+    return [f"| back-and-forth near goals (last 20 % of each scene, a servo's velocity changes "
+            f"sign with > 2 °/s and > 1° of travel on both sides without coming to rest "
+            f"between): plans with any; max per plan | "
+            f"{_pct(sum(m > 0 for m in moving), len(rows))}; {max(moving)} |",
+            f"| the same under 1° of travel: plans with any; largest travel (°) | "
+            f"{_pct(sum(m > 0 for m in small), len(rows))}; "
+            f"{max(r.get('rev_moving_deg', 0.0) for r in rows):.2f} |",
+            f"| direction changes at planned stops in those windows (a key pose, everything "
+            f"at rest, the next stretch turns a servo back): median; max per plan | "
+            f"{np.median(stops):.0f}; {max(stops)} |"]
+
+
 def summary(rows: list[dict]) -> dict:
     ex = [r for r in rows if r["exists"]]
     planned = [r for r in rows if r["reason"] == "planned"]
@@ -119,8 +139,8 @@ def _ratios(todo: list[dict], oracle: dict, runs: list[dict]) -> str:
     b = summary(_joined(todo, oracle, new))
     return (f"Ratios, {new['label']} / {base['label']} over both trunks: median time per feed "
             f"{b['t_med'] / a['t_med']:.2f}×, p95 {b['t_p95'] / a['t_p95']:.2f}×; coverage "
-            f"{b['planned_where_exists']} vs {a['planned_where_exists']} of {a['exists']} "
-            f"placements with a grasp pose.")
+            f"{b['planned_where_exists']} vs {a['planned_where_exists']} of {a['exists']} feasible "
+            f"placements.")
 
 
 def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -> list[str]:
@@ -150,6 +170,17 @@ def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -
                          f"{len(pl)} | "
                          f"{_pct(sum(r['reason'] == 'planned' for r in ex), len(ex))} | "
                          f"{sum(not r['pose'] for r in pl)} |")
+        from trunkbot.behaviors.foods import load_foods
+        grasp_of = {k: f.grasp for k, f in load_foods().foods.items()}
+        by_grasp = []
+        for grasp in ("pinch", "wrap"):
+            ex = [r for r in rows if r["exists"] and grasp_of.get(r["food"]) == grasp]
+            if ex:
+                n = sum(r["reason"] == "planned" for r in ex)
+                by_grasp.append(f"{grasp} {_pct(n, len(ex))}")
+        if by_grasp:
+            lines += ["", "Coverage (of feasible) by the food's grasp: " + ", ".join(by_grasp)
+                      + "."]
         reasons = Counter(r["reason"] for r in rows if r["reason"] != "planned")
         lines += ["", "Refusals by reason (all placements): " +
                   (", ".join(f"`{k}` {v}" for k, v in reasons.most_common()) or "none") + "."]
@@ -230,6 +261,7 @@ def _quality(rows: list[dict]) -> list[str]:
         f"max per plan | {_pct(sum(r['reversals'] > 0 for r in planned), len(planned))}; "
         f"{np.median([r['reversals'] for r in planned]):.0f}; "
         f"{max(r['reversals'] for r in planned)} |",
+        *_goal_reversal_rows(planned),
         f"| feed duration (s): median / max | "
         f"{np.median([r['duration_s'] for r in planned]):.1f} / "
         f"{max(r['duration_s'] for r in planned):.1f} |",
