@@ -232,3 +232,13 @@ def test_refusals_name_a_next_step_that_applies(capsys, argv, says):
     code, _out, err = run(capsys, "plan", *argv, "--load-check", "off")
     assert code in (2, 3)
     assert says in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("kind", ["nut", "banana", "carrot", "apple", "cabbage"])
+def test_every_table_food_plans_with_the_default_load_check(capsys, kind):
+    # the shipped trunk is sized to hold itself: with the default (refusing) load check every
+    # food of the table scene plans, each servo at most mass.max_load_fraction (80 %) loaded
+    code, out, err = run(capsys, "plan", kind, "--scene", "table", "--json")
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["ok"] and res["worst_load_margin"] <= 0.8

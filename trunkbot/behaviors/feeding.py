@@ -329,6 +329,17 @@ def _baseline_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: 
         raise
 
 
+def _holds(model: TrunkModel):
+    """Whether the servos hold poses (K, N, 2) with nothing held: the static load check."""
+    limit = model.config.mass.max_load_fraction
+
+    def holds(poses: np.ndarray) -> bool:
+        idx = np.arange(0, len(poses), max(1, LOAD_SAMPLE_EVERY))
+        return worst_load(model, idx.astype(float), poses[idx]).worst_fraction <= limit
+
+    return holds
+
+
 def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
               scene: Scene | None = None, options: FeedOptions | None = None,
               foods: FoodBook | None = None, keys: kf.KeyframeSet | None = None) -> FeedPlan:
@@ -375,7 +386,8 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
     others = (_others(scene, kind, position, foods) if opt.others is None else
               [(k, np.asarray(p, float), foods.food(k).radius_m) for k, p in opt.others])
     req = Request(model, food, position, scene, grasp, side, seq, keys, rest, mouth,
-                  opt.mouth, opt.method, dist, others if opt.planner == "optimise" else [])
+                  opt.mouth, opt.method, dist, others if opt.planner == "optimise" else [],
+                  holds=None if opt.load_check == "off" else _holds(model))
     route = (phases.build_route(req) if opt.planner == "optimise"
              else keyframe_route.build_route(req))
     where = np.round(position, 3).tolist()

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,27 +143,32 @@ def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
 
 
 def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
-         tried: list[str], what: str) -> Part | None:
+         tried: list[str], what: str, holds: Callable[[np.ndarray], bool] | None = None
+         ) -> Part | None:
     """A clear path from ``a`` to ``b`` (a Part of ``scene``, from rest to rest), or None;
-    what was tried goes to ``tried``."""
+    what was tried goes to ``tried``. With ``holds``, a clear path the servos would not hold
+    (the static load check on its poses) gives way to the next seed's; if no seed's is held,
+    the first clear one is returned (the behaviour's load check then says why)."""
     seeds = [("the blend", [a, b])]
     if req.keys.ready is not None:
         seeds.append(("the blend through the ready shape",
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
+    unheld: Part | None = None
     for name, vias in seeds:
-        fine = _blend(vias, SEED_STEP_RAD)
-        if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
-            return Part(scene, list(fine))  # the thesis's own blend is clear: keep it
-        res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
-        part = _as_timed(world, scene, res)
-        if part is None and res.clear:
-            # clear where the planner sampled it, not where timing does: more to spare
-            part = _as_timed(world, scene,
-                             opt.optimise_path(world, res.poses, buffer=3 * opt.BUFFER_M))
-        if part is not None:
+        part, res = _seeded_leg(world, scene, vias)
+        if part is None:
+            assert res is not None
+            tried.append(f"{what}: optimised {name} "
+                         f"({world.explain_path(opt.spline_samples(res.poses))})")
+            continue
+        poses = np.stack(part.poses)
+        if holds is None or holds(opt.spline_samples(poses) if part.curve == "spline"
+                                  else poses):
             return part
-        tried.append(f"{what}: optimised {name} "
-                     f"({world.explain_path(opt.spline_samples(res.poses))})")
+        tried.append(f"{what}: {name}: clear, but the servos would not hold it")
+        unheld = unheld or part
+    if unheld is not None:
+        return unheld
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
@@ -172,6 +178,23 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
             return part
     tried.append(f"{what}: {sampling.describe()}")
     return None
+
+
+def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
+                ) -> tuple[Part | None, opt.PathResult | None]:
+    """A clear, timed path through ``vias`` (the thesis's own blend if it is clear, else the
+    blend optimised; None when neither is clear), and the optimiser's result."""
+    fine = _blend(vias, SEED_STEP_RAD)
+    if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
+        # the thesis's own blend is clear: keep it
+        return Part(scene, list(fine)), None
+    res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
+    part = _as_timed(world, scene, res)
+    if part is None and res.clear:
+        # clear where the planner sampled it, not where timing does: more to spare
+        part = _as_timed(world, scene,
+                         opt.optimise_path(world, res.poses, buffer=3 * opt.BUFFER_M))
+    return part, res
 
 
 def _through(req: Request, world: World, start: np.ndarray,
@@ -381,7 +404,7 @@ def _build_route(req: Request) -> Route:
     if not ok:
         return refuse("out_of_reach")
     approach = _leg(req, worlds.approach, req.rest, q_above, SCENES[0], tried,
-                    "rest -> above the food")
+                    "rest -> above the food", req.holds)
     if approach is None:
         return refuse("no_path")
 

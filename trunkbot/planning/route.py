@@ -6,6 +6,7 @@ Both planners (`phases`, the default, and `keyframe_route`, the thesis baseline)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,9 @@ class Request:
     method: str
     distances: object  # foods.GraspDistances
     others: list[tuple[str, np.ndarray, float]] = field(default_factory=list)  # items left
+    # whether the servos hold poses (K, N, 2) with nothing held (the behaviour's static load
+    # check): the way to the food prefers a seed whose path they hold
+    holds: Callable[[np.ndarray], bool] | None = None
 
 
 @dataclass
