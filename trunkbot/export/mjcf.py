@@ -29,8 +29,9 @@ from trunkbot.export.bodies import (
 TIMESTEP_S = 0.004
 # The pads' contacts are stiff (MuJoCo's default softness would let a 5 g nut squeezed at a
 # few newtons sink ~12 mm into each pad): a time constant of two steps, impedance near 1, and
-# solmix so that these win over the other geom's defaults.
-PAD_CONTACT = 'solref="0.008 1" solimp="0.99 0.999 0.001" solmix="1000"'
+# priority so that they win over the other geom's (MuJoCo then takes this geom's solref,
+# solimp, friction and condim for the contact: the same friction and condim as mixing gives).
+PAD_CONTACT = 'solref="0.008 1" solimp="0.99 0.999 0.001" priority="1"'
 
 
 def _v(values) -> str:
