@@ -2,9 +2,11 @@
 
 A wrap holds food with the trunk's end, from the first wrap point (`grasp.wrap_points`) to the
 tip, closed around it. That end needs joints to bend around the food: the thesis trunk's has 6
-(P14..P19 of 20) and wraps the apple and the cabbage; prototype8's has 2 (P6, P7 of 8) and
-wrapped neither at any of 60 grid placements (IK never converged). `check_wrap` refuses, in one
-line, a wrap with fewer than ``MIN_WRAP_JOINTS`` joints in that end, and says what would do.
+(P14..P19 of 20); prototype8's has 2 (P6, P7 of 8). The planner can put those two points
+beside a food within the kinematic hold rule, but two joints cannot close around it (in
+physics even the thesis trunk's six reach only about 90° around the apple, docs/physics.md).
+`check_wrap` refuses, in one line, a wrap with fewer than ``MIN_WRAP_JOINTS`` joints in that
+end, and says what would do.
 """
 
 from __future__ import annotations

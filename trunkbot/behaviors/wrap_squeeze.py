@@ -28,6 +28,7 @@ import numpy as np
 from trunkbot import ik
 from trunkbot.behaviors import grasp as g
 from trunkbot.model import TrunkModel
+from trunkbot.motion import timing
 from trunkbot.motion.timing import JointLimits
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.planning.collision import CHECK_TOL_M
@@ -108,8 +109,8 @@ def wrap_arc_deg(model: TrunkModel, angles: np.ndarray, food_at: np.ndarray, rad
 
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
-    s = np.clip(s, 0.0, 1.0)
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    """The min-jerk position profile at ``s``, held at its ends outside [0, 1]."""
+    return timing.min_jerk(np.clip(s, 0.0, 1.0))[0]
 
 
 def _dwell_at(traj: Trajectory, t_at: float, seconds: float, rate_hz: float

@@ -200,12 +200,6 @@ def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
     return None
 
 
-def fits(world: World, spec: GraspSpec, q: np.ndarray, tol: float,
-         hold_margin: float = g.PLAN_HOLD_MARGIN_M) -> bool:
-    """Does ``q`` meet ``spec`` in ``world`` (the acceptance test of `search`)?"""
-    return _Problem(world, spec).accept(q, tol, hold_margin)
-
-
 def raise_poses(world_at: Callable[[float], World], spec: GraspSpec, q: np.ndarray,
                 heights: list[float], tol: float) -> list[np.ndarray] | None:
     """The grasp pose ``q`` walked up through ``heights`` (m, increasing): at each, the same
