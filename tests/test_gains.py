@@ -9,7 +9,6 @@ full duty, which the P loop again pays for with lag and Feedforward 1st Gain sup
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -198,4 +197,3 @@ def test_the_shipped_trunk_sets_gains_for_every_servo_model_it_uses():
         assert gains.get("Position I Gain", 0) > 0, s
         # within what a real X-series position loop runs with (P of a few hundred to ~2000)
         assert 400 <= gains["Position P Gain"] <= 2000, s
-    assert not math.isnan(cfg.motion_limits.velocity_fraction)

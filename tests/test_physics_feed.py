@@ -18,12 +18,15 @@ import pytest
 pytest.importorskip("mujoco")
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped trunk's wrap cannot hold an apple by "
-                   "friction (docs/physics.md)")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="the shipped trunk's wrap cannot hold an apple by friction "
+                   "(docs/physics.md)")
 def test_the_apple_feed_in_physics_ends_in_the_mouth(tmp_path):
     res = subprocess.run([sys.executable, "-m", "trunkbot", "feed", "apple", "--scene", "table",
                           "--dry-run", "--physics", "--json", "--no-progress"],
                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    if not res.stdout:  # a crash is not the expected failure (pytest.fail is no AssertionError)
+        pytest.fail(f"no JSON (exit {res.returncode}): {res.stderr[-400:]}")
     out = json.loads(res.stdout)
     food = out["executed"]["physics"]["food"]
     assert food["fate"] != "untouched"  # moved, and only by contacts: nothing else moves it

@@ -60,7 +60,7 @@ class ServoSpec:
     min_ticks: int = 0
     max_ticks: int = 4095
     # (register, value) of the position-loop gains bring-up writes (RAM, every start): the
-    # config's `gains` for this model, overridden by the servo's own; () leaves the firmware's
+    # config's `gains` for this model, overridden by the servo's own; () leaves the firmware's gains
     gains: tuple[tuple[str, int], ...] = ()
 
 

@@ -88,7 +88,8 @@ servos:
   - {joint: 19, role: pitch, id: 40, model: XL330-M288}
 
 # Position-loop gains by servo model (RAM registers, e-manual units), written at every
-# bring-up; a servo entry may set its own `gains`. The factory gains (P 400-1100, I 0) hold
+# bring-up to the trunk's servos (the gripper keeps its factory gains: Goal Current, not a
+# gravity load, sets how it closes); a servo entry may set its own `gains`. The factory gains (P 400-1100, I 0) hold
 # gravity only by lagging 5-13 degrees; P a little above the factory value, I for the
 # gravity load and Feedforward 1st Gain for the back-EMF of a moving joint keep every servo
 # of this trunk within about 3.5 degrees under gravity (docs/physics.md has the figures).

@@ -58,8 +58,9 @@ class GripObject(Grip):
 class Jam(Grip):
     """The servo's gear train is jammed at ``at_ticks``: in the kinematic model the horn stays
     there (Moving 0) and the motor pushes at its limit — Goal Current in current-based
-    position mode, its stall current otherwise. Under physics the plant holds the joint by
-    friction instead, and the servo's own loop pushes as it would (``servo.plant``)."""
+    position mode, its stall current otherwise. Under physics the plant pins the joint
+    at its angle after every step, and the servo's own loop pushes as it would
+    (``servo.plant``)."""
 
     jammed = True
 
