@@ -193,3 +193,15 @@ def test_size_refuses_a_bad_placement(at, capsys) -> None:
     assert main(["size", "--scenes-only", "--at", *at]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_size_on_the_shipped_trunk_plans_or_names_the_flag_that_does(capsys):
+    # a builder runs `size` on the shipped trunk first: it sizes it, or its refusal names a
+    # rule to relax, and relaxing that rule sizes it
+    code = main(["size", "--scenes-only", "--json"])
+    err = capsys.readouterr().err
+    if code == 0:
+        return
+    assert code == 3 and "--ignore-fit" in err, err
+    assert main(["size", "--scenes-only", "--ignore-fit", "--json"]) == 0, \
+        capsys.readouterr().err

@@ -156,7 +156,8 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
                         if fit_segments else (False, 0.0))
                 holding.append((rank, added, worst, head, pitch, tau, frac))
         if not holding:
-            raise _refusal(config, i, pairs, base, per_kg, limit)
+            raise _refusal(config, i, pairs, base, per_kg, limit,
+                           fit_segments, one_supply_per_joint)
         _, added, _, head, pitch, tau, frac = min(holding, key=lambda h: h[:3])
         masses[i] = structure[i] + added
         for r, spec in enumerate((head, pitch)):
@@ -178,7 +179,8 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
 
 
 def _refusal(config: TrunkConfig, joint: int, pairs: list[tuple[ModelSpec, ModelSpec, float]],
-             base: list[np.ndarray], per_kg: list[np.ndarray], limit: float) -> PlanError:
+             base: list[np.ndarray], per_kg: list[np.ndarray], limit: float,
+             fit_segments: bool = False, one_supply_per_joint: bool = False) -> PlanError:
     strongest = max((p for p in pairs), key=lambda t: min(t[0].stall_torque_nm,
                                                           t[1].stall_torque_nm))
     head, pitch, added = strongest
@@ -190,7 +192,19 @@ def _refusal(config: TrunkConfig, joint: int, pairs: list[tuple[ModelSpec, Model
         f"must hold {need[r]:.2f} N·m, and the strongest ({spec.name}) gives "
         f"{spec.stall_torque_nm * limit:.2f} N·m at mass.max_load_fraction {limit:.0%}; a "
         f"shorter or thinner trunk (geometry), a lighter frame (mass.structure_kg_per_m) or "
-        f"lighter food would help", reason="unsafe_load")
+        f"lighter food would help{_lighter_tip(fit_segments, one_supply_per_joint)}",
+        reason="unsafe_load")
+
+
+def _lighter_tip(fit_segments: bool, one_supply_per_joint: bool) -> str:
+    """The sizing rules that made the joints nearer the tip heavier, and the flags that relax
+    them (each joint's load includes the servos beyond it)."""
+    flags = ([("--ignore-fit", "servos that need not fit their segment")] * fit_segments
+             + [("--mixed-joints", "a 5 V and a 12 V servo on one joint")] * one_supply_per_joint)
+    if not flags:
+        return ""
+    return ("; or let the joints nearer the tip take lighter servos: " +
+            " or ".join(f"{f} ({why})" for f, why in flags))
 
 
 def supplies(chosen: list[AxisChoice] | tuple[AxisChoice, ...]) -> tuple[Supply, ...]:
