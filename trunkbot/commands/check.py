@@ -18,6 +18,7 @@ from typing import Any
 from trunkbot.commands._output import emit_json
 from trunkbot.config import load_config
 from trunkbot.errors import BusError, ExitCode
+from trunkbot.gripper import use_config_frame
 from trunkbot.hardware.bus import EEPROM_SETTINGS, ChainReport, DynamixelBus
 from trunkbot.hardware.faults import decode_hardware_error, hardware_error_advice
 from trunkbot.hardware.latency import RECOMMENDED_MS, latency_fix
@@ -320,9 +321,7 @@ def _check_gripper(bus: DynamixelBus, cfg: Any, args: argparse.Namespace,
             problems.append(f"{bus.label(g.id)}: its torque is on (it may hold something): "
                             f"settings not written; add --release-torque to let it go")
         else:
-            bus.write_register(g.id, "Torque Enable", 0)
-            for name in differ:
-                bus.write_register(g.id, name, 0)
+            use_config_frame(bus, g)
             result["applied"] = True
             differ = {}
     row["settings_differ"] = {name: {"servo": v, "config": 0} for name, v in differ.items()}
