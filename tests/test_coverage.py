@@ -76,11 +76,10 @@ def _grasp_pose_of(plan) -> np.ndarray:
 
 
 # Placements where the thesis's own goals give no clear grasp (found by benchmarks/feeding.py):
-# a nut at the edge of reach, off to the side; wraps whose thesis layout is out of reach.
+# a nut at the edge of reach, off to the side; a wrap whose thesis layout is out of reach.
 HARD = [
     ("thesis", "nut", (0.311450, 0.679640, -0.343364)),
     ("thesis", "cabbage", (0.331095, 0.0, -0.620803)),
-    ("prototype8", "apple", (0.22, 0.0, -0.4125)),
 ]
 
 

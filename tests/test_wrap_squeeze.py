@@ -160,7 +160,7 @@ def _control_rate_excess(cfg, traj) -> float:
 
 @pytest.mark.parametrize("config, kind, at", [
     (None, "cabbage", None),  # the table scene's cabbage: its squeeze once passed 1.005x
-    ("prototype8", "apple", (0.219, 0.057, -0.329)),  # and this one 1.0065x
+    (None, "apple", (0.323458, 0.113283, -0.485765)),  # an --at apple off the midline
 ])
 def test_the_squeezed_wrap_is_within_the_limits_at_every_control_cycle(config, kind, at):
     t = trunkbot.load(config)

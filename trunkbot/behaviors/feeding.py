@@ -41,6 +41,7 @@ from trunkbot.behaviors.foods import (
     scene_for_point,
 )
 from trunkbot.behaviors.load import LoadReport, worst_load
+from trunkbot.behaviors.wrap_reach import check_wrap
 from trunkbot.behaviors.wrap_squeeze import squeeze_plan
 from trunkbot.errors import PlanError, UsageError
 from trunkbot.model import TrunkModel
@@ -213,6 +214,8 @@ def check_request(model: TrunkModel, food: Food, position: np.ndarray, scene: Sc
                          f"lowest point {bottom:.3f} m is under the top at "
                          f"{table.top_z_m:.3f} m (put its centre at z >= "
                          f"{table.top_z_m + food.radius_m:.3f})")
+    if grasp == "wrap":  # the trunk's own rule, wherever the food is (behaviors/wrap_reach)
+        check_wrap(model, food)
     p0 = model.base_position
     # A conservative bound only (hopeless cases stay fast): no point of the trunk is farther
     # from P0 than its length L, and the grasping flesh (a pinch: the tip's) reaches its

@@ -26,7 +26,6 @@ from trunkbot.behaviors.feeding import (
 from trunkbot.behaviors.foods import GRASPS, load_foods, load_scene
 from trunkbot.behaviors.gripper_plan import add_gripper, gripper_events
 from trunkbot.behaviors.meal import Meal, plan_meal
-from trunkbot.behaviors.wrap_reach import check_wrap
 from trunkbot.commands._args import parse_metres
 from trunkbot.commands._output import emit_json
 from trunkbot.errors import PlanError, UsageError
@@ -148,8 +147,6 @@ def make_plan(args: argparse.Namespace) -> tuple[Trunk, FeedPlan]:
     else:
         scene = load_scene(args.scene)
     trunk = load(args.config)
-    if (args.grasp or foods.food(args.food).grasp) == "wrap":
-        check_wrap(trunk.model, foods.food(args.food))
     plan = plan_feed(trunk.model, args.food, position, scene, feed_options(args), foods=foods)
     if trunk.config.gripper is not None:
         plan = add_gripper(plan, trunk.config.gripper, trunk.config.bus.rate_hz)
