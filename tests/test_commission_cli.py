@@ -148,6 +148,18 @@ def test_scan_finding_nothing(capsys: pytest.CaptureFixture[str]) -> None:
     assert "no servo answered on" in r.err and "try --all-bauds" in r.err
 
 
+def test_scan_reports_a_bad_config_before_it_touches_the_port(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("geometry: [\n")
+    chain = chain_of([(1, "XL430-W250", 57_600)])
+    with open_virtual_bus(chain) as vb:
+        r = cli(capsys, "scan", "--port", vb.port, "--all-bauds", "--config", str(bad))
+        assert chain.packets_received == 0  # not one broadcast went out
+    assert r.code == 2 and r.out == ""
+    assert r.err.count("\n") == 1 and str(bad) in r.err
+
+
 # ------------------------------------------------------------------ assign-id
 
 

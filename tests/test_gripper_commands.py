@@ -189,6 +189,19 @@ def test_calibrate_with_yes_keeps_the_grippers_angles(tmp_path, capsys) -> None:
     assert report["gripper"]["id"] == 41 and report["gripper"]["taught"] is False
     assert "gripper" not in yaml.safe_load(out.read_text())
     assert "the gripper): its open and closed angles stay as configured" in r.err
+    assert "--yes skips the prompts that teach them" in r.err
+
+
+def test_calibrate_when_stdin_ends_before_the_gripper_is_taught(tmp_path, monkeypatch,
+                                                                capsys) -> None:
+    monkeypatch.setattr(sys, "stdin", ScriptedPerson((None, "")))  # straight, then EOF
+    out = tmp_path / "c.yaml"
+    with open_virtual_bus(chain()) as vb:
+        r = cli(capsys, "calibrate", "--port", vb.port, "--out", str(out))
+    assert r.code == 1 and not out.exists()  # the write prompt got no "y" either
+    assert "nothing written" in r.err
+    assert "stdin ended before they were taught" in r.err
+    assert "--yes" not in r.err  # the person did not give it
 
 
 def test_calibrate_refuses_without_the_gripper(tmp_path, capsys) -> None:

@@ -86,9 +86,11 @@ def teach_gripper(bus: DynamixelBus, cfg: TrunkConfig) -> dict[str, float] | Non
     return angles
 
 
-def gripper_result(cfg: TrunkConfig, present_deg: float, taught: dict[str, float] | None
-                   ) -> tuple[GripperCalibration | None, dict[str, object], list[str]]:
-    """(what goes into the file, the JSON row, warnings) for the taught angles."""
+def gripper_result(cfg: TrunkConfig, present_deg: float, taught: dict[str, float] | None,
+                   scripted: bool) -> tuple[GripperCalibration | None, dict[str, object],
+                                            list[str]]:
+    """(what goes into the file, the JSON row, warnings) for the taught angles; ``scripted``:
+    --yes, so there were no prompts to teach them at."""
     g = cfg.gripper
     assert g is not None
     row: dict[str, object] = {"id": g.id, "model": g.model, "present_deg": present_deg,
@@ -96,8 +98,10 @@ def gripper_result(cfg: TrunkConfig, present_deg: float, taught: dict[str, float
                               "old_closed_deg": g.closed_deg, "old_open_deg": g.open_deg,
                               "taught": False}
     if taught is None:
+        why = ("--yes skips the prompts that teach them" if scripted else
+               "stdin ended before they were taught; run calibrate at a terminal to teach them")
         return None, row, [f"servo {g.id} (the gripper): its open and closed angles stay as "
-                           f"configured (they are taught at the prompts; --yes skips them)"]
+                           f"configured ({why})"]
     travel = abs(taught["open_deg"] - taught["closed_deg"])
     if travel < GRIPPER_MIN_TRAVEL_DEG:
         return None, row, [f"servo {g.id} (the gripper) moved {travel:.1f}° between closed "
@@ -203,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
 
     grip_entry, grip_row = None, None
     if cfg.gripper is not None:
-        grip_entry, grip_row, grip_notes = gripper_result(cfg, grip_now, taught)
+        grip_entry, grip_row, grip_notes = gripper_result(cfg, grip_now, taught, args.yes)
         notes += grip_notes
     rows = [{"id": e.id, "joint": e.joint, "role": e.role, "present": int(straight[k]),
              "offset_ticks": e.offset_ticks, "old_offset_ticks": cfg.servos[k].offset_ticks,

@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="scan every X-series baud rate (about 10 s)")
 
 
-def bauds_to_scan(args: argparse.Namespace) -> list[int]:
+def bauds_to_scan(args: argparse.Namespace, cfg: TrunkConfig) -> list[int]:
     if args.all_bauds:
         return [b for b in SCAN_ORDER if b in SERVO_BAUDS]
     if args.baud is not None:
@@ -43,7 +43,7 @@ def bauds_to_scan(args: argparse.Namespace) -> list[int]:
             raise UsageError(f"--baud {args.baud}: dynamixel-sdk cannot talk at this rate; "
                              f"choose 4000000 or lower")
         return [args.baud]
-    return [load_config(args.config).bus.baud]
+    return [cfg.bus.baud]
 
 
 def scan_port(port: str, bauds: list[int]
@@ -99,14 +99,15 @@ def _list_ports(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.port is None:
         return _list_ports(args)
-    bauds = bauds_to_scan(args)
+    # The config first: a bad file is reported before the port is touched.
+    cfg = load_config(args.config)
+    bauds = bauds_to_scan(args, cfg)
     found, skipped, garbled = scan_port(args.port, bauds)
     for b in skipped:
         print(f"trunkbot scan: {b} baud skipped: dynamixel-sdk cannot set it on a port",
               file=sys.stderr)
     ids = [s.id for s, _ in found]
     duplicates = sorted({i for i in ids if ids.count(i) > 1})
-    cfg = load_config(args.config)
     parts = config_parts(cfg)
     rows = [{"id": s.id, "model": s.model_name, "model_number": s.model_number,
              "firmware": s.firmware, "baud": baud,
