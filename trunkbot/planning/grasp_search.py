@@ -24,7 +24,7 @@ same grasp raised by a height, solved from the last: the joints move one way.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +37,7 @@ from trunkbot.planning.collision import CHECK_TOL_M, World
 
 VERTICAL_DEG = 10.0  # a pinch's last two segments at most this far from straight down
 VERTICAL_AIM_DEG = 6.0  # the hinge aims this far in (the acceptance allows VERTICAL_DEG)
-WRAP_STEP_DEG = 20.0  # each wrapping point at least this far on round the food (aim: +5°)
+WRAP_STEP_DEG = 15.0  # each wrapping point at least this far on round the food (aim: +5°)
 WRAP_MIDDLE_WEIGHT = 0.02  # the middle point's pull toward its side (m per rad)
 TIP_WEIGHT = 1.0
 BUFFER_M = 0.002  # the margins' hinge aims this far beyond the requirement
@@ -189,6 +189,15 @@ def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
            ) -> np.ndarray | None:
     """A grasp pose (N, 2) meeting ``spec`` and clear in ``world``, from the first of
     ``starts`` (then seeded random ones) that gives one; None when none does."""
+    return next(candidates(world, spec, starts, tol, hold_margin, random_starts), None)
+
+
+def candidates(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
+               hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS
+               ) -> Iterator[np.ndarray]:
+    """Every grasp pose (N, 2) meeting ``spec`` and clear in ``world`` that ``starts`` (then
+    seeded random ones) give, in order, lazily: the caller takes the first that also has a
+    clear way to it (a grasp at the edge of reach may have none, another pose may)."""
     prob = _Problem(world, spec)
     rng = np.random.default_rng(RANDOM_SEED)
     tries = list(starts) + [rng.uniform(0.5 * prob.lo, 0.5 * prob.hi).reshape(-1, 2)
@@ -196,20 +205,21 @@ def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
     for x0 in tries:
         q = prob.solve(x0)
         if prob.accept(q, tol, hold_margin):
-            return q
-    return None
+            yield q
 
 
 def raise_poses(world_at: Callable[[float], World], spec: GraspSpec, q: np.ndarray,
-                heights: list[float], tol: float) -> list[np.ndarray] | None:
+                heights: list[float], tol: float, partial: bool = False
+                ) -> list[np.ndarray] | None:
     """The grasp pose ``q`` walked up through ``heights`` (m, increasing): at each, the same
     grasp raised (its hold not required: raised, it holds nothing), solved from the last pose
-    and clear in ``world_at(height)``. None when a height has no such pose."""
+    and clear in ``world_at(height)``. None when a height has no such pose (``partial``: the
+    poses up to it, maybe none)."""
     out = []
     for h in heights:
         prob = _Problem(world_at(h), spec.raised(h))
         q = prob.solve(q)
         if not prob.accept(q, tol, hold_margin=-1.0):
-            return None
+            return out if partial else None
         out.append(q)
     return out

@@ -67,10 +67,19 @@ class PathResult:
     margin_m: float  # the smallest margin along the densely sampled curve
     rounds: int
     curve: str = "linear"  # "linear" (the poses as given) or "spline" (`spline_basis`)
+    need_m: float = ACCEPT_M  # a spline's margin to be taken (`accept_of`)
 
     @property
     def clear(self) -> bool:
-        return self.margin_m >= (ACCEPT_M if self.curve == "spline" else -CHECK_TOL_M)
+        return self.margin_m >= (self.need_m if self.curve == "spline" else -CHECK_TOL_M)
+
+
+def accept_of(world: World, seed: np.ndarray) -> float:
+    """The margin an optimised spline through ``seed`` must keep: ACCEPT_M, or less when an
+    end pose (fixed, and clear) has less: a pose moved clear just to its requirement (a
+    cleared keyframe, a lift by least squares) would otherwise bar every spline from it."""
+    ends = float(world.worst(np.asarray(seed)[[0, -1]]).min())
+    return min(ACCEPT_M, max(ends, -CHECK_TOL_M))
 
 
 def bspline_knots(count: int) -> tuple[np.ndarray, int]:
@@ -169,6 +178,7 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         return np.concatenate([seed[:1], x.reshape(shape), seed[-1:]])
 
     x = seed[1:-1].ravel().copy()
+    need = accept_of(world, seed)
     rounds, margin, poses = 0, -np.inf, seed
     for mu in PENALTIES:
         rounds += 1
@@ -179,9 +189,9 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         poses = knots(x)
         margin = float(world.worst(spline_samples(poses)).min())
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
-        if margin >= ACCEPT_M:
+        if margin >= need:
             break
-    return PathResult(poses, margin, rounds, "spline")
+    return PathResult(poses, margin, rounds, "spline", need)
 
 
 @dataclass

@@ -40,7 +40,7 @@ from trunkbot.motion import keyframes as kf
 from trunkbot.planning import grasp_search as gs
 from trunkbot.planning import optimise as opt
 from trunkbot.planning import timing as ptiming
-from trunkbot.planning.collision import Ball, Held, World
+from trunkbot.planning.collision import CHECK_TOL_M, Ball, Held, World
 from trunkbot.planning.ik_poses import (
     Carry,
     Obstacles,
@@ -58,6 +58,7 @@ DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up wit
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
 MIN_KNOTS = 5  # grows with the number of variables)
+OVER_FOOD = "over the food again"  # the key pose of the way back that reverses the approach
 TABLE_GAP_M = 0.008  # the wrap's flesh this much beyond the clearance above the table (the
 # flesh between the wrapping points sags below them)
 
@@ -220,6 +221,43 @@ def _through(req: Request, world: World, start: np.ndarray,
     return out
 
 
+def _in_mouth(req: Request, world: World, solver: Solver, q: np.ndarray, name: str,
+              hold: int, offset: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The in-mouth keyframe moved the least that puts the food at the mouth: from ``q`` (the
+    keyframe as `_keyframes` cleared it), else from the keyframe itself (clearing it without
+    the goal can end far from it, over a high table near the root), else from where IK takes
+    the food to the mouth from it."""
+    goal = [ik.Goal(req.model.n + 1, req.mouth)]
+    q_fit, ok = _clear(world, q, goal, solver.tol, converged=False)
+    if ok:
+        return q_fit, True
+    raw = req.keys.pose(req.model, name, req.side)
+    for seed in (raw, lambda: mouth_by_ik(req.model, solver, raw, hold, offset, req.mouth)[1]):
+        start = seed() if callable(seed) else seed
+        q_try, ok = _clear(world, start, goal, solver.tol, converged=False)
+        if ok:
+            return q_try, True
+    return q_fit, False
+
+
+def _back_the_way_it_came(req: Request, world: World, start: np.ndarray,
+                          stops: list[tuple[str, np.ndarray]], q_above: np.ndarray,
+                          approach: Part, tried: list[str]
+                          ) -> list[tuple[tuple[str, np.ndarray], Part]] | None:
+    """Back to rest when no leg to it is clear (over a high table near the root the trunk
+    must fold down behind the table's edge, a narrow passage): out over where the food was,
+    then the way to the food reversed. That way is clear with the food on the table, so with
+    it eaten too (the world here is a subset of the approach's); its timed curve is checked."""
+    back = Part(approach.scene, approach.poses[::-1], approach.curve)
+    if not _timed_clear(world, back.poses, back.curve):
+        return None
+    legs = _through(req, world, start, [*stops[:-1], (OVER_FOOD, q_above)], SCENES[2], tried)
+    if legs is None:
+        return None
+    tried.append("back to rest the way it came (over the food, then the way there reversed)")
+    return [*legs, (stops[-1], Part(SCENES[2], back.poses, back.curve))]
+
+
 def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: list[str],
                keep_last: bool = True) -> tuple[list[str], list[np.ndarray]]:
     """The thesis's keyframes (the style), each moved clear when it is not; one that cannot
@@ -300,24 +338,39 @@ def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarr
     above the food the highest), each clear; the same tuple as `_grasp_poses`, or None."""
     m, dist = req.model, req.distances
     spec = grasp_spec(req)
-    q_grasp = gs.search(worlds.touch, spec, seeds, solver.tol)
-    if q_grasp is None:
-        tried.append(f"grasp by least squares from {len(seeds)} + {gs.RANDOM_STARTS} starts: "
-                     f"no clear {req.grasp} pose")
-        return None
     heights = [dist.approach_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
     top = heights[-1] - 1e-9
-    ups = gs.raise_poses(lambda h: worlds.approach if h >= top else worlds.touch, spec,
-                         q_grasp, heights, solver.tol)
-    if ups is None:
-        tried.append("grasp by least squares: found, but no clear way down onto it")
+    found, lower, why = None, None, f"no clear {req.grasp} pose"
+    # the first grasp pose whose way down is clear (at the edge of reach one grasp may have
+    # none where another, from another start, has); else one whose way down starts lower
+    # (at the top of reach no pose is the full approach height above the grasp)
+    for q_grasp in gs.candidates(worlds.touch, spec, seeds, solver.tol):
+        ups = gs.raise_poses(lambda h: worlds.approach if h >= top else worlds.touch, spec,
+                             q_grasp, heights, solver.tol, partial=True)
+        assert ups is not None
+        if len(ups) < len(heights):
+            why = "found, but no clear way down onto it from the approach height"
+            # the highest raised pose clear of the food too is where the way down starts
+            while ups and worlds.approach.worst(ups[-1][None])[0] < -CHECK_TOL_M:
+                ups.pop()
+            if ups and (lower is None or len(ups) > len(lower[1])):
+                lower = (q_grasp, ups)
+            continue
+        if _down_clear(worlds.touch, q_grasp, ups):
+            found = (q_grasp, ups)
+            break
+        why = "found, but the way down between its poses not clear"
+    if found is None and lower is not None and _down_clear(worlds.touch, *lower):
+        found = lower
+        tried.append(f"grasp by least squares: the way down from "
+                     f"{heights[len(lower[1]) - 1] * 1000:.0f} mm above the grasp (not "
+                     f"{heights[-1] * 1000:.0f}: no clear pose that high)")
+    if found is None:
+        tried.append(f"grasp by least squares from {len(seeds)} + {gs.RANDOM_STARTS} starts: "
+                     f"{why}")
         return None
-    q_above = ups[-1]
-    descent = [*ups[-2::-1], q_grasp]
-    if opt.path_margin(worlds.touch, np.stack([q_above, *descent])) < 0.0:
-        tried.append("grasp by least squares: the way down between its poses not clear "
-                     f"({worlds.touch.explain_path(opt.densify(np.stack([q_above, *descent])))})")
-        return None
+    q_grasp, ups = found
+    q_above, descent = ups[-1], [*ups[-2::-1], q_grasp]
     if req.grasp == "pinch":
         goals = [ik.Goal(m.n, g.pinch_goals(m, req.position, req.food.radius_m, 0.0)[1])]
     else:
@@ -325,6 +378,12 @@ def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarr
         goals = [ik.Goal(k, pts[k].copy()) for k in g.wrap_points(m.n)]
     err = float(max(ik.goal_errors(m, q_grasp, goals)))
     return q_above, descent, q_grasp, goals, err, True
+
+
+def _down_clear(world: World, q_grasp: np.ndarray, ups: list[np.ndarray]) -> bool:
+    """Is the way down through the raised poses ``ups`` (lowest first) onto ``q_grasp`` clear
+    between its poses too?"""
+    return opt.path_margin(world, np.stack([*ups[::-1], q_grasp])) >= 0.0
 
 
 def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str = "linear"
@@ -337,7 +396,7 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
     m = world.model  # the plan is clipped to the joint limits: check what is executed
     samples = np.clip(ptiming.curve_of(stack, curve)(u), m.lower(), m.upper())
-    return float(world.worst(samples).min()) >= 0.0
+    return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
 def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
@@ -424,8 +483,8 @@ def _build_route(req: Request) -> Route:
         names, kposes = _keyframes(worlds.carry, req, list(req.seq.to_mouth), solver.tol,
                                    tried)
         # the last keyframe (in the mouth) moved the least that puts the food at the mouth
-        q_fit, fit_ok = _clear(worlds.carry, kposes[-1], [ik.Goal(m.n + 1, req.mouth)],
-                               solver.tol, converged=False)
+        q_fit, fit_ok = _in_mouth(req, worlds.carry, solver, kposes[-1], names[-1], hold,
+                                  offset)
         if fit_ok:
             kposes[-1] = q_fit
         else:
@@ -458,6 +517,8 @@ def _build_route(req: Request) -> Route:
     for scene, world, start, stops in ((1, worlds.carry, q_lift, to_mouth),
                                        (2, worlds.back, q_mouth, to_rest)):
         legs = _through(req, world, start, stops, SCENES[scene], tried)
+        if legs is None and scene == 2:
+            legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:
             return refuse("no_path")
         for (name, pose), leg in legs:
