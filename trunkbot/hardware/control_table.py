@@ -36,6 +36,8 @@ not listed).
 from __future__ import annotations
 
 import enum
+import functools
+import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
@@ -158,6 +160,14 @@ class Register:
     def decode(self, raw: bytes) -> int:
         """Integer value of this register's little-endian bytes."""
         return int.from_bytes(raw, "little", signed=self.signed)
+
+    @functools.cached_property
+    def layout(self) -> struct.Struct:
+        """The register as one `struct` item: ``layout.unpack_from(memory, address)[0]`` is
+        ``decode`` of its bytes in a control table's memory, without slicing a copy (the
+        emulator reads registers tens of thousands of times a second)."""
+        code = {1: "b", 2: "h", 4: "i"}[self.size]
+        return struct.Struct("<" + (code if self.signed else code.upper()))
 
     def encode(self, value: int) -> bytes:
         """Little-endian bytes of ``value`` (two's complement when signed)."""

@@ -38,7 +38,7 @@ class BodyServo(EmulatedServo):
 
     def _integrate(self, dt: float) -> None:
         super()._integrate(dt)
-        if dt > 0 and self.torque_on:
+        if self.grip is not NO_GRIP and dt > 0 and self.torque_on:
             self.grip.after_move(self, float(self._raw("Goal Position")))
 
     def _moving(self) -> bool:

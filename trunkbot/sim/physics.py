@@ -52,7 +52,7 @@ from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
 from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
-from trunkbot.sim.present import present_block, register_snapshot
+from trunkbot.sim.present import register_snapshot
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
 log = logging.getLogger(__name__)
@@ -72,6 +72,17 @@ class PhysicsScene:
     food: int | None = 0  # index into bodies.foods of the food the feed is after
     mouth: np.ndarray | None = None  # (3,) m
     mouth_tol_m: float = 0.04
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice if it is a run a, a+1, ..., b (else itself)."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+def _sign(x: float) -> int:
+    return (x > 0) - (x < 0)
 
 
 def _engine() -> tuple[object, str]:
@@ -120,6 +131,9 @@ class PhysicsWorld:
             centre.append(2048.0 + g.closed_rad * PULSES_PER_RAD)  # pads touching: slide 0
         self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
         self.qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in joints])
+        # the same as slices where they run contiguously (they do: the trunk's joints come
+        # first in the model), which read a view instead of copying
+        self._qadr_index, self._dof_index = _as_slice(self.qadr), _as_slice(self.dof)
         self.gear = np.array(gear)
         self.share = np.where(np.arange(len(gear)) < self.n_trunk, 1.0, 0.5)
         self.twin = np.arange(self.n_trunk, len(gear))  # the servos driving a second pad
@@ -166,16 +180,30 @@ class PhysicsWorld:
         self._profile_v = np.zeros(len(self.servos))  # pulses/s, for the feedforward
         self._profile_t = self.t
         self._busy = False
-        self._layouts = {s.id: (present_block(s.spec),
-                                s.spec.register("Moving Threshold").address,
-                                s.spec.register("Goal Position").address) for s in self.servos}
-        self._voltage = [round(v * 10) for v in self.supply_v]
+        # per servo (keyed by the object: an ID write must not lose it): its index, where its
+        # Moving Threshold and Goal Position are, its Present Input Voltage
+        self._slots = {s: (k, s.spec.register("Moving Threshold").layout.unpack_from,
+                           s.spec.register("Moving Threshold").address,
+                           s.spec.register("Goal Position").layout.unpack_from,
+                           s.spec.register("Goal Position").address,
+                           s.spec.register("Torque Enable").address, round(v * 10))
+                       for k, (s, v) in enumerate(zip(self.servos, self.supply_v, strict=True))}
+        has_current = [s.spec.has_current_sensor for s in self.servos]
+        self._has_current = np.array(has_current)
+        # Present Current's unit in mA (1 where the model reports Present Load instead)
+        self._current_unit_ma = np.array([(s.spec.current_unit_ma or 1.0) if c else 1.0
+                                          for s, c in zip(self.servos, has_current, strict=True)])
         self._lists_version = -1
         self._lists: tuple = ()
         self._jammed: dict[int, tuple[list[int], list[int], list[float]]] = {}
         self._snapshots = [(s, register_snapshot(s.spec, self._REGISTERS)) for s in self.servos]
+        shapes = {(snap.start, snap.layout.format, snap.order) for _, snap in self._snapshots}
+        self._snapshot = None
+        if len(shapes) == 1:
+            snap = self._snapshots[0][1]
+            self._snapshot = (snap.start, snap.layout.unpack_from, list(snap.order))
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
-        self._written: dict[int, tuple] = {}
+        self._written: list[tuple | None] = [None] * len(self.servos)
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
         for s in self.servos:
             s.plant = self
@@ -206,47 +234,38 @@ class PhysicsWorld:
         after every write and before every read."""
         if servo._t >= self.t + self.dt:
             self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
-        sid = servo.id
+        k, threshold, threshold_at, goal_of, goal_at, torque_at, voltage = self._slots[servo]
         mem = servo.memory
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
-        key = (self._version, servo._pos, servo._vel, mem[64])
-        if self._written.get(sid) == key:
+        key = (self._version, servo._pos, servo._vel, mem[torque_at])
+        if self._written[k] == key:
             return
-        self._written[sid] = key
-        k = self._index[sid]
+        self._written[k] = key
         if self._lists_version != self._version:
             self._lists = (self._pos_ticks.astype(int).tolist(),
                            self._vel_units.astype(int).tolist(), self._loads(),
                            np.rint(self.duty * PWM_FULL).astype(int).tolist())
             self._lists_version = self._version
         positions, velocities, loads, pwms = self._lists
-        block, threshold_at, goal_at = self._layouts[servo.id]
         moving = servo._moving()
         vel, pos = velocities[k], positions[k]
         status = 0
-        goal = int.from_bytes(mem[goal_at:goal_at + 4], "little", signed=True)
-        if servo.torque_on and not moving and abs(goal - pos) <= 1:
+        if mem[torque_at] == 1 and not moving and abs(goal_of(mem, goal_at)[0] - pos) <= 1:
             status |= 0x01
         if moving:
             status |= 0x02 | (servo._profile_type << 4)
-        threshold = mem[threshold_at] | (mem[threshold_at + 1] << 8)
-        block.pack_into(
+        servo._present.pack_into(
             mem, int(servo.clock.now() * 1000) % 32768,
-            1 if moving or abs(vel) > threshold else 0, status, pwms[k], loads[k], vel, pos,
-            round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT), round(servo._pos),
-            self._voltage[k], round(servo.temperature_c))
+            1 if moving or abs(vel) > threshold(mem, threshold_at)[0] else 0, status, pwms[k],
+            loads[k], vel, pos, round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT),
+            round(servo._pos), voltage, round(servo.temperature_c))
 
     def _loads(self) -> list[int]:
         """Present Current (its units) or Present Load (0.1 %) of every servo, now."""
-        out = []
-        for k, s in enumerate(self.servos):
-            if s.spec.has_current_sensor:
-                unit = s.spec.current_unit_ma or 1.0
-                out.append(round(self.torque[k] / self.kt[k] * 1000.0 / unit))
-            else:
-                out.append(round(max(-1.0, min(1.0, self.torque[k] / self.stall[k])) * 1000))
-        return out
+        current = self.torque / self.kt * 1000.0 / self._current_unit_ma
+        load = np.minimum(np.maximum(self.torque / self.stall, -1.0), 1.0) * 1000
+        return np.rint(np.where(self._has_current, current, load)).astype(int).tolist()
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, now: float) -> None:
@@ -306,46 +325,63 @@ class PhysicsWorld:
             * fric_per_joint / np.abs(self.gear)
         m.dof_damping[self.dof] = damping
         m.dof_damping[self.twin_dof] = damping[self.twin]
-        c_limit = limit[cur] / PWM_FULL
-        qadr, dof, dt = self.qadr, self.dof, self.dt
-        twin, twin_dof = self.twin, self.twin_dof
+        qadr, dof = self._qadr_index, self._dof_index
+        dt, twin, twin_dof, monitor = self.dt, self.twin, self.twin_dof, self.monitor
+        # The same arithmetic as one numpy expression per quantity, with the work that is
+        # idle in a batch left out (every servo on, nothing on its stand, nothing saturated):
+        # each numpy call on ~40 values costs about what its arithmetic does. The servos in
+        # current-based position mode (the gripper) are few: plain floats.
+        all_on, any_stuck = bool(on.all()), bool(stuck.any())
+        lower = -limit
+        gripper = [(int(k), float(goal_units[j]), float(self.amp_unit[k]), float(self.kt[k]),
+                    float(self.k_emf[k]), float(self.gear[k]), float(drive[k]),
+                    float(limit[k] / PWM_FULL)) for j, k in enumerate(cur)]
+        integral, last_error = self.integral, self.last_error
+        coulomb, static, stribeck = self.coulomb, self.static, self.stribeck
+        load_fric = self.load_fric
         for k in range(steps):
             frac = ((k + 1) * dt) / span
             goal = previous + delta * min(1.0, frac)
-            q = d.qpos[qadr]
             w = d.qvel[dof]
-            present = base + scale * q
+            present = base + scale * d.qpos[qadr]
             error = goal - present
-            self.integral += error * ms_per_step
-            pwm = (kpp * error + kpi * self.integral + kdp * (error - self.last_error) / ms_per_step
-                   + ff)
-            self.last_error = error
-            sat = on & (np.abs(pwm) >= limit)
-            # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated output
-            # does not integrate further in the direction that saturates it
-            wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))
-            self.integral[wind] -= error[wind] * ms_per_step
-            duty = np.where(on, np.clip(pwm, -limit, limit) / PWM_FULL, 0.0)
+            integral += error * ms_per_step
+            pwm = kpp * error + kpi * integral + kdp * (error - last_error) / ms_per_step + ff
+            last_error = error
+            sat = np.abs(pwm) >= limit
+            if not all_on:
+                sat &= on
+            if sat.any():
+                # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated
+                # output does not integrate further in the direction that saturates it
+                wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))
+                integral[wind] -= error[wind] * ms_per_step
+            duty = np.minimum(np.maximum(pwm, lower), limit) / PWM_FULL
+            if not all_on:
+                duty = np.where(on, duty, 0.0)
             # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
             torque = drive * duty
-            if cur.size:
-                command = pwm[cur]  # Goal Current units
-                amps = np.clip(command, -goal_units, goal_units) * self.amp_unit[cur]
+            for c, goal_c, amp_unit, kt, k_emf, gear, drive_c, c_limit in gripper:
+                command = float(pwm[c])  # Goal Current units
+                amps = min(max(command, -goal_c), goal_c) * amp_unit
                 # held at Goal Current (closed on food): the integral does not wind up
-                wind = (np.abs(command) >= goal_units) & (np.sign(command) == np.sign(error[cur]))
-                self.integral[cur[wind]] -= error[cur[wind]] * ms_per_step
-                want = (self.kt[cur] * amps + self.k_emf[cur] * w[cur] / self.gear[cur]) \
-                    / drive[cur]
-                sat[cur] = np.abs(want) >= c_limit
-                duty[cur] = np.clip(want, -c_limit, c_limit)
-                torque[cur] = drive[cur] * duty[cur]
-            friction = (self.coulomb + self.static * np.exp(-(np.abs(w) / self.stribeck) ** 2)
-                        + self.load_fric * np.abs(torque))
-            friction = np.where(stuck, _STAND_FRICTION_NM, friction) * fric_per_joint
+                if abs(command) >= goal_c and _sign(command) == _sign(float(error[c])):
+                    integral[c] -= error[c] * ms_per_step
+                want = (kt * amps + k_emf * float(w[c]) / gear) / drive_c
+                sat[c] = abs(want) >= c_limit
+                duty[c] = min(max(want, -c_limit), c_limit)
+                torque[c] = drive_c * duty[c]
+            friction = (coulomb + static * np.exp(-(np.abs(w) / stribeck) ** 2)
+                        + load_fric * np.abs(torque))
+            if any_stuck:
+                friction = np.where(stuck, _STAND_FRICTION_NM, friction)
+            friction = friction * fric_per_joint
             # what the current sensor sees: drive minus back-EMF
             self.torque = torque - emf * w
-            force = np.where(explicit, self.torque, torque) * per_joint
+            force = torque * per_joint
+            if cur.size:  # the current loop's output is applied as a force, back-EMF and all
+                force[cur] = self.torque[cur] * per_joint[cur]
             m.dof_frictionloss[dof] = friction
             d.qfrc_applied[dof] = force
             if twin.size:
@@ -355,15 +391,16 @@ class PhysicsWorld:
             if pin_q.size:  # a jammed gear train does not turn, whatever the motor gives
                 d.qpos[pin_q] = pin_val
                 d.qvel[pin_dof] = 0.0
-            self.monitor.hold()
+            monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
             self.duty = duty
-            self.monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
+            monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
+        self.last_error = last_error
         self.t = start + steps * self.dt
         self._profile = target
         self._profile_t = now
         for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
-            servos[i]._pos = float(base[i] + scale[i] * d.qpos[qadr[i]])
+            servos[i]._pos = float(base[i] + scale[i] * d.qpos[self.qadr[i]])
             servos[i]._vel = 0.0
         self._present(homing)
         self._version += 1
@@ -400,12 +437,14 @@ class PhysicsWorld:
     def _read_registers(self) -> np.ndarray:
         """(S, 8): the `_REGISTERS` of every servo, straight from its memory (this runs on
         every sync: one struct call a servo)."""
+        if self._snapshot is not None:  # every model keeps them at the same addresses
+            start, unpack, order = self._snapshot
+            return np.array([unpack(s.memory, start) for s in self.servos], dtype=float)[:, order]
         return np.array([snap.read(s.memory) for s, snap in self._snapshots], dtype=float)
 
     def _present(self, homing: np.ndarray | None = None) -> None:
         if homing is None:
             homing = self._read_registers()[:, 5]
-        self._index = {s.id: k for k, s in enumerate(self.servos)}
         q = self.data.qpos[self.qadr]
         w = self.data.qvel[self.dof]
         self._pos_ticks = np.rint(self.centre + homing + self.scale * q)

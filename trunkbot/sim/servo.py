@@ -42,6 +42,7 @@ What the e-manual says and this model does (where it is not obvious):
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -62,7 +63,7 @@ from trunkbot.hardware.control_table import (
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, time_based_limits
 from trunkbot.sim.plant import Plant
-from trunkbot.sim.present import present_block
+from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.protocol import ErrorCode
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
@@ -70,6 +71,7 @@ PULSES_PER_S_PER_VELOCITY_UNIT = VELOCITY_UNIT_RPM * TICKS_PER_TURN / 60.0
 PULSES_PER_S2_PER_ACCEL_UNIT = ACCELERATION_UNIT_RPM2 * TICKS_PER_TURN / 3600.0
 
 GOAL_REGISTERS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
+_GOAL_REGISTERS = frozenset(GOAL_REGISTERS)
 EXTENDED_POSITION_RANGE = 1_048_575
 _POSITION_MODES = (OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION,
                    OperatingMode.CURRENT_BASED_POSITION)
@@ -77,6 +79,12 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 # How long a load above stall torque is borne before Overload latches (the e-manual gives no
 # figure; a second is the order of magnitude users report).
 OVERLOAD_AFTER_S = 1.0
+
+@functools.cache
+def _limit_name(name: str) -> tuple[str, bool]:
+    """A `Register.limits` name: (the register, whether its value is negated)."""
+    return name.lstrip("-"), name.startswith("-")
+
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
 
@@ -119,9 +127,9 @@ class EmulatedServo:
         self.firmware = spec.firmware_default if firmware is None else firmware
         self.memory = bytearray(spec.table_size)
         self._at = _Addresses.of(spec)
-        # (address, end, signed, size) by name: `_raw`/`set` run tens of thousands of times a
-        # second, and the Register objects' lookup and decode cost most of that
-        self._fields = {r.name: (r.address, r.end, r.signed, r.size) for r in spec.registers}
+        # name -> (the register's struct reader, its address): `_raw` runs tens of thousands
+        # of times a second, and looking the Register up and slicing its bytes cost most of it
+        self._readers = {r.name: (r.layout.unpack_from, r.address) for r in spec.registers}
         self._present = present_block(spec)
         self._covering: dict[tuple[int, int], tuple[list[Register], int]] = {}
         self.plugged = True
@@ -150,6 +158,10 @@ class EmulatedServo:
         self._indirect_lo = min(self._indirect, default=0)  # first/last Indirect Data byte
         self._indirect_hi = max(self._indirect, default=0)
         self._goal_position = spec.register("Goal Position")
+        self._homing_offset = spec.register("Homing Offset")
+        # what the profile generator reads at every step, in one struct call
+        self._profile_registers = register_snapshot(
+            spec, ("Profile Velocity", "Profile Acceleration", "Goal Position"))
         self._factory_reset_eeprom(keep_id=False, keep_baud=False)
         baud_value = baud_to_value(baud)
         if baud_value > (spec.register("Baud Rate").max or 0):
@@ -169,21 +181,16 @@ class EmulatedServo:
 
     def _raw(self, name: str) -> int:
         try:
-            a, e, signed, _ = self._fields[name]
+            read, address = self._readers[name]
         except KeyError:
             self.spec.register(name)  # the KeyError that names the model
             raise
-        return int.from_bytes(self.memory[a:e], "little", signed=signed)
+        return read(self.memory, address)[0]
 
     def set(self, name: str, value: int) -> None:
         """Store ``value`` in register ``name`` without any check (the firmware's own writes)."""
-        try:
-            a, e, signed, size = self._fields[name]
-        except KeyError:
-            self.spec.register(name)
-            raise
-        value = int(value)
-        self.memory[a:e] = value.to_bytes(size, "little", signed=signed and value < 0)
+        reg = self.spec.register(name)
+        self.memory[reg.address:reg.end] = reg.encode(value)
 
     def value(self, name: str) -> int:
         """Value of register ``name`` as a READ would return it now (motion updated)."""
@@ -283,10 +290,8 @@ class EmulatedServo:
         regs, error = self._registers_covering(address, len(data))
         if error:
             return error
-        values = {}
-        for reg in regs:
-            raw = data[reg.address - address: reg.end - address]
-            values[reg.name] = reg.decode(raw)
+        values = {reg.name: reg.layout.unpack_from(data, reg.address - address)[0]
+                  for reg in regs}
         for reg in regs:
             error = self._check_one(reg, values[reg.name], values)
             if error:
@@ -297,25 +302,27 @@ class EmulatedServo:
         """Apply a WRITE; returns the error code (nothing is written on error)."""
         self.update()
         error = self.check_write(address, data)
-        reg = self._goal_position
-        if reg.address >= address and reg.end <= address + len(data):
-            ticks = reg.decode(data[reg.address - address: reg.end - address])
+        end = address + len(data)
+        goal = self._goal_position
+        if goal.address >= address and goal.end <= end:
+            ticks = goal.layout.unpack_from(data, goal.address - address)[0]
             if self.on_goal is not None:
                 self.on_goal(self, self.clock.now(), ticks, error == ErrorCode.NONE)
         if error:
             return error
-        before_torque = self.torque_on
-        before_mode = self.memory[self._at.operating_mode]
-        offset_at = self._fields["Homing Offset"]
-        touches_offset = address < offset_at[1] and address + len(data) > offset_at[0]
-        before_offset = self._raw("Homing Offset") if touches_offset else None
-        self.memory[address: address + len(data)] = data
-        if self._indirect and self._indirect_lo < address + len(data) and address <= \
-                self._indirect_hi:  # the write reaches an Indirect Data byte
+        mem = self.memory
+        before_torque = mem[self._at.torque_enable] == 1
+        before_mode = mem[self._at.operating_mode]
+        offset = self._homing_offset
+        before_offset = (self._raw("Homing Offset")
+                         if address < offset.end and end > offset.address else None)
+        mem[address:end] = data
+        if self._indirect and self._indirect_lo < end and address <= self._indirect_hi:
+            # the write reaches an Indirect Data byte
             for i, b in enumerate(data):
                 target = self._indirect_target(address + i)
                 if target is not None and target < self.spec.table_size:
-                    self.memory[target] = b
+                    mem[target] = b
         self._after_write(before_torque, before_mode, before_offset)
         return ErrorCode.NONE
 
@@ -405,22 +412,25 @@ class EmulatedServo:
         return regs, ErrorCode.NONE
 
     def _check_one(self, reg: Register, value: int, new: dict[str, int]) -> int:
-        if not reg.writable:
+        # in the e-manual's order; the cheap tests first within each (this runs for every goal)
+        if reg.access != "RW":
             return ErrorCode.ACCESS
-        if reg.area == "EEPROM" and self.torque_on:
+        mem, at = self.memory, self._at
+        if reg.area == "EEPROM" and mem[at.torque_enable] == 1:
             return ErrorCode.ACCESS
-        if reg.name in GOAL_REGISTERS and self._raw("Bus Watchdog") == -1:
+        name = reg.name
+        if name in _GOAL_REGISTERS and self._raw("Bus Watchdog") == -1:
             return ErrorCode.DATA_RANGE
         if reg.allowed is not None and value not in reg.allowed:
             return ErrorCode.DATA_RANGE
-        if reg.name == "Bus Watchdog" and value == -1:
+        if value == -1 and name == "Bus Watchdog":
             return ErrorCode.DATA_RANGE
-        if reg.name == "Torque Enable" and value == 1 and self.hardware_error_status:
+        if value == 1 and name == "Torque Enable" and mem[at.hardware_error]:
             return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
-        mode = new.get("Operating Mode", self.memory[self._at.operating_mode])
-        if reg.name == "Goal Position":
+        if name == "Goal Position":
             if not -EXTENDED_POSITION_RANGE <= value <= EXTENDED_POSITION_RANGE:
                 return ErrorCode.DATA_RANGE
+            mode = new["Operating Mode"] if "Operating Mode" in new else mem[at.operating_mode]
             if mode != OperatingMode.POSITION:
                 return ErrorCode.NONE  # extended/current-based/other modes: no position limits
         elif reg.min is not None and reg.max is not None and not reg.min <= value <= reg.max:
@@ -434,9 +444,8 @@ class EmulatedServo:
         return ErrorCode.NONE
 
     def _limit_value(self, name: str, new: dict[str, int]) -> int:
-        negate = name.startswith("-")
-        name = name.lstrip("-")
-        value = new.get(name, self._raw(name))
+        name, negate = _limit_name(name)
+        value = new[name] if name in new else self._raw(name)
         return -value if negate else value
 
     def _indirect_target(self, address: int) -> int | None:
@@ -522,11 +531,11 @@ class EmulatedServo:
         self.set("Goal Velocity", 0)
         self._planned_goal = None
 
-    def _profile_limits(self, target: int) -> tuple[float, float]:
-        """(max velocity pulses/s, acceleration pulses/s^2 or inf) for the move to ``target``."""
+    def _profile_limits(self, target: int, profile_v: int, profile_a: int
+                        ) -> tuple[float, float]:
+        """(max velocity pulses/s, acceleration pulses/s^2 or inf) for the move to ``target``
+        with Profile Velocity ``profile_v`` and Profile Acceleration ``profile_a``."""
         vel_limit = self._raw("Velocity Limit") * PULSES_PER_S_PER_VELOCITY_UNIT
-        profile_v = self._raw("Profile Velocity")
-        profile_a = self._raw("Profile Acceleration")
         if self.memory[self._at.drive_mode] & 0x04:  # time-based profile
             if target != self._planned_goal or self._time_based is None:
                 self._time_based = time_based_limits(abs(target - self._pos), profile_v,
@@ -546,10 +555,10 @@ class EmulatedServo:
             self._acc = 0.0
             return
         if mode in _POSITION_MODES:
-            target = self._raw("Goal Position")
-            vmax, accel = self._profile_limits(target)
+            profile_v, profile_a, target = self._profile_registers.read(self.memory)
+            vmax, accel = self._profile_limits(target, profile_v, profile_a)
             if target != self._planned_goal:
-                self._profile_type = self._classify_profile(target, vmax, accel)
+                self._profile_type = self._classify_profile(target, vmax, accel, profile_v)
                 self._planned_goal = target
             self._pos, self._vel, self._acc = advance_to_position(
                 self._pos, self._vel, float(target), vmax, accel, dt)
@@ -563,8 +572,8 @@ class EmulatedServo:
             self._vel = 0.0
             self._acc = 0.0
 
-    def _classify_profile(self, target: int, vmax: float, accel: float) -> int:
-        profile_v = self._raw("Profile Velocity")
+    def _classify_profile(self, target: int, vmax: float, accel: float, profile_v: int
+                          ) -> int:
         if math.isinf(accel):
             return 0b01 if profile_v else 0b00  # rectangle / step
         distance = abs(target - self._pos)
