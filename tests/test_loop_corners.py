@@ -8,11 +8,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from test_loop_fast import ACCEL, JM, SPEED, N, ctl, emulated, move
 from test_safety_fast import goals_of, within_limits_on_the_emulator
 
+import trunkbot
 from trunkbot.controller import Controller
+from trunkbot.gripper import GripperDriver, attach, close_ends
+from trunkbot.hardware.bus import DynamixelBus
+from trunkbot.hardware.joint_map import JointMap
 from trunkbot.motion.trajectory import Phase, Trajectory
+from trunkbot.safety import stage_limits
+from trunkbot.sim.clock import VirtualClock
+from trunkbot.sim.emulated_trunk import emulated_chain
+from trunkbot.sim.gripper import place_object
+from trunkbot.sim.ports import InProcessPort
 
 
 class HealthHiccup:
@@ -93,3 +103,133 @@ def test_health_is_read_every_other_health_step_from_the_first_cycle():
         report = ctl(bus, clock, health_every=10).run(move())
     h = report.telemetry.health_t_s
     assert h.size == 8 and np.allclose(h, np.arange(h.size) * 2 * 10 * 0.01)
+
+
+def test_late_replies_beyond_the_watchdog_blame_the_bus_with_the_time_they_took():
+    """Replies arriving 20 ms late (within the packet timeout, so no error) stretch the cycle
+    past a 30 ms Bus Watchdog: the stop blames the bus, and the time it says the replies took
+    is part of the gap it reports, not more."""
+    with emulated() as (bus, chain, clock):
+        c = ctl(bus, clock, watchdog_s=0.03)
+        c.on_cycle = lambda t, q, ph: (
+            setattr(chain.faults, "latency_s", 0.02) if abs(t - 0.6) < 1e-9 else None
+        )
+        report = c.run(move())
+    said = report.stopped
+    assert not report.completed and said.startswith("no goal reached the servos for ")
+    assert "the bus was slow: waiting for the servos' replies took " in said
+    gap = float(said.split(" for ")[1].split(" s")[0])
+    waited = float(said.split(" took ")[1].split(" s")[0])
+    assert 0.03 <= gap < 0.1 and 0.5 * gap <= waited <= gap
+
+
+def test_lost_replies_beyond_the_watchdog_blame_the_failed_reads():
+    """Replies later than the packet timeout: every read fails and the cycles stretch past
+    the Bus Watchdog; the stop names the failed read, not a busy computer."""
+    with emulated() as (bus, chain, clock):
+        c = ctl(bus, clock, watchdog_s=0.1)
+        c.on_cycle = lambda t, q, ph: (
+            setattr(chain.faults, "latency_s", 0.3) if abs(t - 0.6) < 1e-9 else None
+        )
+        report = c.run(move())
+    assert report.stopped.startswith("no goal reached the servos for ")
+    assert report.stopped.endswith(
+        "communication failed (emulated-chain: no complete reply to the Fast Sync Read of "
+        "Present Position (3 tries))"
+    )
+
+
+@pytest.mark.parametrize("fault", ["hardware error", "line lost"])
+def test_a_fault_brakes_from_the_last_goal_sent_like_a_stop_request(fault):
+    """A hardware error (overload on servo 4) or a lost line stops the motion with the same
+    brake as a Ctrl-C would at that cycle: along the plan, from the last goal sent."""
+
+    def run(stop_at: float | None):
+        overload = fault == "hardware error" and stop_at is None
+        with emulated("overload:4@0.7" if overload else None) as (bus, chain, clock):
+            c = ctl(bus, clock)
+
+            def on_cycle(t, q, ph):
+                if stop_at is not None and abs(t - stop_at) < 1e-9:
+                    c.stop.set("stop")
+                elif stop_at is None and fault == "line lost" and abs(t - 0.7) < 1e-9:
+                    chain.faults.drop_next = 10**6
+
+            c.on_cycle = on_cycle
+            report = c.run(move())
+        tel = report.telemetry
+        first = tel.phase.index("stopping")
+        return report, tel.t_s[first], tel.goal[first:]
+
+    faulted, began, braked = run(None)
+    assert not faulted.interrupted and faulted.stopped is not None
+    asked, began_too, braked_too = run(round(began - 0.01, 2))
+    assert asked.interrupted and began_too == began
+    assert braked.shape == braked_too.shape and np.array_equal(braked, braked_too)
+
+
+def test_a_pinch_on_the_shipped_trunk_keeps_every_deadline():
+    """The shipped 40-servo trunk and its gripper at 100 Hz: a cycle has room for the health
+    step or for the gripper's reads, not both, so the loop never does both in one cycle. The
+    pinch (the fingers close on the food and the trunk waits for them) misses no deadline
+    (virtual time with the wire's timing: the same on any machine)."""
+    cfg = trunkbot.load("trunkbot/data/trunk.yaml").config
+    grip, n = cfg.gripper, cfg.n_joints
+    joints = JointMap.from_config(cfg)
+    t = np.round(np.arange(201) * 0.01, 10)
+    angles = np.zeros((t.size, n, 2))
+    angles[:, :, 0] = np.radians(5.0) * np.clip(t - 1.0, 0.0, 1.0)[:, None]  # lift after
+    fingers = np.where((t >= 0.5) & (t < 1.8), grip.closed_rad, grip.open_rad)
+    plan = Trajectory(t, angles, (Phase("pinch", 0.0, 2.0),), fingers)
+    clock = VirtualClock()
+    chain = emulated_chain(cfg, clock)
+    bus = DynamixelBus.from_config(cfg, port=InProcessPort(chain))
+    bus.open()
+    try:
+        bus.verify_chain()
+        attach(bus, grip)
+        bus.configure()
+        bus.torque_on_safely()
+        place_object(chain.servo(grip.id), grip, 0.024)
+        chain.servo(grip.id).set("Profile Velocity", 100)  # a wait over several health steps
+        driver = GripperDriver(bus, grip, plan, close_ends(plan, grip), clock)
+        speed, accel = stage_limits(cfg)
+        report = Controller(bus, joints, clock, speed, accel, gripper=driver).run(plan)
+    finally:
+        bus.close()
+    assert report.completed and [c["result"] for c in driver.checks] == ["holding"]
+    assert report.loop.cycles > t.size + 10  # it waited for the fingers
+    assert report.loop.missed == 0 and report.loop.max_cycle_ms < 10.0
+
+
+def test_a_fault_after_the_grippers_wait_brakes_from_where_the_plan_has_got_to():
+    """The wait at the close shifts the rest of the plan: a hardware error in the lift brakes
+    from the last goal sent, as a stop request at that cycle does."""
+    from test_loop_gripper import FOOD_M, GRIP, pinch, rig
+
+    from trunkbot.hardware.faults import HardwareError
+
+    def run(stop_at: float | None):
+        plan = pinch()
+        with rig(FOOD_M) as (bus, chain, clock):
+            driver = GripperDriver(bus, GRIP, plan, close_ends(plan, GRIP), clock)
+            c = Controller(bus, JM, clock, SPEED, ACCEL, gripper=driver)
+
+            def on_cycle(t, q, ph):
+                if stop_at is not None and abs(t - stop_at) < 1e-9:
+                    c.stop.set("stop")
+                elif stop_at is None and abs(t - 1.8) < 1e-9:  # in the lift, after the wait
+                    chain.raise_hardware_error(4, int(HardwareError.OVERLOAD))
+
+            c.on_cycle = on_cycle
+            report = c.run(plan)
+        tel = report.telemetry
+        first = tel.phase.index("stopping")
+        return report, driver, tel.t_s[first], tel.goal[first:]
+
+    faulted, driver, began, braked = run(None)
+    assert "servo 4" in faulted.stopped and not faulted.interrupted
+    assert [c["result"] for c in driver.checks] == ["holding"]  # it had waited
+    asked, _, began_too, braked_too = run(round(began - 0.01, 2))
+    assert asked.interrupted and began_too == began
+    assert braked.shape == braked_too.shape and np.array_equal(braked, braked_too)
