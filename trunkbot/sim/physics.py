@@ -74,6 +74,9 @@ class PhysicsScene:
     mouth_tol_m: float = 0.04
 
 
+_NO_PINS = (np.array([], dtype=int), np.array([], dtype=int), np.array([]))
+
+
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
     """``index`` as a slice if it is a run a, a+1, ..., b (else itself)."""
     if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
@@ -155,6 +158,13 @@ class PhysicsWorld:
         self.viscous = np.array([p.viscous_nms for p in motors])
         self.supply_v = np.array([supply_v if supply_v is not None else p.rated_voltage_v
                                   for p in motors])
+        self._drive = self.k_volt * self.supply_v  # torque at full duty
+        self._per_joint = self.share / self.gear  # joint force per N·m of the servo
+        self._fric_per_joint = self.share / np.abs(self.gear)
+        self._damping_key: tuple[bytes, bytes] | None = None  # see _advance
+        self._gains_of: bytes | None = None
+        self._gains: tuple[np.ndarray, ...] = ()
+        self._emf = np.zeros(len(motors))
         # Goal Current's unit in A (0 on models without a current sensor)
         self.amp_unit = np.array([(s.spec.current_unit_ma or 0.0) / 1000.0
                                   for s in self.servos])
@@ -287,13 +297,15 @@ class PhysicsWorld:
         jammed = np.array(jams)
         self.ever_on |= on
         regs = self._read_registers()
-        kpp, kpi, kdp = regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0
-        limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
-        homing = regs[:, 5]
+        if regs.tobytes() != self._gains_of:  # registers written since: the loop's constants
+            self._gains_of = regs.tobytes()
+            limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
+            self._gains = (regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0, limit,
+                           -limit, regs[:, 5], regs[:, 6], regs[:, 7])
+        kpp, kpi, kdp, limit, lower, homing, ff1, ff2 = self._gains
         span_v = max(now - self._profile_t, 1e-9)
         profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
-        ff = feedforward_pwm(regs[:, 6], regs[:, 7], profile_v,
-                             (profile_v - self._profile_v) / span_v)
+        ff = feedforward_pwm(ff1, ff2, profile_v, (profile_v - self._profile_v) / span_v)
         self._profile_v = profile_v
         m, d, mj = self.model, self.data, self.mj
         steps = int((now - self.t) / self.dt + 1e-9)
@@ -315,16 +327,18 @@ class PhysicsWorld:
         # hinge gear is ±1, so dividing by it is exact)
         base = self.centre + homing
         scale = self.scale
-        drive = self.k_volt * self.supply_v
-        emf = np.where(on, self.k_emf / self.gear, 0.0)  # back-EMF per unit of joint speed
+        drive, per_joint, fric_per_joint = self._drive, self._per_joint, self._fric_per_joint
         explicit = np.zeros(len(servos), dtype=bool)
         explicit[cur] = True  # the current loop cancels back-EMF: applied as a force
-        per_joint = self.share / self.gear  # joint force per N·m of the servo
-        fric_per_joint = self.share / np.abs(self.gear)
-        damping = (self.viscous + np.where(on & ~explicit, self.k_emf, 0.0)) \
-            * fric_per_joint / np.abs(self.gear)
-        m.dof_damping[self.dof] = damping
-        m.dof_damping[self.twin_dof] = damping[self.twin]
+        key = (on.tobytes(), explicit.tobytes())
+        if key != self._damping_key:  # which servos brake by back-EMF changed: new damping
+            self._damping_key = key
+            self._emf = np.where(on, self.k_emf / self.gear, 0.0)  # per unit of joint speed
+            damping = (self.viscous + np.where(on & ~explicit, self.k_emf, 0.0)) \
+                * fric_per_joint / np.abs(self.gear)
+            m.dof_damping[self.dof] = damping
+            m.dof_damping[self.twin_dof] = damping[self.twin]
+        emf = self._emf
         qadr, dof = self._qadr_index, self._dof_index
         dt, twin, twin_dof, monitor = self.dt, self.twin, self.twin_dof, self.monitor
         # The same arithmetic as one numpy expression per quantity, with the work that is
@@ -332,7 +346,6 @@ class PhysicsWorld:
         # each numpy call on ~40 values costs about what its arithmetic does. The servos in
         # current-based position mode (the gripper) are few: plain floats.
         all_on, any_stuck = bool(on.all()), bool(stuck.any())
-        lower = -limit
         gripper = [(int(k), float(goal_units[j]), float(self.amp_unit[k]), float(self.kt[k]),
                     float(self.k_emf[k]), float(self.gear[k]), float(drive[k]),
                     float(limit[k] / PWM_FULL)) for j, k in enumerate(cur)]
@@ -417,6 +430,8 @@ class PhysicsWorld:
     def _jams(self, jammed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(qpos addresses, dof addresses, positions) of the joints of jammed servos: each
         held where it was when its servo jammed (fault ``jam``)."""
+        if not self._jammed and not jammed.any():
+            return _NO_PINS
         for k in np.flatnonzero(jammed):
             if int(k) not in self._jammed:
                 adr = [int(self.qadr[k])] + [int(self.twin_qadr[i]) for i in

@@ -81,9 +81,11 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 OVERLOAD_AFTER_S = 1.0
 
 @functools.cache
-def _limit_name(name: str) -> tuple[str, bool]:
-    """A `Register.limits` name: (the register, whether its value is negated)."""
-    return name.lstrip("-"), name.startswith("-")
+def _limit_names(limits: tuple[str, str]) -> tuple[tuple[str, bool], tuple[str, bool]]:
+    """`Register.limits` read: for the lower and the upper bound, (the register, whether its
+    value is negated)."""
+    lo, hi = limits
+    return (lo.lstrip("-"), lo.startswith("-")), (hi.lstrip("-"), hi.startswith("-"))
 
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
@@ -436,17 +438,12 @@ class EmulatedServo:
         elif reg.min is not None and reg.max is not None and not reg.min <= value <= reg.max:
             return ErrorCode.DATA_RANGE
         if reg.limits is not None:
-            lo_name, hi_name = reg.limits
-            lo = self._limit_value(lo_name, new)
-            hi = self._limit_value(hi_name, new)
-            if not lo <= value <= hi:
+            (lo_name, lo_negated), (hi_name, hi_negated) = _limit_names(reg.limits)
+            lo = new[lo_name] if lo_name in new else self._raw(lo_name)
+            hi = new[hi_name] if hi_name in new else self._raw(hi_name)
+            if not (-lo if lo_negated else lo) <= value <= (-hi if hi_negated else hi):
                 return ErrorCode.DATA_LIMIT
         return ErrorCode.NONE
-
-    def _limit_value(self, name: str, new: dict[str, int]) -> int:
-        name, negate = _limit_name(name)
-        value = new[name] if name in new else self._raw(name)
-        return -value if negate else value
 
     def _indirect_target(self, address: int) -> int | None:
         pointer = self._indirect.get(address)
@@ -506,7 +503,8 @@ class EmulatedServo:
 
     def _check_overload(self, dt: float) -> None:
         """An external torque above stall torque for OVERLOAD_AFTER_S latches Overload."""
-        if self.torque_on and abs(self.external_torque_nm) > self.spec.stall_torque_nm:
+        if (self.external_torque_nm and self.memory[self._at.torque_enable] == 1
+                and abs(self.external_torque_nm) > self.spec.stall_torque_nm):
             self._overloaded_s += dt
             if self._overloaded_s >= OVERLOAD_AFTER_S:
                 self.memory[self._at.hardware_error] |= HardwareError.OVERLOAD
@@ -516,8 +514,10 @@ class EmulatedServo:
             self._overloaded_s = 0.0
 
     def _watchdog_deadline(self) -> float | None:
+        if self.memory[self._at.torque_enable] != 1:
+            return None
         wd = self._raw("Bus Watchdog")
-        if wd < 1 or not self.torque_on:
+        if wd < 1:
             return None
         return self._last_instruction_t + wd * BUS_WATCHDOG_UNIT_S
 
@@ -550,7 +550,7 @@ class EmulatedServo:
         if dt <= 0:
             return
         mode = self.memory[self._at.operating_mode]
-        if not self.torque_on:
+        if self.memory[self._at.torque_enable] != 1:
             self._vel = 0.0
             self._acc = 0.0
             return
@@ -581,10 +581,12 @@ class EmulatedServo:
         return 0b11 if reaches_vmax else 0b10  # trapezoid / triangle
 
     def _moving(self) -> bool:
-        if not self.torque_on:
+        mem, at = self.memory, self._at
+        if mem[at.torque_enable] != 1:
             return False
-        if self.memory[self._at.operating_mode] in _POSITION_MODES:
-            return abs(self._raw("Goal Position") - self._pos) > 1e-6 or abs(self._vel) > 1e-6
+        if mem[at.operating_mode] in _POSITION_MODES:
+            goal = self._goal_position.layout.unpack_from(mem, self._goal_position.address)[0]
+            return abs(goal - self._pos) > 1e-6 or abs(self._vel) > 1e-6
         return abs(self._vel) > 1e-6
 
     # ------------------------------------------------------------------ present values
