@@ -39,6 +39,29 @@ BANDWIDTH_HZ = 5.0
 NEAR_M = 0.01
 
 
+def reach_table(trunk, plan) -> list[str]:
+    """For each point a wrap could start from: the arc P_first..P_N would cover around the
+    apple (each segment covers l_i / (r + w_i) of its ring, the flesh 4 mm off the food) and
+    whether the trunk up to P_first reaches the nearest point of its ring (at the height where
+    its flesh clears the table) from the root."""
+    model = trunk.model
+    c = np.asarray(plan.food_start_m, dtype=float)
+    r, top = plan.food.radius_m, plan.table.top_z_m
+    w, lengths, p0 = model.radii, model.lengths, model.base_position
+    along = np.concatenate([[0.0], np.cumsum(lengths)])
+    rows = []
+    for first in range(model.n // 4, model.n - 2):
+        ring = r + (w[first:-1] + w[first + 1:]) / 2 + 0.004
+        arc = np.degrees((lengths[first:] / ring).sum())
+        toward = (c[:2] - p0[:2]) / np.linalg.norm(c[:2] - p0[:2])
+        near = np.append(c[:2] - toward * (r + w[first] + 0.004),
+                         max(c[2], top + w[first] + 0.006))
+        need = float(np.linalg.norm(near - p0))
+        rows.append(f"| P{first} | {w[first] * 1000:.0f} | {arc:.0f}° | {need:.3f} | "
+                    f"{along[first]:.3f} | {'yes' if along[first] >= need else 'no'} |")
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "results" / "wrap-ideal.md")
@@ -126,7 +149,17 @@ starts:
 - the apple's highest rise above where it lay: {highest * 1000:.1f} mm (lifted: > 10 mm)
 - closest to the mouth: {closest * 1000:.0f} mm; at the end it lies {moved * 1000:.0f} mm from
   where it was, {(final[2] - rest[2]) * 1000:+.1f} mm in height
-"""
+
+## Which wrap could hold it
+
+Friction holds the apple only between flesh on opposite sides of it, more than 180° around it.
+A wrap from P_first to the tip covers, around the apple, each segment's length over the radius
+of its ring (r + w + 4 mm); P_first must also reach that ring from the root (its nearest point,
+with the flesh clear of the table top):
+
+| wrap from | flesh w mm | arc around the apple | P_first needs m | trunk up to it m | reaches |
+|---|---|---|---|---|---|
+""" + "\n".join(reach_table(trunk, plan)) + "\n"
     args.out.write_text(text)
     print(text)
 

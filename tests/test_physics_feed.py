@@ -1,10 +1,12 @@
 """The must-show of issue 13: the README's apple feed in physics, through the real SDK on the
 physics emulator's pty, ends with the apple in the mouth, moved there by contacts only.
 
-It does not yet (docs/physics.md, "What physics shows about today's feeds": the shipped
-trunk's wrap covers about 85° of the apple and its flesh cannot get under the apple's equator
-on a table, so no squeeze holds it). The test is kept, strict: the day a trunk, a wrap or a
-grasp makes it pass, the mark must go.
+It does not (docs/physics.md, "What physics shows about today's feeds"): the shipped trunk's
+wrap presses on the apple from one side only (about 85° of it), and friction holds a ball only
+between flesh on opposite sides. Played by ideal servos the same plan fails the same way
+(benchmarks/wrap_ideal.py), and no wrap of this trunk reaches more than 137° around the
+table's apple. The test is kept, strict: the day a trunk, a wrap or a grasp makes it pass, the
+mark must go.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ pytest.importorskip("mujoco")
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the shipped trunk's wrap cannot hold an apple by friction "
-                   "(docs/physics.md)")
+                   reason="the shipped trunk's wrap presses on the apple from one side only: "
+                   "friction cannot hold it (docs/physics.md)")
 def test_the_apple_feed_in_physics_ends_in_the_mouth(tmp_path):
     res = subprocess.run([sys.executable, "-m", "trunkbot", "feed", "apple", "--scene", "table",
                           "--dry-run", "--physics", "--json", "--no-progress"],

@@ -562,11 +562,12 @@ class Chain:
                                            Instruction.STATUS]))
         crc = crc16(packet)
         for s, err, data in blocks:
-            block = bytes([err, s.id]) + data
+            block = bytes((err, s.id)) + data
             packet += block
             crc = crc16(block, crc)  # running CRC of the packet so far
-            packet += bytes([crc & 0xFF, crc >> 8])
-            crc = crc16(packet[-2:], crc)
+            tail = bytes((crc & 0xFF, crc >> 8))
+            packet += tail
+            crc = crc16(tail, crc)
         first = blocks[0][0]
         if self.faults.take_drop():
             return []

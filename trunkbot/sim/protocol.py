@@ -70,7 +70,7 @@ crc16_buypass = crcmod.predefined.mkPredefinedCrcFun("crc-16-buypass")
 def crc16(data: bytes | bytearray, crc: int = 0) -> int:
     """Dynamixel CRC-16 of ``data``, continuing from ``crc`` (0 for a new packet): the
     e-manual's CRC-16/BUYPASS (polynomial 0x8005, MSB first), computed by crcmod."""
-    return crc16_buypass(bytes(data), crc)
+    return crc16_buypass(data if type(data) is bytes else bytes(data), crc)
 
 
 def stuff(body: bytes | bytearray) -> bytes:

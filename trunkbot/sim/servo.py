@@ -292,6 +292,10 @@ class EmulatedServo:
         regs, error = self._registers_covering(address, len(data))
         if error:
             return error
+        if len(regs) == 1:  # most writes: one register (a goal)
+            reg = regs[0]
+            value = reg.layout.unpack_from(data, reg.address - address)[0]
+            return self._check_one(reg, value, {reg.name: value})
         values = {reg.name: reg.layout.unpack_from(data, reg.address - address)[0]
                   for reg in regs}
         for reg in regs:
