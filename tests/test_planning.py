@@ -225,6 +225,32 @@ def test_optimise_path_clears_a_blocked_straight_line():
         assert gap[1:].min() >= 0.01 - 2e-4
 
 
+def test_a_leg_from_a_pose_cleared_just_to_its_requirement_is_taken():
+    """A pose moved clear (a cleared keyframe, a lift by least squares) may keep only a
+    fraction of a millimetre beyond the clearance; a leg from it, moving away, must still be
+    found (the spline's margin there can be no larger than the pose's own)."""
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[:, 1] = 0.25
+    b = -a
+    mid = model.fk(np.zeros((model.n, 2)))
+    tip_a, tip_b = model.fk(a)[-1], model.fk(b)[-1]
+    out = (tip_a - tip_b) / np.linalg.norm(tip_a - tip_b)  # the tip moves away from it
+    spare = 0.0002
+    r = 0.02
+    post = Ball("post", mid[6], 0.015)
+    centre = tip_a + out * (model.radii[-1] + r + 0.01)
+    for _ in range(3):  # moved out until the pose keeps just `spare` beyond the clearance
+        w = World(model, Table(-5.0), [post, Ball("behind", centre, r)], 0.01)
+        centre = centre + out * (spare - w.worst(a[None])[0])
+    w = World(model, Table(-5.0), [post, Ball("behind", centre, r)], 0.01)
+    assert 0.0 <= w.worst(a[None])[0] <= spare + 1e-6
+    res = optimise.optimise_path(w, np.linspace(a, b, 8))
+    assert res.clear
+    path = optimise.spline_samples(res.poses, 0.005)
+    assert float(w.worst(path).min()) >= -1e-4
+
+
 @pytest.mark.parametrize("curve", ["linear", "spline"])
 def test_toppra_timing_is_within_the_limits_and_rests_at_the_ends(curve):
     model = THESIS

@@ -4,7 +4,7 @@ space, then OMPL's path simplifier (shortcutting and smoothing).
 The state space is the 2N joint angles within their limits; a state is valid when every
 margin of the leg's `collision.World` is >= 0 at it, and OMPL checks motions between states
 at ``RESOLUTION`` of the space's extent. Bounded: ``CHECKS`` state checks per leg (and
-``TIME_S``), with OMPL's random numbers seeded once per process.
+``TIME_S`` of CPU time), with OMPL's random numbers seeded once per process.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from trunkbot.planning.collision import World
 log = logging.getLogger(__name__)
 
 CHECKS = 20_000  # validity checks per leg: the budget (a count, not a time: a busy machine
-TIME_S = 3.0  # gets the same answer); and a wall-clock cap on top
+TIME_S = 3.0  # gets the same answer); and a cap on the process's CPU time on top (a wall-clock
+# cap cut the search short on a loaded machine: a leg planned or not with the load)
 SIMPLIFY_S = 0.2
 RESOLUTION = 0.005  # of the state space's extent, between checked states of a motion
 SEED = 9
@@ -88,9 +89,9 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         start[i], goal[i] = float(x), float(y)
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(og.RRTConnect(si))
-    deadline = time.monotonic() + TIME_S
+    deadline = time.process_time() + TIME_S
     solved = ss.solve(ob.PlannerTerminationCondition(
-        lambda: checks[0] > CHECKS or time.monotonic() > deadline))
+        lambda: checks[0] > CHECKS or time.process_time() > deadline))
     if not solved or not ss.haveExactSolutionPath():
         log.debug("sampling: no path in %.1f s", TIME_S)
         return None
