@@ -24,6 +24,29 @@ def _q(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
+_TOO_SHORT: dict[tuple[str, str], bool] = {}
+
+
+def too_short(trunk: str, food: str) -> bool:
+    """Does the trunk's own rule refuse this food's grasp wherever it is (a wrap on a trunk
+    whose wrapping end is too short: `trunkbot.behaviors.wrap_reach`, reason
+    ``too_short_to_wrap``)? What the CLI and the library refuse before any solving."""
+    if (trunk, food) not in _TOO_SHORT:
+        import trunkbot
+        from trunkbot.behaviors.foods import load_foods
+        from trunkbot.behaviors.wrap_reach import check_wrap
+        from trunkbot.errors import PlanError
+        kind = load_foods().foods[food]
+        short = False
+        if kind.grasp == "wrap":
+            try:
+                check_wrap(trunkbot.load(None if trunk == "thesis" else trunk).model, kind)
+            except PlanError:
+                short = True
+        _TOO_SHORT[(trunk, food)] = short
+    return _TOO_SHORT[(trunk, food)]
+
+
 def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
     out = []
     for p in todo:
@@ -34,8 +57,12 @@ def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
         o = oracle.get(k, {})
         pose = bool(o.get("exists", False))
         start = o.get("rest", "") == ""
-        # "exists": feasible — a grasp pose, and a resting trunk clear of the scene
-        out.append({**p, **row, "pose": pose, "start": start, "exists": pose and start})
+        inside = "into the" in o.get("rest", "")  # the resting trunk in the table/items/head
+        rule = too_short(p["trunk"], p["food"])
+        # "exists": feasible — a grasp pose, a resting trunk clear of the scene, and a grasp
+        # the trunk's own rule allows
+        out.append({**p, **row, "pose": pose, "start": start, "inside": inside, "rule": rule,
+                    "exists": pose and start and not rule})
     return out
 
 
@@ -70,6 +97,8 @@ def summary(rows: list[dict]) -> dict:
     return {
         "n": len(rows), "exists": len(ex), "pose": len(pose),
         "blocked": sum(r["pose"] and not r["start"] for r in rows),
+        "inside": sum(r["pose"] and r["inside"] for r in rows),
+        "rule": sum(r["pose"] and r["start"] and r["rule"] for r in rows),
         "planned_where_exists": sum(r["reason"] == "planned" for r in ex),
         "planned_where_pose": sum(r["reason"] == "planned" for r in pose),
         "planned": len(planned), "clean": len(checked_ok),
@@ -93,9 +122,12 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
         "Each planner's rows were measured in the run named in its section (its time, commit "
         "and load average). The grasp-pose solver and the collision checker are tests/oracle/ "
         "(independent of trunkbot's IK and planner; flesh = tapered capsules). *Feasible* = "
-        "the solver finds a valid grasp pose and the resting trunk, where every feed starts, "
+        "the solver finds a valid grasp pose, the resting trunk, where every feed starts, "
         "is clear of the scene (tests/oracle/start.py; where it is not, the first sample of "
-        "any motion breaks the clearance, so no plan can be clean). *Coverage* = plans / "
+        "any motion breaks the clearance, so no plan can be clean; *inside*: the resting "
+        "trunk is in the table, an impossible scene), and the trunk's own rule allows the "
+        "grasp (a wrap needs 4 joints in the wrapping end: prototype8's wraps are refused "
+        "as `too_short_to_wrap` by `plan`, `feed` and the library alike). *Coverage* = plans / "
         "feasible placements (target >= 95 %); also given over all placements with a grasp "
         "pose. "
         "*Clean* = plans the checker finds no fault in: no flesh closer than the trunk's "
@@ -107,11 +139,13 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
     trunks = list(dict.fromkeys(p["trunk"] for p in todo))
     # -- headline --------------------------------------------------------------------------
     lines += ["## Summary", "",
-              "| planner | trunk | placements | grasp pose exists | of those, rest not clear | "
+              "| planner | trunk | placements | grasp pose exists | of those, rest not clear "
+              "(of which the trunk is inside the table) | of the rest, a wrap the trunk is too "
+              "short for | "
               "feasible | coverage (of feasible) | coverage (of grasp pose exists) | planned | "
               "clean plans | time per feed median / p95 (s) | planned feeds median / p95 (s) | "
               "stability median / p95 / max (°) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         for trunk in trunks:
             rows = [r for r in _joined(todo, oracle, run) if r["trunk"] == trunk]
@@ -119,8 +153,9 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
                 continue
             s = summary(rows)
             lines.append(
-                f"| {run['label']} | {trunk} | {s['n']} | {s['pose']} | {s['blocked']} | "
-                f"{s['exists']} | {_pct(s['planned_where_exists'], s['exists'])} | "
+                f"| {run['label']} | {trunk} | {s['n']} | {s['pose']} | {s['blocked']} "
+                f"({s['inside']}) | {s['rule']} | {s['exists']} | "
+                f"{_pct(s['planned_where_exists'], s['exists'])} | "
                 f"{_pct(s['planned_where_pose'], s['pose'])} | {s['planned']} | "
                 f"{_pct(s['clean'], s['planned'])} | {s['t_med']:.2f} / {s['t_p95']:.2f} | "
                 f"{s['tp_med']:.2f} / {s['tp_p95']:.2f} | {s['stab_med']:.1f} / "
@@ -200,19 +235,23 @@ def _confusion(rows: list[dict]) -> list[str]:
     def outcome(r: dict) -> str:
         if r["reason"] == "planned":
             return "planned"
-        if r["reason"] in ("out_of_reach", "rest_blocked"):
+        if r["reason"] in ("out_of_reach", "rest_blocked", "too_short_to_wrap"):
             return f"refused: {r['reason']}"
         return "refused: other"
 
     def truth(r: dict) -> str:
-        return "feasible" if r["exists"] else "blocked" if r["pose"] else "none"
+        return ("feasible" if r["exists"] else "blocked" if r["pose"] and not r["start"]
+                else "rule" if r["pose"] else "none")
 
     c = Counter((outcome(r), truth(r)) for r in rows)
     lines = ["", "Agreement of the planner with the independent solver and start check:", "",
              "| planner \\ oracle | grasp pose, rest clear (feasible) | grasp pose, rest not "
-             "clear | no grasp pose found |", "|---|---|---|---|"]
-    for o in ("planned", "refused: out_of_reach", "refused: rest_blocked", "refused: other"):
-        lines.append(f"| {o} | {c[(o, 'feasible')]} | {c[(o, 'blocked')]} | {c[(o, 'none')]} |")
+             "clear | grasp pose, the trunk's rule refuses the grasp | no grasp pose found |",
+             "|---|---|---|---|---|"]
+    for o in ("planned", "refused: out_of_reach", "refused: rest_blocked",
+              "refused: too_short_to_wrap", "refused: other"):
+        lines.append(f"| {o} | {c[(o, 'feasible')]} | {c[(o, 'blocked')]} | "
+                     f"{c[(o, 'rule')]} | {c[(o, 'none')]} |")
     oor = [r for r in rows if r["reason"] == "out_of_reach"]
     agree = sum(not r["pose"] for r in oor)
     blocked = [r for r in rows if not r["start"]]
