@@ -173,11 +173,14 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
+    if path is None:  # a second, independent try: the same leg grown from its other end
+        back = sampling.plan(world, b, a)
+        path = None if back is None else back[::-1]
     if path is not None:
         part = _as_timed(world, scene, opt.optimise_path(world, path, own_turns=False))
         if part is not None:
             return part
-    tried.append(f"{what}: {sampling.describe()}")
+    tried.append(f"{what}: {sampling.describe()}, from either end")
     return None
 
 
