@@ -29,8 +29,7 @@ MUTANTS = ROOT / "mutants"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.toml"
 EARLIER = ROOT / "benchmarks" / "results" / "mutation-earlier.txt"
 # A uniform random sample of a target's mutants, when the machine could not run them all.
-SAMPLES = {"trunkbot/controller.py":
-           ROOT / "benchmarks" / "results" / "mutation-controller-sample.txt"}
+SAMPLES: dict[str, Path] = {}
 
 # target: (meta file, mutant-name prefixes)
 TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {

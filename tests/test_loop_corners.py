@@ -14,9 +14,11 @@ from test_safety_fast import goals_of, within_limits_on_the_emulator
 
 import trunkbot
 from trunkbot.controller import Controller
+from trunkbot.errors import BusError
 from trunkbot.gripper import GripperDriver, attach, close_ends
 from trunkbot.hardware.bus import DynamixelBus
 from trunkbot.hardware.joint_map import JointMap
+from trunkbot.hardware.ticks import RAD_PER_TICK
 from trunkbot.motion.trajectory import Phase, Trajectory
 from trunkbot.safety import stage_limits
 from trunkbot.sim.clock import VirtualClock
@@ -233,3 +235,122 @@ def test_a_fault_after_the_grippers_wait_brakes_from_where_the_plan_has_got_to()
     asked, _, began_too, braked_too = run(round(began - 0.01, 2))
     assert asked.interrupted and began_too == began
     assert braked.shape == braked_too.shape and np.array_equal(braked, braked_too)
+
+
+def test_a_host_pause_counts_the_deadlines_it_made_the_loop_miss():
+    """A 0.3 s host pause swallows 30 cycles' deadlines: the loop, late from then on until it
+    has caught up, counts every cycle that ended after its deadline."""
+    with emulated() as (bus, _, clock):
+        c = ctl(bus, clock)
+        c.on_cycle = lambda t, q, ph: clock.advance(0.3) if abs(t - 0.6) < 1e-9 else None
+        report = c.run(move())
+    assert report.completed
+    assert 30 <= report.loop.missed <= 60
+
+
+def test_a_start_within_half_a_tick_of_the_motion_needs_no_ease_in():
+    """The servos report whole ticks: a motion that starts 0.4 tick from where they stand
+    starts at once (the first goal rounds to where they are), with no ease-in."""
+    first = np.zeros((N, 2))
+    first[2, 0] = 0.4 * RAD_PER_TICK
+    t = np.linspace(0.0, 0.5, 51)
+    with emulated() as (bus, _, clock):
+        report = ctl(bus, clock).run(
+            Trajectory(t, np.repeat(first[None], t.size, 0), (Phase("still", 0.0, 0.5),))
+        )
+    assert report.completed and report.ease_in_s == 0.0
+    assert report.telemetry.phase[0] == "still" and report.loop.cycles == t.size
+
+
+def test_the_reported_cycle_times_are_those_of_the_recorded_cycles():
+    """The loop's report: the longest cycle and the 99th percentile of the cycle times the
+    telemetry recorded (the 99th, so that one slow cycle does not hide the rest)."""
+    with emulated() as (bus, _, clock):
+        report = ctl(bus, clock).run(move())
+    ms = report.telemetry.cycle_ms
+    assert math.isclose(report.loop.max_cycle_ms, float(ms.max()))
+    assert math.isclose(report.loop.p99_cycle_ms, float(np.percentile(ms, 99)))
+    assert report.loop.p99_cycle_ms < report.loop.max_cycle_ms
+
+
+def test_a_start_further_than_half_a_tick_is_eased_in():
+    first = np.zeros((N, 2))
+    first[2, 0] = 1.5 * RAD_PER_TICK
+    t = np.linspace(0.0, 0.5, 51)
+    with emulated() as (bus, _, clock):
+        report = ctl(bus, clock).run(
+            Trajectory(t, np.repeat(first[None], t.size, 0), (Phase("still", 0.0, 0.5),))
+        )
+    assert report.completed and report.ease_in_s >= 0.1
+    assert report.telemetry.phase[0] == "ease-in"
+
+
+def test_each_cycle_lasts_its_bus_traffic_and_the_hook_sees_its_present_pose():
+    """In virtual time a cycle lasts what its bus traffic takes on the wire: more than one
+    Sync Write and one Fast Sync Read (about 1 ms at 1 Mbaud), less than the 10 ms period.
+    ``on_cycle`` (the recorder's hook) gets each cycle's present pose, as the telemetry."""
+    seen = []
+    with emulated() as (bus, _, clock):
+        c = ctl(bus, clock)
+        c.on_cycle = lambda t, q, ph: seen.append(np.array(q))
+        report = c.run(move())
+    ms = report.telemetry.cycle_ms
+    assert (ms > 1.0).all() and (ms < 10.0).all()
+    assert np.array_equal(np.array(seen), report.telemetry.present)
+
+
+class _NoDiagnosis:
+    """The real bus without ``diagnose_silence`` (only the loop's Bus protocol): every read
+    from the ``dead_from``-th fails."""
+
+    def __init__(self, bus, dead_from: int) -> None:
+        self.bus, self.dead_from, self.reads = bus, dead_from, 0
+
+    def read_present(self, diagnose: bool = True):
+        self.reads += 1
+        if self.reads >= self.dead_from:
+            raise BusError("no reply to the Fast Sync Read")
+        return self.bus.read_present(diagnose)
+
+    def write_goals(self, ticks):
+        self.bus.write_goals(ticks)
+
+    def read_health(self):
+        return self.bus.read_health()
+
+    def read_health_step(self, handle: bool = True, diagnose: bool = True):
+        return self.bus.read_health_step(handle, diagnose)
+
+
+def test_a_lost_line_on_a_bus_that_cannot_diagnose_still_stops_the_run_saying_so():
+    with emulated() as (bus, _, clock):
+        report = Controller(_NoDiagnosis(bus, 60), JM, clock, SPEED, ACCEL).run(move())
+    assert not report.completed and not report.interrupted
+    assert report.stopped == (
+        "communication lost for more than 0.25 s: no reply to the Fast Sync Read"
+    )
+    assert report.telemetry.phase[-1] == "stopping"
+
+
+def test_a_diagnosis_that_fails_too_leaves_the_report_of_the_loss():
+    class Undiagnosable(_NoDiagnosis):
+        def diagnose_silence(self):
+            raise BusError("the port is gone as well")
+
+    with emulated() as (bus, _, clock):
+        report = Controller(Undiagnosable(bus, 60), JM, clock, SPEED, ACCEL).run(move())
+    assert report.stopped.startswith("communication lost for more than 0.25 s: ")
+    assert "port is gone" not in report.stopped
+
+
+def test_a_port_that_fails_at_the_first_goal_is_a_fault_at_time_zero():
+    from trunkbot.errors import PortFailure
+
+    class DeadPort(_NoDiagnosis):
+        def write_goals(self, ticks):
+            raise PortFailure("emulated-chain: the serial port failed during a Sync Write")
+
+    with emulated() as (bus, _, clock):
+        report = Controller(DeadPort(bus, 10**6), JM, clock, SPEED, ACCEL).run(move())
+    assert report.telemetry.t_s.size == 0
+    assert report.telemetry.events == [(0.0, "fault", report.stopped)]
