@@ -7,9 +7,14 @@
     nice .venv/bin/python benchmarks/feed_port.py --scenes-only --patient-bus   # pty, loaded
 
 For every item of every built-in scene, and for the feeding benchmark's placements
-(`benchmarks/feeding.py`'s generator, the default trunk's) that are within reach — the
-independent oracle (tests/oracle/) finds a grasp pose there, read from its cache
-benchmarks/results/feeding-grasp-poses.json — it runs, as a user would:
+(`benchmarks/feeding.py`'s generator, the default trunk's) that are within reach of this
+trunk, it runs, as a user would the two steps below. Within reach: the independent oracle
+(tests/oracle/) finds a grasp pose there (its cache benchmarks/results/feeding-grasp-poses.json)
+AND one that the trunk's servos hold with the food, at or below ``mass.max_load_fraction`` of
+stall torque (tests/oracle/load.py: a static load from the servo data's masses, its own
+kinematics and its own search; cached in benchmarks/results/feeding-holdable-poses.json).
+A placement with a grasp pose but none that the servos hold is out of reach of this trunk
+(counted apart, not planned):
 
 1. ``trunkbot plan FOOD (--scene S | --at X Y Z) --load-check refuse --json`` (with
    ``--feed-only`` this step is left out: feed's own plan, the same call, says the same);
@@ -46,6 +51,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "tests"))  # the independent oracle
 
 import feeding  # noqa: E402  (the benchmark's placement generator)
 from feeding_report import key_of  # noqa: E402
@@ -79,6 +85,56 @@ def benchmark_placements(every: int) -> tuple[list[dict], int, int]:
                          f"{key_of(unknown[0])}); run benchmarks/feeding.py --every {every}")
     reach = [p for p in todo if rows[key_of(p)]["exists"]]
     return reach, len(todo), len(reach)
+
+
+HOLD_CACHE = RESULTS / "feeding-holdable-poses.json"
+
+
+def hold_version(config: str | None) -> str:
+    """The oracle files and the trunk's masses that the holdable answers depend on."""
+    import hashlib
+
+    from oracle.load import mass_spec
+
+    import trunkbot
+
+    h = hashlib.sha256()
+    for name in ("spec.py", "kinematics.py", "collision.py", "grasp_pose.py", "load.py"):
+        h.update((ROOT / "tests" / "oracle" / name).read_bytes())
+    ms = mass_spec(trunkbot.load(config).model.config)
+    for a in (ms.segment_kg, ms.stall_nm, np.array([ms.tip_kg, ms.limit])):
+        h.update(np.round(a, 9).tobytes())
+    return h.hexdigest()[:12]
+
+
+def holdable_rows(todo: list[dict], config: str | None) -> dict[str, dict]:
+    """Per placement (key_of): does the oracle find a grasp pose the servos hold?"""
+    from oracle.load import holdable, mass_spec
+    from oracle.spec import load_spec
+
+    import trunkbot
+
+    version = hold_version(config)
+    cache: dict = {}
+    if HOLD_CACHE.exists():
+        raw = json.loads(HOLD_CACHE.read_text())
+        if raw.get("version") == version:
+            cache = raw["rows"]
+    missing = [p for p in todo if key_of(p) not in cache]
+    if missing:
+        spec = load_spec(config)
+        mass = mass_spec(trunkbot.load(config).model.config)
+        foods = load_foods()
+        print(f"holdable grasp poses: {len(missing)} placements ...", file=sys.stderr)
+        for p in missing:
+            food = foods.food(p["food"])
+            r = holdable(spec, mass, feeding._scene(np.array(p["pos"]), food.radius_m),
+                         food.grasp, food.mass_kg)
+            cache[key_of(p)] = {"exists": r.exists, "holdable": r.holdable,
+                                "fraction": r.fraction, "held_fraction": r.held_fraction,
+                                "worst": r.worst, "torque_nm": r.torque_nm}
+        HOLD_CACHE.write_text(json.dumps({"version": version, "rows": cache}, indent=0))
+    return cache
 
 
 def scene_placements() -> list[dict]:
@@ -208,7 +264,9 @@ def report(rows: list[dict], meta: dict) -> str:
                           f", and the feeding benchmark's placements for the default trunk "
                           f"(`benchmarks/feeding.py`'s generator; {meta['sample_text']}) where "
                           f"the oracle finds a grasp pose: {meta['in_reach']} of "
-                          f"{meta['sampled']}.")
+                          f"{meta['sampled']}, and one this trunk's servos hold with the food "
+                          f"(tests/oracle/load.py): {meta['holdable']} of those, the "
+                          f"placements within reach.")
              + ("" if meta["config"] is None else f" Config: `{meta['config']}`.")
              + (" The bus: 10 retries, a 2 s Bus Watchdog, a 3 s communication timeout "
                 "(`--patient-bus`)." if meta["patient_bus"] else ""), "",
@@ -237,6 +295,13 @@ def report(rows: list[dict], meta: dict) -> str:
                 why = (r.get("why") or "").replace("|", "/")[:160]
                 lines.append(f"| {r['placement']} | {r['grasp']} | {r['result']} | "
                              f"`{r['reason']}` | {why} |")
+    if meta.get("beyond"):
+        lines += ["", f"Out of reach of this trunk: {len(meta['beyond'])} placements where the "
+                      f"oracle finds a grasp pose but none that the servos hold (its first "
+                      f"pose's worst servo, with the food):", "",
+                  "| placement | worst servo | torque | of stall |", "|---|---|---|---|"]
+        lines += [f"| {b['placement']} | {b['worst']} | {abs(b['torque_nm']):.2f} N·m | "
+                  f"{b['fraction']:.2f} |" for b in meta["beyond"]]
     plan_s = [r["plan_s"] for r in rows]
     feed_s = [r["feed_s"] for r in rows if "feed_s" in r]
     lines += ["", f"Wall time: plan median {float(np.median(plan_s)):.1f} s"
@@ -265,6 +330,9 @@ def main(argv: list[str] | None = None) -> int:
     foods = load_foods()
     every = max(1, args.every)
     bench, sampled, in_reach = benchmark_placements(every)
+    held = {} if args.scenes_only else holdable_rows(bench, args.config)
+    beyond = [p for p in bench if not held.get(key_of(p), {}).get("holdable", True)]
+    bench = [p for p in bench if p not in beyond]
     todo = scene_placements() + ([] if args.scenes_only else bench)
     config = [] if args.config is None else ["--config", args.config]
     if args.patient_bus:
@@ -299,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
                             f"the seeded 1/{every} sample `feeding.py --every {every}` takes"),
             "scenes": len(builtin_scenes()), "sampled": sampled, "in_reach": in_reach,
             "scenes_only": args.scenes_only, "config": args.config,
+            "holdable": len(bench),
+            "beyond": [{"placement": describe_placement(p), **held[key_of(p)]}
+                       for p in beyond],
             "patient_bus": args.patient_bus,
             "wall_min": (time.monotonic() - start) / 60}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -69,6 +69,29 @@ def test_no_servo_holds_a_very_heavy_food() -> None:
     assert e.value.reason == "unsafe_load"
 
 
+def test_a_grid_placement_no_servo_holds_is_left_out_and_named() -> None:
+    # two feeds: the scene's 0.3 kg at 0.1 m (0.31 N·m: an XL330 pair holds it) and a grid
+    # point's 20 kg (19.6 N·m, beyond an XM540-W270's 0.8 x 10.6 N·m). The grid point is out of
+    # reach of any trunk of these servos: left out, named with the torque it would need (the
+    # strongest pair, 2 x 165 g, adds 9.81 x 0.33 x 0.05 N·m); the scene's feed is sized.
+    cfg, model, _ = _one_joint(0.0)
+    ws = Workspace(np.zeros((2, 1, 2)), np.array([0.3, 20.0]), np.array([[0.1, 0.0, 0.0]] * 2),
+                   np.zeros(2), np.array([0, 1]),
+                   [Placement("nut", scene="x"),
+                    Placement("nut", position_m=(0.1, 0.0, 0.0), grid=True)])
+    sizing = size_servos(cfg, model, ws)
+    assert [a.model for a in sizing.axes] == ["XL330-M288", "XL330-M288"]
+    assert len(sizing.beyond) == 1
+    b = sizing.beyond[0]
+    assert (b.placement, b.joint) == (1, 0)
+    assert b.torque_nm == pytest.approx(9.81 * (20.0 * 0.1 + 0.33 * 0.05), rel=1e-6)
+    assert b.fraction == pytest.approx(b.torque_nm / 10.6, rel=1e-6)
+    # the same food where the user asked for it (not a grid point) must be held: exit 3
+    ws.placements[1] = Placement("nut", position_m=(0.1, 0.0, 0.0))
+    with pytest.raises(PlanError, match=r"joint 0.*19\.\d\d N·m"):
+        size_servos(cfg, model, ws)
+
+
 def test_a_joint_stays_on_one_supply_unless_mixing_is_allowed() -> None:
     # 1.0 kg at 0.1 m: 0.98 N·m, beyond an XC330's 0.93. The lightest pair that holds is an
     # XL430-W250 (1.4 N·m, 12 V) on the loaded axis with an 18 g XL330-M288 (5 V) on the

@@ -330,12 +330,16 @@ def _baseline_clearance(model: TrunkModel, traj: Trajectory, food: Food, grasp: 
 
 
 def _holds(model: TrunkModel):
-    """Whether the servos hold poses (K, N, 2) with nothing held: the static load check."""
+    """Whether the servos hold poses (K, N, 2), with ``payload_kg`` of food at ``payload_at``
+    (K, 3) m or nothing held: the static load check."""
     limit = model.config.mass.max_load_fraction
 
-    def holds(poses: np.ndarray) -> bool:
+    def holds(poses: np.ndarray, payload_kg: float = 0.0,
+              payload_at: np.ndarray | None = None) -> bool:
         idx = np.arange(0, len(poses), max(1, LOAD_SAMPLE_EVERY))
-        return worst_load(model, idx.astype(float), poses[idx]).worst_fraction <= limit
+        pk = None if payload_at is None else np.full(idx.size, payload_kg)
+        pa = None if payload_at is None else np.asarray(payload_at)[idx]
+        return worst_load(model, idx.astype(float), poses[idx], pk, pa).worst_fraction <= limit
 
     return holds
 
@@ -488,9 +492,13 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         msg = (f"static load: {load.describe()} (above mass.max_load_fraction "
                f"{model.config.mass.max_load_fraction:.0%})")
         if opt.load_check == "refuse":
-            raise PlanError(f"the servos would not hold this motion: {msg}; lighten the trunk "
-                            f"(mass in the config), use stronger servos, or plan anyway with "
-                            f"--load-check warn", reason="unsafe_load")
+            x, y, z = (f"{v:.3f}" for v in position)
+            raise PlanError(f"the servos would not hold this motion: {msg}; food nearer the "
+                            f"root or lower would help (the trunk held out less far), or "
+                            f"stronger servos at joint {load.joint} (`trunkbot size --at "
+                            f"{food.kind} {x} {y} {z}` sizes for this placement) or a lighter "
+                            f"trunk (mass in the config); or plan anyway with --load-check "
+                            f"warn", reason="unsafe_load")
         if opt.load_check == "warn":
             warnings.append(msg)
 

@@ -24,12 +24,13 @@ from the e-manual.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from trunkbot.behaviors.fit import TOO_WIDE, joint_fit
-from trunkbot.behaviors.load import G
+from trunkbot.behaviors.load import G, segment_masses
 from trunkbot.behaviors.load import tip_mass_kg as tip_mass
 from trunkbot.behaviors.workspace import Workspace
 from trunkbot.config import ROLES, TrunkConfig
@@ -72,6 +73,7 @@ class Sizing:
     supplies: tuple[Supply, ...]
     max_load_fraction: float
     tip_mass_kg: float = 0.0  # the gripper
+    beyond: tuple[Beyond, ...] = ()  # grid placements no catalogue servo holds (not sized for)
 
     @property
     def total_mass_kg(self) -> float:
@@ -101,16 +103,32 @@ def _geometry(model: TrunkModel, ws: Workspace) -> tuple[np.ndarray, np.ndarray,
             np.array([p.pitch_axes for p in poses]))
 
 
+@dataclass(frozen=True)
+class Beyond:
+    """A grid placement no catalogue servo holds: left out of the sizing (out of reach of a
+    buildable trunk), with what its feed would need."""
+
+    placement: int  # index into the workspace's placements
+    joint: int
+    role: str
+    torque_nm: float  # what that servo would hold, the strongest catalogue pair there
+    fraction: float  # of that servo's stall torque
+
+
 def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
                 catalogue: list[str] | None = None, one_supply_per_joint: bool = True,
                 fit_segments: bool = True) -> Sizing:
-    """Choose every joint's servos (tip to root); PlanError (exit 3) when none holds a joint.
+    """Choose every joint's servos (tip to root); PlanError (exit 3) when none holds a joint
+    in a placement that must be held (a scene's, the user's own: not ``Placement.grid``).
+    The benchmark's grid placements are then taken one by one, the least loaded first (the
+    root's gravity moment with the config's own servos), each kept when a sizing still holds
+    it with everything kept before; one that none holds is out of reach of a trunk of these
+    servos (`Sizing.beyond`, with the joint and the torque it would need).
     ``one_supply_per_joint``: a joint's head and pitch servos can share one supply.
     ``fit_segments``: prefer pairs whose bodies fit the segment (`trunkbot.behaviors.fit`).
 
     The gripper (``config.gripper``: its mass at the tip P_N, its servo on a supply) counts.
     """
-    tip_mass_kg = tip_mass(config)
     if config.mass.segments_kg is not None:
         raise ConfigError(f"{config.source}: mass.segments_kg: sizing adds the servos' own "
                           f"masses to mass.structure_kg_per_m; remove segments_kg to size")
@@ -124,14 +142,95 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
                         "size against; check that the foods are within reach of this trunk",
                         reason="out_of_reach")
     pairs = _pairs(names, one_supply_per_joint)
+    geo = _geometry(model, ws)
+    grid = np.array([p.grid for p in ws.placements], dtype=bool)
+
+    def run(mask: np.ndarray) -> Sizing | _Miss:
+        return _size(config, ws, geo, np.flatnonzero(mask), pairs, fit_segments)
+
+    everything = run(np.ones(ws.size, dtype=bool))
+    if isinstance(everything, Sizing):
+        return everything
+    kept = ~grid[ws.where]
+    best: Sizing | None = None
+    if kept.any():
+        out = run(kept)
+        if isinstance(out, _Miss):
+            raise _refusal(config, out, pairs, config.mass.max_load_fraction, fit_segments,
+                           one_supply_per_joint)
+        best = out
+    beyond: list[Beyond] = []
+    for p in _least_loaded_first(config, ws, geo, np.flatnonzero(grid)):
+        own = ws.where == p
+        if not own.any():
+            continue  # not planned
+        out = run(kept | own)
+        if isinstance(out, Sizing):
+            kept, best = kept | own, out
+        else:
+            beyond.append(out.beyond(p, ws.where))
+    if best is None:
+        raise PlanError(f"no servo of the catalogue holds {config.name} at any placement of "
+                        f"the grid; a shorter or thinner trunk would help",
+                        reason="unsafe_load")
+    return dataclasses.replace(best, beyond=tuple(beyond))
+
+
+def _least_loaded_first(config: TrunkConfig, ws: Workspace, geo: tuple[np.ndarray, ...],
+                        places: np.ndarray) -> list[int]:
+    """The placements ``places`` ordered by the largest gravity moment about the root (N·m)
+    in their samples, with the config's own servos."""
+    points = geo[0]
+    masses = segment_masses(config)
+    centres = (points[:, :-1] + points[:, 1:]) / 2
+    moment = np.einsum("snk,n->sk", np.cross(centres - points[:, :1], G), masses)
+    moment += np.cross(points[:, -1] - points[:, 0], tip_mass(config) * G)
+    moment += np.cross(ws.payload_at - points[:, 0], ws.payload_kg[:, None] * G)
+    size = np.linalg.norm(moment, axis=1)
+    worst = {int(p): float(size[ws.where == p].max(initial=0.0)) for p in places}
+    return sorted(worst, key=lambda p: (worst[p], p))
+
+
+@dataclass(frozen=True)
+class _Miss:
+    """Joint ``joint`` that no pair holds, over the samples ``keep``: its gravity torque per
+    sample (``base``, N·m) and per kg the pair adds (``per_kg``), head and pitch."""
+
+    joint: int
+    keep: np.ndarray
+    base: list[np.ndarray]
+    per_kg: list[np.ndarray]
+    pairs: list[tuple[ModelSpec, ModelSpec, float]]
+
+    def strongest(self) -> tuple[ModelSpec, ModelSpec, float]:
+        return max(self.pairs, key=lambda t: min(t[0].stall_torque_nm, t[1].stall_torque_nm))
+
+    def beyond(self, placement: int, where: np.ndarray) -> Beyond:
+        """What the strongest pair would hold in ``placement``'s samples."""
+        head, pitch, added = self.strongest()
+        own = where[self.keep] == placement
+        tau = [np.abs(self.base[r] + added * self.per_kg[r]) for r in range(2)]
+        frac = [tau[0] / head.stall_torque_nm, tau[1] / pitch.stall_torque_nm]
+        worst = np.where(own, np.maximum(frac[0], frac[1]), -1.0)
+        s = int(np.argmax(worst))
+        r = int(frac[1][s] > frac[0][s])
+        return Beyond(placement, self.joint, ROLES[r], float(tau[r][s]), float(frac[r][s]))
+
+
+def _size(config: TrunkConfig, ws: Workspace, geo: tuple[np.ndarray, ...], keep: np.ndarray,
+          pairs: list[tuple[ModelSpec, ModelSpec, float]], fit_segments: bool
+          ) -> Sizing | _Miss:
+    """One pass from the tip to the root over the samples ``keep``: the sizing, or the first
+    joint that no pair holds."""
+    tip_mass_kg = tip_mass(config)
     limit = config.mass.max_load_fraction
     n = config.n_joints
     structure = config.mass.structure_kg_per_m * np.asarray(config.lengths_m, dtype=float)
-    points, head_axes, pitch_axes = _geometry(model, ws)
+    points, head_axes, pitch_axes = (a[keep] for a in geo)
     centres = (points[:, :-1] + points[:, 1:]) / 2  # (S, N, 3)
     # moment of everything beyond P_(i+1)'s segment, kept as sums: Σ c_k × F_k and Σ F_k
-    fp = ws.payload_kg[:, None] * G  # (S, 3)
-    m_sum = np.cross(ws.payload_at, fp) + np.cross(points[:, -1], tip_mass_kg * G)
+    fp = ws.payload_kg[keep, None] * G  # (S, 3)
+    m_sum = np.cross(ws.payload_at[keep], fp) + np.cross(points[:, -1], tip_mass_kg * G)
     f_sum = fp + tip_mass_kg * G
     masses = np.zeros(n)
     chosen: list[AxisChoice] = []
@@ -156,14 +255,13 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
                         if fit_segments else (False, 0.0))
                 holding.append((rank, added, worst, head, pitch, tau, frac))
         if not holding:
-            raise _refusal(config, i, pairs, base, per_kg, limit,
-                           fit_segments, one_supply_per_joint)
+            return _Miss(i, keep, base, per_kg, pairs)
         _, added, _, head, pitch, tau, frac = min(holding, key=lambda h: h[:3])
         masses[i] = structure[i] + added
         for r, spec in enumerate((head, pitch)):
             s = int(np.argmax(frac[r]))
             chosen.append(AxisChoice(i, ROLES[r], spec.name, spec.mass_per_axis_kg,
-                                     float(frac[r][s]), float(abs(tau[r][s])), s))
+                                     float(frac[r][s]), float(abs(tau[r][s])), int(keep[s])))
         f_i = masses[i] * G
         m_sum = m_sum + np.cross(centres[:, i], f_i)
         f_sum = f_sum + f_i
@@ -178,12 +276,11 @@ def size_servos(config: TrunkConfig, model: TrunkModel, ws: Workspace,
     return Sizing(tuple(chosen), masses, supplies(chosen + extra), limit, tip_mass_kg)
 
 
-def _refusal(config: TrunkConfig, joint: int, pairs: list[tuple[ModelSpec, ModelSpec, float]],
-             base: list[np.ndarray], per_kg: list[np.ndarray], limit: float,
-             fit_segments: bool = False, one_supply_per_joint: bool = False) -> PlanError:
-    strongest = max((p for p in pairs), key=lambda t: min(t[0].stall_torque_nm,
-                                                          t[1].stall_torque_nm))
-    head, pitch, added = strongest
+def _refusal(config: TrunkConfig, miss: _Miss, pairs: list[tuple[ModelSpec, ModelSpec, float]],
+             limit: float, fit_segments: bool = False, one_supply_per_joint: bool = False
+             ) -> PlanError:
+    joint, base, per_kg = miss.joint, miss.base, miss.per_kg
+    head, pitch, added = miss.strongest()
     need = [float(np.max(np.abs(base[r] + added * per_kg[r]))) for r in range(2)]
     r = int(np.argmax([need[0] / head.stall_torque_nm, need[1] / pitch.stall_torque_nm]))
     spec = (head, pitch)[r]

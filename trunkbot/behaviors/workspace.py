@@ -1,10 +1,12 @@
 """The feeding workspace as poses with their load: what a trunk's servos must hold.
 
-`sample_workspace` plans every feed of a set of placements (the shipped scenes and a grid of
-food positions) with the public planner (`plan_feed`, load check off) and keeps every
-``every``-th sample of each motion: the pose, the food held at that moment (kg) and where its
-centre is. The servo sizing (`trunkbot.behaviors.sizing`) and anything else that asks "what
-must this trunk hold?" read these samples; placements the planner refuses (out of reach, no
+`sample_workspace` plans every feed of a set of placements (the shipped scenes and the feeding
+benchmark's grid of food positions, relative to the trunk's length) with the public planner
+(`plan_feed`) as a feed plans it — preferring the paths the trunk's servos hold, but not
+refusing one that they do not — and keeps every ``every``-th sample of each motion: the pose,
+the food held at that moment (kg) and where its centre is. The servo sizing
+(`trunkbot.behaviors.sizing`) and anything else that asks "what must this trunk hold?" read
+these samples; placements the planner refuses (out of reach, no
 path) are counted and named, not sampled.
 """
 
@@ -24,23 +26,25 @@ log = logging.getLogger(__name__)
 
 SAMPLE_EVERY = 5
 GRASP_POSES = ("grasp", "wrapped")  # the key pose at which the food is taken
-# The grid of food centres (m) per grasp, as in benchmarks/feeding.py (one side: the trunk is
-# symmetric about y = 0 and the mirrored scene covers the other side), for a trunk of
-# GRID_TRUNK_LENGTH_M (the thesis trunk's 0.83 m); another trunk's grid is scaled by its length.
-GRID_TRUNK_LENGTH_M = 0.8277
-GRID = {
-    "pinch": {"x": (0.18, 0.30), "y": (0.0, 0.14), "z": (-0.72, -0.60)},
-    "wrap": {"x": (0.18, 0.24), "y": (0.0, 0.14), "z": (-0.64, -0.60)},
-}
+# The feeding benchmark's grid of food centres (benchmarks/feeding.py: GRID_X, GRID_Y, GRID_Z),
+# in units of the trunk's length L, every food at every point. One side only: the trunk and the
+# planner's side rule are symmetric about y = 0, so y = -0.25 L loads the servos as y = 0.25 L.
+GRID_X = (0.2, 0.3, 0.4, 0.5, 0.6)
+GRID_Y = (0.0, 0.25)
+GRID_Z = (-0.45, -0.6, -0.75, -0.9)
+THESIS_LENGTH_M = 0.8277  # the thesis trunk's length (the default trunk_length_m)
 
 
 @dataclass(frozen=True)
 class Placement:
-    """One feed to plan: ``kind`` from a built-in scene (``scene``) or at ``position_m``."""
+    """One feed to plan: ``kind`` from a built-in scene (``scene``) or at ``position_m``.
+    ``grid``: a point of the benchmark's grid, which a trunk may be unable to hold (the sizing
+    then leaves it out and says so); the scenes and the user's own placements must be held."""
 
     kind: str
     scene: str | None = None
     position_m: tuple[float, float, float] | None = None
+    grid: bool = False
 
     def describe(self) -> str:
         if self.scene is not None:
@@ -74,11 +78,11 @@ class Workspace:
 
 
 def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = None,
-                       grid: bool = True, trunk_length_m: float = GRID_TRUNK_LENGTH_M,
+                       grid: bool = True, trunk_length_m: float = THESIS_LENGTH_M,
                        ) -> list[Placement]:
-    """Every kind of every built-in scene, then (``grid``) every kind at every grid point of
-    its grasp, scaled to a trunk ``trunk_length_m`` long."""
-    k = trunk_length_m / GRID_TRUNK_LENGTH_M
+    """Every kind of every built-in scene, then (``grid``) every kind at every point of the
+    benchmark's grid for a trunk ``trunk_length_m`` long."""
+    k = trunk_length_m
     foods = foods or load_foods()
     wanted = kinds or list(foods.foods)
     out: list[Placement] = []
@@ -89,10 +93,9 @@ def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = 
                 out.append(Placement(kind, scene=path.stem))
     if grid:
         for kind in wanted:
-            g = GRID[foods.food(kind).grasp]
-            out += [Placement(kind, position_m=(round(k * x, 4), round(k * y, 4),
-                                                round(k * z, 4)))
-                    for x in g["x"] for y in g["y"] for z in g["z"]]
+            out += [Placement(kind, position_m=(round(k * x, 6), round(k * y, 6),
+                                                round(k * z, 6)), grid=True)
+                    for x in GRID_X for y in GRID_Y for z in GRID_Z]
     return out
 
 
@@ -104,9 +107,10 @@ def _held(plan: FeedPlan, times: np.ndarray) -> np.ndarray:
 
 def sample_workspace(model: TrunkModel, placements: list[Placement],
                      foods: FoodBook | None = None, every: int = SAMPLE_EVERY) -> Workspace:
-    """Plan each placement (load check off) and keep every ``every``-th sample."""
+    """Plan each placement as a feed would (the planner prefers paths the servos hold; the
+    load check only warns) and keep every ``every``-th sample."""
     foods = foods or load_foods()
-    options = FeedOptions(load_check="off")
+    options = FeedOptions(load_check="warn")
     chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]] = []
     refused: list[tuple[Placement, str]] = []
     for k, p in enumerate(placements):

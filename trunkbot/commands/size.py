@@ -1,7 +1,8 @@
 """`trunkbot size [--config F] [--json] [--write OUT.yaml]`: the lightest servos that hold it.
 
-Plans every feed of the feeding workspace (the built-in scenes and a grid of food positions
-scaled to the trunk's length),
+Plans every feed of the feeding workspace (the built-in scenes and the feeding benchmark's grid
+of food positions relative to the trunk's length; grid points no catalogue servo can hold are
+left out and listed),
 then chooses, from the tip to the root, the lightest servo for each joint and axis that holds
 the worst gravity load with food at or below ``mass.max_load_fraction`` of its stall torque
 (`trunkbot.behaviors.sizing`). ``--write`` writes the config with that servo map.
@@ -149,7 +150,12 @@ def report(config: Any, sizing: Sizing, ws: Workspace, catalogue: list[str]) -> 
         "ok": True, "config": config.name, "catalogue": catalogue,
         "max_load_fraction": sizing.max_load_fraction,
         "placements": {"planned": len(ws.placements) - len(ws.refused),
-                       "refused": [p.describe() for p, _ in ws.refused]},
+                       "refused": [p.describe() for p, _ in ws.refused],
+                       "beyond_catalogue": [
+                           {"placement": ws.placements[b.placement].describe(),
+                            "joint": b.joint, "role": b.role,
+                            "torque_nm": round(b.torque_nm, 3),
+                            "fraction": round(b.fraction, 4)} for b in sizing.beyond]},
         "samples": ws.size, "joints": joints, "parts": parts,
         "servo_mass_kg": round(sum(a.mass_kg for a in sizing.axes), 4),
         "gripper": None if gripper is None else {"id": gripper.id, "model": gripper.model,
@@ -198,9 +204,14 @@ def _write(args: argparse.Namespace, config: Any, sizing: Sizing) -> None:
 
 
 def _print(out: dict[str, Any], written: str | None) -> None:
+    beyond = out["placements"]["beyond_catalogue"]
     print(f"{out['config']}: sized on {out['samples']} poses of "
-          f"{out['placements']['planned']} planned feeds "
-          f"({len(out['placements']['refused'])} out of reach)")
+          f"{out['placements']['planned'] - len(beyond)} planned feeds "
+          f"({len(out['placements']['refused'])} not planned, {len(beyond)} beyond what any "
+          f"catalogue servo holds)")
+    for b in beyond:
+        print(f"  not sized for: {b['placement']}: joint {b['joint']} {b['role']} would hold "
+              f"{b['torque_nm']:.2f} N·m, {b['fraction']:.0%} of the strongest servo")
     print(f"{'joint':>5} {'axis':<6} {'model':<12} {'mass_kg':>8} {'load':>6}  pose")
     for j in out["joints"]:
         for role in ("head", "pitch"):

@@ -46,6 +46,7 @@ from trunkbot.planning.ik_poses import (
     Obstacles,
     Solver,
     attach_offset,
+    carried_positions,
     holding_frame,
     mouth_by_ik,
     plan_wrap,
@@ -198,17 +199,18 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
 
 
 def _through(req: Request, world: World, start: np.ndarray,
-             stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str]
+             stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str],
+             holds: Callable[[np.ndarray], bool] | None = None,
              ) -> list[tuple[tuple[str, np.ndarray], Part]] | None:
     """Legs from ``start`` through the key poses ``stops`` (name, pose) to the last: a key
     pose that no clear leg reaches is left out (the leg goes on to the next one); None when
-    the last cannot be reached."""
+    the last cannot be reached. ``holds``: as `_leg`'s, for every leg."""
     out = []
     a = start
     k = 0
     while k < len(stops):
         name, b = stops[k]
-        leg = _leg(req, world, a, b, scene, tried, f"to {name}")
+        leg = _leg(req, world, a, b, scene, tried, f"to {name}", holds)
         if leg is not None:
             out.append(((name, b), leg))
             a = b
@@ -455,9 +457,13 @@ def _build_route(req: Request) -> Route:
              Part(SCENES[1], [q_grasp, *lift_poses])]
     to_mouth = list(zip(names, kposes, strict=True))
     to_rest = list(zip(back_names, back_poses, strict=True))
-    for scene, world, start, stops in ((1, worlds.carry, q_lift, to_mouth),
-                                       (2, worlds.back, q_mouth, to_rest)):
-        legs = _through(req, world, start, stops, SCENES[scene], tried)
+    # the way to the mouth, like the way to the food, prefers a path the servos hold (with
+    # the food where the trunk carries it), and so does the way back
+    carrying = None if req.holds is None else (
+        lambda poses: req.holds(poses, food.mass_kg, carried_positions(m, poses, hold, offset)))
+    for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
+                                              (2, worlds.back, q_mouth, to_rest, req.holds)):
+        legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
         if legs is None:
             return refuse("no_path")
         for (name, pose), leg in legs:

@@ -46,9 +46,10 @@ class Request:
     method: str
     distances: object  # foods.GraspDistances
     others: list[tuple[str, np.ndarray, float]] = field(default_factory=list)  # items left
-    # whether the servos hold poses (K, N, 2) with nothing held (the behaviour's static load
-    # check): the way to the food prefers a seed whose path they hold
-    holds: Callable[[np.ndarray], bool] | None = None
+    # whether the servos hold poses (K, N, 2), with (payload_kg, payload_at (K, 3) m) of food
+    # or nothing held (the behaviour's static load check): every leg prefers a seed whose
+    # path they hold
+    holds: Callable[..., bool] | None = None
 
 
 @dataclass
