@@ -111,7 +111,9 @@ class Beyond:
     placement: int  # index into the workspace's placements
     joint: int
     role: str
-    torque_nm: float  # what that servo would hold, the strongest catalogue pair there
+    torque_nm: float  # what that servo would hold, the strongest catalogue pair there (in
+    # this feed, or, when the servos nearer the tip that this feed needs are what overloads
+    # the joint, in the kept feed that it then cannot hold)
     fraction: float  # of that servo's stall torque
 
 
@@ -201,6 +203,7 @@ class _Miss:
     base: list[np.ndarray]
     per_kg: list[np.ndarray]
     pairs: list[tuple[ModelSpec, ModelSpec, float]]
+    limit: float
 
     def strongest(self) -> tuple[ModelSpec, ModelSpec, float]:
         return max(self.pairs, key=lambda t: min(t[0].stall_torque_nm, t[1].stall_torque_nm))
@@ -211,7 +214,12 @@ class _Miss:
         own = where[self.keep] == placement
         tau = [np.abs(self.base[r] + added * self.per_kg[r]) for r in range(2)]
         frac = [tau[0] / head.stall_torque_nm, tau[1] / pitch.stall_torque_nm]
-        worst = np.where(own, np.maximum(frac[0], frac[1]), -1.0)
+        both = np.maximum(frac[0], frac[1])
+        worst = np.where(own, both, -1.0)
+        if worst.max() <= self.limit:
+            # its own poses are held, but the servos nearer the tip that it needs make this
+            # joint too weak for another kept feed: name that one's need
+            worst = both
         s = int(np.argmax(worst))
         r = int(frac[1][s] > frac[0][s])
         return Beyond(placement, self.joint, ROLES[r], float(tau[r][s]), float(frac[r][s]))
@@ -255,7 +263,7 @@ def _size(config: TrunkConfig, ws: Workspace, geo: tuple[np.ndarray, ...], keep:
                         if fit_segments else (False, 0.0))
                 holding.append((rank, added, worst, head, pitch, tau, frac))
         if not holding:
-            return _Miss(i, keep, base, per_kg, pairs)
+            return _Miss(i, keep, base, per_kg, pairs, limit)
         _, added, _, head, pitch, tau, frac = min(holding, key=lambda h: h[:3])
         masses[i] = structure[i] + added
         for r, spec in enumerate((head, pitch)):

@@ -37,12 +37,13 @@ joints:
   default_limits: {head_deg: [-60, 60], pitch_deg: [-60, 60]}
   limits: []               # per-joint overrides, e.g. {joint: 0, head_deg: [-30, 45]}
 
-# Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose:
-# the lightest model per joint and axis that holds the feeding workspace (the shipped scenes, a
-# grid of placements and the 8 feeding-benchmark placements listed in docs/building.md, food and
-# gripper included) at <= 80 % of its stall torque, both servos
-# of a joint on one supply, bodies that fit their segment first. X540/X430 (joints 0-13) run at
-# 12 V, X330 (joints 14-19 and the gripper) at 5 V: two supplies (docs/building.md).
+# Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose
+# (and chooses again on this file: the map is its own sizing's): the lightest model per joint
+# and axis that holds the feeding workspace (the shipped scenes and the feeding benchmark's
+# grid, less the grid points no X-series servo holds; food and gripper included) at <= 80 % of
+# its stall torque, both servos of a joint on one supply, bodies that fit their segment first.
+# X540/X430 (joints 0-13) run at 12 V, X330 (joints 14-19 and the gripper) at 5 V: two
+# supplies (docs/building.md).
 # Each entry may also set direction (1/-1), offset_ticks, min_ticks, max_ticks (0..4095).
 servo_defaults: {direction: 1, offset_ticks: 0, min_ticks: 0, max_ticks: 4095}
 servos:
@@ -54,7 +55,7 @@ servos:
   - {joint:  2, role: pitch, id:  6, model: XM540-W150}
   - {joint:  3, role: head,  id:  7, model: XM540-W270}
   - {joint:  3, role: pitch, id:  8, model: XM430-W350}
-  - {joint:  4, role: head,  id:  9, model: XM540-W270}
+  - {joint:  4, role: head,  id:  9, model: XM540-W150}
   - {joint:  4, role: pitch, id: 10, model: XM430-W350}
   - {joint:  5, role: head,  id: 11, model: XM430-W350}
   - {joint:  5, role: pitch, id: 12, model: XM430-W350}
@@ -83,9 +84,9 @@ servos:
   - {joint: 17, role: head,  id: 35, model: XL330-M288}
   - {joint: 17, role: pitch, id: 36, model: XL330-M288}
   - {joint: 18, role: head,  id: 37, model: XL330-M288}
-  - {joint: 18, role: pitch, id: 38, model: XL330-M288}
+  - {joint: 18, role: pitch, id: 38, model: XC330-M288}
   - {joint: 19, role: head,  id: 39, model: XL330-M288}
-  - {joint: 19, role: pitch, id: 40, model: XL330-M288}
+  - {joint: 19, role: pitch, id: 40, model: XC330-M288}
 
 # Position-loop gains by servo model (RAM registers, e-manual units), written at every
 # bring-up to the trunk's servos (the gripper keeps its factory gains: Goal Current, not a
