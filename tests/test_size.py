@@ -153,16 +153,24 @@ def test_cli_refuses_a_trunk_too_heavy_for_any_servo(tmp_path, capsys) -> None:
     assert "N·m" in out["error"] and "shorter" in out["error"]
 
 
+# four nut placements within prototype8's reach (x 0.12 / 0.20 m, z -0.48 / -0.40 m)
+P8_NUTS = [(0.1196, 0.0, -0.478), (0.1993, 0.093, -0.399), (0.1993, 0.0, -0.478),
+           (0.1196, 0.093, -0.399)]
+
+
 def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> None:
-    """Not tuned for: prototype8, sized on its (scaled) grid; the written config is then
-    planned at every grid point with the planner's refusing load check."""
+    """Not tuned for: prototype8, sized on four nut placements (`--at`; the built-in scenes are
+    beyond its reach); the written config is then planned at each with the planner's refusing
+    load check."""
     out_path = tmp_path / "p8-sized.yaml"
-    code = main(["size", "--config", "prototype8", "--grid-only", "--food", "nut",
+    at = [a for p in P8_NUTS for a in ("--at", "nut", *map(str, p))]
+    code = main(["size", "--config", "prototype8", "--scenes-only", "--food", "nut", *at,
                  "--json", "--write", str(out_path)])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     limit = report["max_load_fraction"]
-    assert report["placements"]["planned"] >= 4
+    assert report["placements"]["planned"] == 4
+    assert len(report["placements"]["refused"]) == 3  # the scenes' nuts: out of its reach
     for j in report["joints"]:
         for role in ("head", "pitch"):
             assert j[role]["worst_load_fraction"] <= limit
@@ -173,14 +181,9 @@ def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> No
     assert len(written["servos"]) == 16
     cfg = load_config(out_path)
     model = TrunkModel(cfg)
-    planned = 0
-    for place in default_placements(kinds=["nut"], trunk_length_m=0.55):
-        if place.scene is not None or place.describe() in report["placements"]["refused"]:
-            continue
-        plan = plan_feed(model, "nut", np.array(place.position_m))  # load check: refuse
+    for pos in P8_NUTS:
+        plan = plan_feed(model, "nut", np.array(pos))  # load check: refuse
         assert plan.load.worst_fraction <= limit + 1e-9
-        planned += 1
-    assert planned == report["placements"]["planned"]
 
 
 def test_default_trunk_is_sized_to_hold_itself() -> None:
@@ -218,13 +221,34 @@ def test_size_refuses_a_bad_placement(at, capsys) -> None:
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_size_on_the_shipped_trunk_plans_or_names_the_flag_that_does(capsys):
-    # a builder runs `size` on the shipped trunk first: it sizes it, or its refusal names a
-    # rule to relax, and relaxing that rule sizes it
+def test_size_on_the_shipped_trunk_sizes_it(capsys):
+    # a builder runs `size` on the shipped trunk first: it sizes it (exit 0). Its scenes are
+    # part of the workspace the shipped servos were chosen for (the scenes and the benchmark's
+    # grid), so no servo it picks for them alone is stronger than the shipped one
     code = main(["size", "--scenes-only", "--json"])
-    err = capsys.readouterr().err
-    if code == 0:
-        return
-    assert code == 3 and "--ignore-fit" in err, err
-    assert main(["size", "--scenes-only", "--ignore-fit", "--json"]) == 0, \
-        capsys.readouterr().err
+    assert code == 0, capsys.readouterr().err
+    out = json.loads(capsys.readouterr().out)
+    assert out["worst_load_fraction"] <= out["max_load_fraction"]
+    assert out["placements"]["refused"] == [] and out["placements"]["beyond_catalogue"] == []
+    shipped = {(s.joint, s.role): s.model for s in load_config().servos}
+    for j in out["joints"]:
+        for role in ("head", "pitch"):
+            ours, theirs = j[role]["model"], shipped[(j["joint"], role)]
+            assert MODELS[ours].stall_torque_nm <= MODELS[theirs].stall_torque_nm, (j, theirs)
+
+
+def test_the_sizing_grid_is_the_feeding_benchmarks() -> None:
+    # `size` and benchmarks/feed_port.py (through benchmarks/feeding.py's generator) size and
+    # measure the same workspace: every food at the benchmark's grid points (one side, y >= 0:
+    # the trunk and the side rule are symmetric), relative to the trunk's length
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import feeding
+
+    length = float(sum(load_config().lengths_m))
+    ours = {(p.kind, p.position_m) for p in default_placements(trunk_length_m=length) if p.grid}
+    theirs = {(p["food"], tuple(p["pos"])) for p in feeding.placements("thesis", length, False)
+              if p["set"] == "grid" and p["pos"][1] >= 0.0}
+    assert ours == theirs and len(ours) == 200

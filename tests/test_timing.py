@@ -72,12 +72,12 @@ def test_timed_scene_stays_within_the_limits(name):
 def test_default_limits_come_from_the_servo_models():
     cfg = load_config()
     lim = timing.joint_limits(cfg)
-    # XM540-W270 at the root: 30 rpm no-load at 12 V, XL330-M288 (joint 19 pitch): 103 rpm at
+    # XM540-W270 at the root: 30 rpm no-load at 12 V, XL330-M288 (joint 19 head): 103 rpm at
     # 5 V (e-manual); the shipped trunk plans at motion_limits.velocity_fraction of each
     f = cfg.motion_limits.velocity_fraction
     assert f == 0.3
     assert lim.velocity[0, 0] == pytest.approx(f * 30 * 2 * math.pi / 60)
-    assert lim.velocity[-1, 1] == pytest.approx(f * 103 * 2 * math.pi / 60)
+    assert lim.velocity[-1, 0] == pytest.approx(f * 103 * 2 * math.pi / 60)
     # and that speed is reached from rest in 0.4 s
     assert lim.acceleration[0, 0] == pytest.approx(f * 30 * 2 * math.pi / 60 / 0.4)
-    assert lim.acceleration[-1, 1] == pytest.approx(f * 103 * 2 * math.pi / 60 / 0.4)
+    assert lim.acceleration[-1, 0] == pytest.approx(f * 103 * 2 * math.pi / 60 / 0.4)
