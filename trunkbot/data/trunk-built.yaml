@@ -2,8 +2,8 @@
 # proportions are 0.4, 1.2 and 2.7 mm shorter than the thinnest servos that hold them (an X430
 # is 28.5 mm thick, an X330 20 mm): here those three bones are the servos' size, everything else
 # is the thesis trunk (radii tapering 5:1, the other bones w_i / 2, 25 degrees). The servos are
-# trunk.yaml's, and an XC330-M288 at joint 19 pitch: `trunkbot size` on this geometry's own
-# plans asks for it there (the longer tip bone). docs/building.md says why.
+# what `trunkbot size` chooses on this geometry's own plans: trunk.yaml's but for an XM540-W270
+# at joint 4 head (the longer tip bones). docs/building.md says why.
 name: thesis-trunk-built
 
 geometry:                # the thesis radii; bones 13, 18 and 19 at their servos' size
@@ -55,10 +55,10 @@ joints:
   default_limits: {head_deg: [-60, 60], pitch_deg: [-60, 60]}
   limits: []               # per-joint overrides, e.g. {joint: 0, head_deg: [-30, 45]}
 
-# Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose:
-# the lightest model per joint and axis that holds the feeding workspace (the shipped scenes, a
-# grid of placements and the 8 feeding-benchmark placements listed in docs/building.md, food and
-# gripper included) at <= 80 % of its stall torque, both servos
+# Joint i: head servo id 2i+1, pitch servo id 2i+2. The servos are what `trunkbot size` chose
+# on this config's own plans: the lightest model per joint and axis that holds the feeding
+# workspace (the shipped scenes and the feeding benchmark's grid, less the grid points no
+# X-series servo holds; food and gripper included) at <= 80 % of its stall torque, both servos
 # of a joint on one supply, bodies that fit their segment first. X540/X430 (joints 0-13) run at
 # 12 V, X330 (joints 14-19 and the gripper) at 5 V: two supplies (docs/building.md).
 # Each entry may also set direction (1/-1), offset_ticks, min_ticks, max_ticks (0..4095).
@@ -101,7 +101,7 @@ servos:
   - {joint: 17, role: head,  id: 35, model: XL330-M288}
   - {joint: 17, role: pitch, id: 36, model: XL330-M288}
   - {joint: 18, role: head,  id: 37, model: XL330-M288}
-  - {joint: 18, role: pitch, id: 38, model: XL330-M288}
+  - {joint: 18, role: pitch, id: 38, model: XC330-M288}
   - {joint: 19, role: head,  id: 39, model: XL330-M288}
   - {joint: 19, role: pitch, id: 40, model: XC330-M288}
 
