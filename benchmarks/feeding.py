@@ -18,9 +18,11 @@ Plans use `--load-check off`. "A grasp pose exists" = tests/oracle/grasp_pose fi
 (cached in benchmarks/results/feeding-grasp-poses.json; `--fresh` recomputes). "Feasible" =
 a grasp pose exists AND the resting trunk, where every feed starts, is clear of the scene
 (tests/oracle/start.py): where it is not, every motion's first sample breaks the clearance,
-so no plan can be clean and the right answer is a refusal (`rest_blocked`). Coverage is
-counted over the feasible placements; the report also gives it over all placements with a
-grasp pose, and the number the start check takes out.
+so no plan can be clean and the right answer is a refusal (`rest_blocked`) AND the trunk's
+own rule allows the grasp (a wrap on a trunk too short to wrap is `too_short_to_wrap` for the
+CLI and the library alike: feeding_report.too_short). Coverage is counted over the feasible
+placements; the report also gives it over all placements with a grasp pose, and the numbers
+the start check and the rule take out.
 
 Each plan is checked at the control rate by tests/oracle/motion (tapered-capsule flesh vs the
 table, the other items, the head, itself and — before the grasp — the food; joint, velocity and
