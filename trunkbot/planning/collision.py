@@ -158,6 +158,14 @@ def table_distance(table: Table, centres: np.ndarray) -> tuple[np.ndarray, np.nd
     return dist, grad
 
 
+def mix(weights: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """weights (R, P) applied to each of K sets of points (K, P, 3): (K, R, 3). One matrix
+    product over all K (a broadcast matmul makes K small ones, several times slower)."""
+    k, p = points.shape[0], points.shape[1]
+    flat = np.ascontiguousarray(points.transpose(1, 0, 2)).reshape(p, -1)
+    return (weights @ flat).reshape(weights.shape[0], k, 3).transpose(1, 0, 2)
+
+
 @dataclass
 class Margins:
     """Margins of K poses: ``table`` (K, B), ``balls`` (K, B, M), ``self_`` (K, P), where B is
@@ -234,7 +242,7 @@ class World:
 
     def bodies(self, c: kin.Chain) -> np.ndarray:
         """Centres (K, B, 3): the flesh samples, then the held food if any."""
-        flesh_c = np.matmul(self.flesh.mix, c.points)
+        flesh_c = mix(self.flesh.mix, c.points)
         if self.held is None:
             return flesh_c
         food = kin.attached(c, self.held.hold - 1, self.held.offset)
@@ -250,22 +258,23 @@ class World:
     def penalty(self, angles: np.ndarray, buffer: float) -> tuple[float, np.ndarray]:
         """Σ max(0, buffer − margin)² over every pose and pair, and its gradient (K, N, 2)."""
         c = kin.chain(self.model, angles)
-        _, parts = self._evaluate(c, grads=True, buffer=buffer)
+        _, parts, bodies = self._evaluate(c, grads=True, buffer=buffer)
         value, (g_bodies, g_pairs) = parts
         ns = self.flesh.seg.size
-        extra = None if self.held is None else (self.bodies(c)[:, -1], g_bodies[:, -1])
-        g_points = np.matmul(self.flesh.mix.T, g_bodies[:, :ns])
+        extra = None if self.held is None else (bodies[:, -1], g_bodies[:, -1])
+        g_points = mix(self.flesh.mix.T, g_bodies[:, :ns])
         if g_pairs is not None:
-            g_points += np.matmul(self.pair_mix.T, g_pairs)
+            g_points += mix(self.pair_mix.T, g_pairs)
         grad = kin.backprop(c, g_points,
                             *(extra if extra else (None, None)),
                             extra_segment=(self.held.hold - 1) if self.held else 0)
         return value, grad
 
     def _evaluate(self, c: kin.Chain, grads: bool, buffer: float = 0.0
-                  ) -> tuple[Margins, tuple[float, tuple[np.ndarray, np.ndarray | None]]]:
-        """Margins, and with ``grads`` the penalty and its gradient with respect to the bodies
-        (K, B, 3) and to the pairs' differences (K, P, 3)."""
+                  ) -> tuple[Margins, tuple[float, tuple[np.ndarray, np.ndarray | None]],
+                             np.ndarray]:
+        """Margins, with ``grads`` the penalty and its gradient with respect to the bodies
+        (K, B, 3) and to the pairs' differences (K, P, 3), and the bodies (K, B, 3)."""
         bodies = self.bodies(c)  # (K, B, 3)
         r = self.radii
         dt, gt = table_distance(self.table, bodies)
@@ -276,16 +285,16 @@ class World:
             mt = mt - self.dip_t * (bodies[..., 0] < self.table.edge_x_m)
         if self.balls:
             diff = bodies[:, :, None, :] - self.centres_o[None, None]
-            dist = np.linalg.norm(diff, axis=-1)
+            dist = np.sqrt(np.einsum("kbmj,kbmj->kbm", diff, diff))
             mb = dist - r[None, :, None] - self.radii_o[None, None] - self.req_b
         else:
             mb = np.zeros((bodies.shape[0], bodies.shape[1], 0))
-        dp = np.matmul(self.pair_mix, c.points)  # (K, P, 3)
+        dp = mix(self.pair_mix, c.points)  # (K, P, 3)
         lp = np.sqrt(np.einsum("kpj,kpj->kp", dp, dp))
         mp = lp - self.pair_radii - self.req_p
         margins = Margins(mt, mb, mp)
         if not grads:
-            return margins, (0.0, (np.empty(0), None))
+            return margins, (0.0, (np.empty(0), None)), bodies
         g = np.zeros(bodies.shape)
         ht = np.maximum(buffer - mt, 0.0)  # hinges
         ht[~np.isfinite(ht)] = 0.0
@@ -302,7 +311,7 @@ class World:
             hp = np.maximum(buffer - mp, 0.0)
             value += float(np.sum(hp * hp))
             gp = (-2 * hp / np.maximum(lp, 1e-12))[..., None] * dp
-        return margins, (value, (g, gp))
+        return margins, (value, (g, gp)), bodies
 
     def margin_rows(self, angle: np.ndarray) -> np.ndarray:
         """Every margin of one pose (N, 2), flattened: table (B), balls (B·M), self (P)."""

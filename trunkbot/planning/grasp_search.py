@@ -41,6 +41,7 @@ WRAP_STEP_DEG = 20.0  # each wrapping point at least this far on round the food 
 WRAP_MIDDLE_WEIGHT = 0.02  # the middle point's pull toward its side (m per rad)
 TIP_WEIGHT = 1.0
 BUFFER_M = 0.002  # the margins' hinge aims this far beyond the requirement
+ANCHOR_WEIGHT = 0.0005  # m per rad: each joint's pull toward the start it was solved from
 MAX_EVALS = 80  # least_squares evaluations per start
 RANDOM_STARTS = 3  # seeded random starts after the given ones
 RANDOM_SEED = 9
@@ -77,6 +78,8 @@ class _Problem:
         self.wp = np.array(g.wrap_points(self.n))
         self.sign = 1.0 if spec.side == "left" else -1.0
         self.aim_sin = math.sin(math.radians(VERTICAL_AIM_DEG))
+        self.anchor = np.zeros(2 * self.n)  # the start of the current solve
+        self.anchor_weight = ANCHOR_WEIGHT
 
     def _points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = kin.chain(self.m, q[None])
@@ -143,6 +146,12 @@ class _Problem:
                 if jac:
                     row = 0.05 * (jb[lo_k] - jb[hi_k]) if short > 0 else np.zeros(2 * self.n)
                     jr.append(row[None])
+        # The pose nearest its start among those that meet the grasp: without this pull the
+        # many joints' free directions (the grasp fixes a few points only) drift wherever the
+        # steps take them, and a food moved by millimetres can end in another wrap.
+        r.append(self.anchor_weight * (x - self.anchor))
+        if jac:
+            jr.append(self.anchor_weight * np.eye(2 * self.n))
         return np.concatenate(r), (np.vstack(jr) if jac else None)
 
     def accept(self, q: np.ndarray, tol: float, hold_margin: float) -> bool:
@@ -169,15 +178,26 @@ class _Problem:
         return hold.holds
 
     def solve(self, start: np.ndarray) -> np.ndarray:
-        x0 = np.clip(np.asarray(start, float).ravel(), self.lo + 1e-9, self.hi - 1e-9)
+        x0 = np.minimum(np.maximum(np.asarray(start, float).ravel(), self.lo + 1e-9),
+                        self.hi - 1e-9)
+        self.anchor = x0.copy()
+        # least_squares asks for the residuals and then the Jacobian at the same x: both come
+        # from one evaluation (the point Jacobians are needed for either)
+        last: list[tuple[bytes, np.ndarray, np.ndarray]] = []
+
+        def both(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            key = x.tobytes()
+            if not last or last[0][0] != key:
+                r, j = self.residuals(x, jac=True)
+                assert j is not None
+                last[:] = [(key, r, j)]
+            return last[0][1], last[0][2]
 
         def fun(x: np.ndarray) -> np.ndarray:
-            return self.residuals(x, jac=False)[0]
+            return both(x)[0].copy()
 
         def jac(x: np.ndarray) -> np.ndarray:
-            out = self.residuals(x, jac=True)[1]
-            assert out is not None
-            return out
+            return both(x)[1].copy()
 
         res = least_squares(fun, x0, jac=jac, bounds=(self.lo, self.hi), method="trf",
                             max_nfev=MAX_EVALS, xtol=1e-10, ftol=1e-10, gtol=1e-10)

@@ -20,6 +20,21 @@ import numpy as np
 
 from trunkbot.model import TrunkModel, local_rotations
 
+SEQUENTIAL_FROM = 4  # poses: from this many, the joint-by-joint product is the faster
+# (the log-step one does ~N log N small products, that one N)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (3), broadcast: `np.cross` without its axis juggling, which
+    costs more than the arithmetic at these sizes."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
 
 @dataclass(frozen=True)
 class Chain:
@@ -37,10 +52,14 @@ def chain(model: TrunkModel, angles: np.ndarray) -> Chain:
     k, n = q.shape[0], q.shape[1]
     frames = local_rotations(q.reshape(-1, 2)).reshape(k, n, 3, 3)
     frames[:, 0] = model.base_rotation @ frames[:, 0]
-    step = 1
-    while step < n:  # log-step prefix product along the chain, batched over poses
-        frames[:, step:] = np.matmul(frames[:, :-step], frames[:, step:])
-        step *= 2
+    if k >= SEQUENTIAL_FROM:  # one batched product per joint: N matmuls of K matrices
+        for i in range(1, n):
+            np.matmul(frames[:, i - 1], frames[:, i], out=frames[:, i])
+    else:
+        step = 1
+        while step < n:  # log-step prefix product: few calls, where per-call cost rules
+            frames[:, step:] = np.matmul(frames[:, :-step], frames[:, step:])
+            step *= 2
     points = np.empty((k, n + 1, 3))
     points[:, 0] = model.base_position
     points[:, 1:] = model.base_position + np.cumsum(
@@ -64,14 +83,14 @@ def backprop(c: Chain, grad_points: np.ndarray, extra_points: np.ndarray | None 
     ``extra_points`` (K, 3), ``extra_grads`` (K, 3): a point rigidly attached to segment
     ``extra_segment`` (moved by joints 0 … extra_segment), e.g. a held food.
     """
-    cross = np.cross(c.points, grad_points)
-    s = np.cumsum(cross[:, ::-1], axis=1)[:, ::-1][:, 1:]  # Σ_(k>i) P_k × g_k, (K, N, 3)
+    crossed = cross(c.points, grad_points)
+    s = np.cumsum(crossed[:, ::-1], axis=1)[:, ::-1][:, 1:]  # Σ_(k>i) P_k × g_k, (K, N, 3)
     g = np.cumsum(grad_points[:, ::-1], axis=1)[:, ::-1][:, 1:]  # Σ_(k>i) g_k
     if extra_points is not None and extra_grads is not None:
         h = extra_segment + 1
-        s[:, :h] += np.cross(extra_points, extra_grads)[:, None]
+        s[:, :h] += cross(extra_points, extra_grads)[:, None]
         g[:, :h] += extra_grads[:, None]
-    v = s - np.cross(c.points[:, :-1], g)
+    v = s - cross(c.points[:, :-1], g)
     return np.einsum("knaj,knj->kna", c.axes, v)
 
 
@@ -88,5 +107,5 @@ def point_jacobians(c: Chain, points: np.ndarray, segments: np.ndarray) -> np.nd
     n = axes.shape[0]
     lever = points[:, None, :] - c.points[0, :-1][None]  # (G, N, 3): p − P_i
     lever = lever * (np.arange(n)[None, :] <= segments[:, None])[:, :, None]
-    cols = np.cross(axes[None], lever[:, :, None, :])  # (G, N, 2, 3)
+    cols = cross(axes[None], lever[:, :, None, :])  # (G, N, 2, 3)
     return cols.reshape(points.shape[0], 2 * n, 3).transpose(0, 2, 1)

@@ -173,7 +173,10 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
 
     path = sampling.plan(world, a, b)
     if path is not None:
-        part = _as_timed(world, scene, opt.optimise_path(world, path, own_turns=False))
+        # a control pose every KNOT_STEP_RAD along the (few-vertex) path found: a spline of
+        # its vertices alone would cut its corners, where the obstacles are
+        part = _as_timed(world, scene, opt.optimise_path(world, opt.densify(path, KNOT_STEP_RAD),
+                                                         own_turns=False))
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}")
@@ -250,8 +253,12 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
     for k, (name, start) in enumerate(starts):
         if k == 1:  # the first start failed: the least-squares search, which starts from
             # the others too (and from where the first one's IK got); the thesis goals from
-            # the other starts only when the search finds nothing (they rarely do then)
-            found = _searched(req, worlds, solver, seeds + [s for _, s in starts], tried)
+            # the other starts only when the search finds nothing (they rarely do then).
+            # A fixed start first (the raised ``ready`` shape): the grasp it leads to moves
+            # with the food, where an IK result's start can jump between nearby placements
+            fixed = [s for name, s in starts if name == "ready"]
+            others = [s for name, s in starts if name != "ready"]
+            found = _searched(req, worlds, solver, fixed + seeds + others, tried)
             if found is not None:
                 return found
             if best is not None and not best[-1]:
@@ -336,7 +343,7 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
     u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
     m = world.model  # the plan is clipped to the joint limits: check what is executed
-    samples = np.clip(ptiming.curve_of(stack, curve)(u), m.lower(), m.upper())
+    samples = m.clip(ptiming.curve_of(stack, curve)(u))
     return float(world.worst(samples).min()) >= 0.0
 
 
@@ -349,7 +356,7 @@ def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
     if _timed_clear(world, res.poses, res.curve):
         return Part(scene, list(res.poses), res.curve)
     m = world.model
-    dense = np.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD), m.lower(), m.upper())
+    dense = m.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD))
     if _timed_clear(world, dense):
         return Part(scene, list(dense))
     return None

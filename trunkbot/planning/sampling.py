@@ -3,14 +3,16 @@ space, then OMPL's path simplifier (shortcutting and smoothing).
 
 The state space is the 2N joint angles within their limits; a state is valid when every
 margin of the leg's `collision.World` is >= 0 at it, and OMPL checks motions between states
-at ``RESOLUTION`` of the space's extent. Bounded: ``CHECKS`` state checks per leg (and
-``TIME_S``), with OMPL's random numbers seeded once per process.
+at ``RESOLUTION`` of the space's extent. Bounded by a count of state checks, not by time
+(``CHECKS`` for the search, ``SIMPLIFY_CHECKS`` more for the simplifier), and OMPL's random
+numbers are seeded afresh (``SEED``) for every leg: a leg's path is a function of the leg
+alone — not of what the process planned before, nor of how busy the machine is — and nearby
+legs draw the same samples.
 """
 
 from __future__ import annotations
 
 import logging
-import time
 
 import numpy as np
 
@@ -19,8 +21,8 @@ from trunkbot.planning.collision import World
 log = logging.getLogger(__name__)
 
 CHECKS = 20_000  # validity checks per leg: the budget (a count, not a time: a busy machine
-TIME_S = 3.0  # gets the same answer); and a wall-clock cap on top
-SIMPLIFY_S = 0.2
+# gets the same answer)
+SIMPLIFY_CHECKS = 2_000  # more for shortcutting and smoothing the path found
 RESOLUTION = 0.005  # of the state space's extent, between checked states of a motion
 SEED = 9
 
@@ -39,17 +41,6 @@ def describe() -> str:
             else "no sampling planner (the ompl package is not installed)")
 
 
-_seeded = [False]
-
-
-def _seed_once(ou: object) -> None:
-    """OMPL's random numbers from a fixed seed (it takes one seed per process, before its
-    first random number): one process plans the same legs the same way."""
-    if not _seeded[0]:
-        ou.RNG.setSeed(SEED)  # type: ignore[attr-defined]
-        _seeded[0] = True
-
-
 def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """A clear joint-space path (K, N, 2) from ``a`` to ``b`` (both must be clear), or None."""
     if not available():
@@ -59,7 +50,10 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
-    _seed_once(ou)
+    # every RNG OMPL makes from here on (the sampler's, the tree's, the simplifier's) draws
+    # its seed from this one, restarted for every leg (OMPL logs, silenced, that a reseed
+    # after the first random number is not deterministic *within* a run: across legs it is)
+    ou.RNG.setSeed(SEED)
     m = world.model
     lo, hi = m.lower().ravel(), m.upper().ravel()
     d = lo.size
@@ -75,27 +69,45 @@ def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
 
     checks = [0]
 
+    def vector(state: object) -> np.ndarray:
+        return np.fromiter((state[i] for i in range(d)), float, d)  # type: ignore[index]
+
     def valid(state: object) -> bool:
         checks[0] += 1
-        q = np.fromiter((state[i] for i in range(d)), float, d)  # type: ignore[index]
-        return bool(world.worst(q.reshape(1, m.n, 2))[0] >= 0.0)
+        return bool(world.worst(vector(state).reshape(1, m.n, 2))[0] >= 0.0)
 
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(RESOLUTION)
+    step = RESOLUTION * float(np.linalg.norm(hi - lo))  # rad between checked states
+
+    class Motions(ob.MotionValidator):  # type: ignore[misc,name-defined]
+        """A motion checked at every ``step`` in one batch (OMPL's own validator calls
+        back once per state: there the call, not the check, is the cost)."""
+
+        def checkMotion(self, s1: object, s2: object, *_: object) -> bool:
+            x, y = vector(s1), vector(s2)
+            k = max(1, int(np.ceil(float(np.linalg.norm(y - x)) / step)))
+            f = np.arange(1, k + 1)[:, None] / k
+            checks[0] += k
+            poses = (x[None] + f * (y - x)[None]).reshape(k, m.n, 2)
+            return bool(world.worst(poses).min() >= 0.0)
+
+    motions = Motions(si)
+    si.setMotionValidator(motions)
     start, goal = space.allocState(), space.allocState()
     for i, (x, y) in enumerate(zip(a.ravel(), b.ravel(), strict=True)):
         start[i], goal[i] = float(x), float(y)
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(og.RRTConnect(si))
-    deadline = time.monotonic() + TIME_S
-    solved = ss.solve(ob.PlannerTerminationCondition(
-        lambda: checks[0] > CHECKS or time.monotonic() > deadline))
+    solved = ss.solve(ob.PlannerTerminationCondition(lambda: checks[0] > CHECKS))
     if not solved or not ss.haveExactSolutionPath():
-        log.debug("sampling: no path in %.1f s", TIME_S)
+        log.debug("sampling: no path in %d state checks", CHECKS)
         return None
-    ss.simplifySolution(SIMPLIFY_S)
     path = ss.getSolutionPath()
+    budget = checks[0] + SIMPLIFY_CHECKS
+    og.PathSimplifier(si).simplify(path, ob.PlannerTerminationCondition(
+        lambda: checks[0] > budget))
     out = np.array([[path.getState(k)[i] for i in range(d)]
                     for k in range(path.getStateCount())])
     return out.reshape(-1, m.n, 2)

@@ -1,0 +1,145 @@
+"""Motion quality of the feeding planner that a user relies on (issue #9), beyond safety:
+
+- a plan is a pure function of its request: the same request planned again in the same
+  process, after other requests, gives the identical plan (the JSON and every sample) —
+  also where the sampling planner (OMPL), whose random numbers are process-wide, plans a leg;
+- a food moved by a few millimetres is grasped by a nearby pose, not another solution
+  (hypothesis, over placements where both plan);
+- no servo overshoots a stop: in the last stretch before every key pose of a plan (each is
+  a stop: every part of the plan starts and ends at rest) no servo turns back.
+
+The bound on the grasp pose's change and the measures are explained at each test. No timing
+is asserted here (planning time is benchmarks/feeding.py's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+from oracle import motion
+from oracle.spec import load_spec
+
+import trunkbot
+from trunkbot.behaviors.feeding import FeedOptions, plan_feed
+from trunkbot.behaviors.foods import Table
+from trunkbot.errors import PlanError
+from trunkbot.planning import sampling
+from trunkbot.planning.collision import Ball, World
+
+THESIS = trunkbot.load().model
+PROTO = trunkbot.load("prototype8").model
+OFF = FeedOptions(load_check="off")
+
+
+def _same_plan(a, b) -> None:
+    assert a.to_json() == b.to_json()
+    assert np.array_equal(a.trajectory.times, b.trajectory.times)
+    assert np.array_equal(a.trajectory.angles, b.trajectory.angles)
+
+
+def test_the_sampling_planner_plans_a_leg_the_same_whatever_it_planned_before():
+    """OMPL seeds its random numbers once per process; a leg's path must not depend on the
+    legs planned before it (nor on how busy the machine is: the budget is a count)."""
+    model = PROTO
+    a = np.zeros((model.n, 2))
+    a[:, 1] = 0.25
+    b = -a
+    post = model.fk(np.zeros((model.n, 2)))
+    first = World(model, Table(-5.0), [Ball("post", post[6], 0.015)], 0.01)
+    other = World(model, Table(-5.0), [Ball("post", post[5], 0.02)], 0.01)
+    path = sampling.plan(first, a, b)
+    assert path is not None
+    for _ in range(2):
+        assert sampling.plan(other, a, b) is not None
+        again = sampling.plan(first, a, b)
+        assert again is not None and np.array_equal(again, path)
+
+
+def test_a_feed_is_planned_the_same_whatever_was_planned_before():
+    """The same two requests, each planned twice in one process in a different order."""
+    requests = [(THESIS, "nut", (0.33, 0.05, -0.62)), (PROTO, "apple", (0.275, -0.1375, -0.33)),
+                (THESIS, "banana", (0.33, -0.2, -0.5))]
+    first = {k: plan_feed(m, kind, np.array(at), options=OFF)
+             for k, (m, kind, at) in enumerate(requests)}
+    for k in (2, 0, 1):
+        m, kind, at = requests[k]
+        _same_plan(first[k], plan_feed(m, kind, np.array(at), options=OFF))
+
+
+# -- path stability ------------------------------------------------------------------------
+# A food moved by 5 mm moves the grasping points by about 5 mm. The joint-space change that
+# gives is bounded by the movement over the shortest lever that carries it; with the grasp's
+# many free joints spread over the chain, the nearest grasp pose moves each joint by well
+# under a degree (the benchmark's stable placements: 0.5-4 degrees in the 2-norm over all
+# servos). Another solution — a wrap closed the other way round, a pinch reached with the
+# chain bent elsewhere — is tens of degrees away (40-100 before the search kept to the
+# nearest). BOUND_DEG sits between, with room for the 2-norm over 16-40 servos.
+STABILITY_MOVE_M = 0.005
+BOUND_DEG = 15.0
+
+
+def _grasp_pose(plan) -> np.ndarray:
+    return next(k.angles for k in plan.key_poses if k.name in ("grasp", "wrapped"))
+
+
+STABLE = settings(max_examples=4, deadline=None, derandomize=True,
+                  phases=(Phase.explicit, Phase.generate),
+                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@STABLE
+@given(trunk=st.sampled_from(["thesis", "prototype8"]),
+       kind=st.sampled_from(["nut", "carrot", "apple", "cabbage"]),
+       fx=st.floats(0.3, 0.5), fy=st.floats(0.12, 0.3), fz=st.floats(-0.65, -0.55),
+       angle=st.floats(0.0, 2 * np.pi))
+def test_a_food_moved_5_mm_is_grasped_by_a_nearby_pose(trunk, kind, fx, fy, fz, angle):
+    model = THESIS if trunk == "thesis" else PROTO
+    length = float(model.lengths.sum())
+    at = np.array([fx, fy, fz]) * length
+    moved = at + STABILITY_MOVE_M * np.array([np.cos(angle), np.sin(angle), 0.0])
+    try:
+        a = plan_feed(model, kind, at, options=OFF)
+        b = plan_feed(model, kind, moved, options=OFF)
+    except PlanError:
+        return  # where both plan only
+    change = float(np.degrees(np.linalg.norm(_grasp_pose(a) - _grasp_pose(b))))
+    assert change < BOUND_DEG, (trunk, kind, at.tolist(), moved.tolist(), change)
+
+
+# -- no overshoot at a stop ---------------------------------------------------------------
+# Every part of a plan ends at rest at its key pose. In the last 20 % of each part no servo
+# may change the sign of its velocity while moving faster than 2 deg/s on both sides — the
+# way a servo that overshoots its stop and comes back would. (Turning back *after* a stop, on
+# the next part, is the keyframes' style and allowed.)
+WINDOW = 0.2
+MOVING_DPS = 2.0
+
+
+def _overshoots(plan, spec) -> list[str]:
+    traj = plan.trajectory
+    tc = motion.control_times(traj.times, spec.rate_hz)
+    qc = motion.sample(traj.times, traj.angles, tc)
+    v = np.degrees(np.diff(qc, axis=0) * spec.rate_hz).reshape(tc.size - 1, -1)
+    mid = (tc[1:] + tc[:-1]) / 2
+    stops = sorted((k.t_s, k.name) for k in plan.key_poses)
+    out = []
+    for (t0, _), (t1, name) in zip(stops, stops[1:], strict=False):
+        sel = (mid >= t1 - WINDOW * (t1 - t0)) & (mid <= t1)
+        x = v[sel]
+        for j in range(x.shape[1]):
+            fast = x[np.abs(x[:, j]) > MOVING_DPS, j]
+            if fast.size and (fast.max() > 0) and (fast.min() < 0):
+                out.append(f"servo {j} turns back before {name} (t={t1:.2f} s)")
+    return out
+
+
+@pytest.mark.parametrize(("trunk", "kind", "at"), [
+    ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
+    ("thesis", "carrot", (0.47, -0.08, -0.65)), ("prototype8", "banana", (0.22, 0.0, -0.25)),
+    ("prototype8", "cabbage", (0.24, 0.3, -0.28))])
+def test_no_servo_overshoots_a_stop(trunk, kind, at):
+    model = THESIS if trunk == "thesis" else PROTO
+    plan = plan_feed(model, kind, np.array(at), options=OFF)
+    assert _overshoots(plan, load_spec(None if trunk == "thesis" else "prototype8")) == []
