@@ -14,6 +14,8 @@ is asserted here (planning time is benchmarks/feeding.py's).
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
@@ -125,7 +127,7 @@ def _overshoots(plan, spec) -> list[str]:
     mid = (tc[1:] + tc[:-1]) / 2
     stops = sorted((k.t_s, k.name) for k in plan.key_poses)
     out = []
-    for (t0, _), (t1, name) in zip(stops, stops[1:], strict=False):
+    for (t0, _), (t1, name) in itertools.pairwise(stops):
         sel = (mid >= t1 - WINDOW * (t1 - t0)) & (mid <= t1)
         x = v[sel]
         for j in range(x.shape[1]):
