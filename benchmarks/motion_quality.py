@@ -41,7 +41,11 @@ def sample(per_trunk: int, seed: int) -> list[dict]:
         ps = [p for p in fb.placements(t, fb._spec(t).length, False)
               if oracle.get(key_of(p), {}).get("exists")]
         pick = np.random.default_rng(seed).permutation(len(ps))[:per_trunk]
-        out += [ps[i] for i in sorted(pick)] + [p for p in ps if p["stable"]][:4]
+        chosen = set(sorted(pick))
+        # and every path-stability placement (2 per food: the wraps' too, where nearby
+        # placements once converged to different wraps)
+        out += [ps[i] for i in sorted(chosen)] + [p for k, p in enumerate(ps)
+                                                   if p["stable"] and k not in chosen]
     return out
 
 
@@ -53,7 +57,7 @@ def table(runs: list[dict], todo: list[dict]) -> list[str]:
     lines = ["| planner | trunk | planned / with a grasp pose | checker faults | max v/limit | "
              "max a/limit | min self clearance (mm) | min clearance, any (mm) | "
              "back-and-forth: plans; max | under 1°: plans | at stops: median | "
-             "stability median / max (°) | wall time median / p95 (s) | "
+             "stability median / p95 / max (°) | wall time median / p95 (s) | "
              "CPU time median / p95 (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
@@ -74,7 +78,8 @@ def table(runs: list[dict], todo: list[dict]) -> list[str]:
                 f"{sum(r['rev_moving'] > 0 for r in ok)}; {max(r['rev_moving'] for r in ok)} | "
                 f"{sum(r['rev_small'] > 0 for r in ok)} | "
                 f"{np.median([r['rev_at_stops'] for r in ok]):.0f} | "
-                f"{_q(stab, 50)} / {max(stab) if stab else float('nan'):.2f} | "
+                f"{_q(stab, 50)} / {_q(stab, 95)} / "
+                f"{max(stab) if stab else float('nan'):.2f} | "
                 f"{_q(secs, 50)} / {_q(secs, 95)} | {_q(cpu, 50)} / {_q(cpu, 95)} |")
     return lines
 

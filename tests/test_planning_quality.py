@@ -61,8 +61,8 @@ def test_the_sampling_planner_plans_a_leg_the_same_whatever_it_planned_before():
 
 def test_a_feed_is_planned_the_same_whatever_was_planned_before():
     """The same two requests, each planned twice in one process in a different order."""
-    requests = [(THESIS, "nut", (0.33, 0.05, -0.62)), (PROTO, "apple", (0.275, -0.1375, -0.33)),
-                (THESIS, "banana", (0.33, -0.2, -0.5))]
+    requests = [(THESIS, "nut", (0.33, 0.05, -0.62)), (PROTO, "carrot", (0.275, 0.0, -0.2475)),
+                (THESIS, "apple", (0.5, -0.2, -0.37))]
     first = {k: plan_feed(m, kind, np.array(at), options=OFF)
              for k, (m, kind, at) in enumerate(requests)}
     for k in (2, 0, 1):
@@ -105,7 +105,7 @@ def test_a_food_moved_5_mm_is_grasped_by_a_nearby_pose(trunk, kind, fx, fy, fz, 
         a = plan_feed(model, kind, at, options=OFF)
         b = plan_feed(model, kind, moved, options=OFF)
     except PlanError:
-        return  # where both plan only
+        return  # where both plan only (prototype8 wraps nothing: too_short_to_wrap)
     change = float(np.degrees(np.linalg.norm(_grasp_pose(a) - _grasp_pose(b))))
     assert change < BOUND_DEG, (trunk, kind, at.tolist(), moved.tolist(), change)
 
@@ -140,7 +140,7 @@ def _overshoots(plan, spec) -> list[str]:
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
     ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
     ("thesis", "carrot", (0.47, -0.08, -0.65)), ("prototype8", "banana", (0.22, 0.0, -0.25)),
-    ("prototype8", "cabbage", (0.24, 0.3, -0.28))])
+    ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
 def test_no_servo_overshoots_a_stop(trunk, kind, at):
     model = THESIS if trunk == "thesis" else PROTO
     plan = plan_feed(model, kind, np.array(at), options=OFF)

@@ -125,7 +125,9 @@ class _Problem:
             r.append(dist - want)
             if jac:
                 jr.append(np.einsum("kj,kjd->kd", u, jp[ks]))
-            top = self.centre[2] + self.spec.radius_m
+            # aimed BUFFER_M below the top: the pull toward the start leaves a hinge a
+            # hair short of zero, and the acceptance allows none above the top
+            top = self.centre[2] + self.spec.radius_m - BUFFER_M
             above = d[:, 2] + self.centre[2] - top
             r.append(np.maximum(0.0, above))
             if jac:
@@ -168,7 +170,7 @@ class _Problem:
                     return False
         else:
             d = pts[self.wp] - self.centre
-            if np.any(d[:, 2] > self.spec.radius_m + 1e-4):
+            if np.any(d[:, 2] > self.spec.radius_m + 1e-6):
                 return False
             b = np.arctan2(self.sign * d[:, 1], d[:, 0])
             if min(_wrap(b[0] - b[1]), _wrap(b[1] - b[2])) < math.radians(WRAP_STEP_DEG):
