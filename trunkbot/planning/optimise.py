@@ -156,7 +156,8 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     seed_back = np.where(still, np.abs(style_step),
                          np.maximum(-way[None] * style_step, 0.0)) * float(own_turns)
     # ... except near the end: a turn there is the curve overshooting its stop and coming back
-    seed_back[-max(1, int(np.ceil(END_FRACTION * (kk - 1)))):] = 0.0
+    if END_FRACTION > 0.0:
+        seed_back[-max(1, int(np.ceil(END_FRACTION * (kk - 1)))):] = 0.0
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)

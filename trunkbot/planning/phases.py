@@ -299,6 +299,7 @@ def _unturned(world: World, poses: list[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
+
 def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
     """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
     gives clear poses meeting their goals and holding the food; else a clear one that does not
@@ -525,10 +526,10 @@ def _build_route(req: Request) -> Route:
                                             solver.tol, tried, keep_last=False)
         back_names.append(req.seq.to_rest[-1])
         back_poses.append(req.rest)
-        # the keyframes' small turns at their stops taken out (the in-mouth pose and rest,
-        # the goals, stay)
+        # the keyframes' small turns at their stops taken out, on the way to the mouth (the
+        # in-mouth pose, the goal, stays; the way back, which passes the eaten food at the
+        # mouth that no world holds, keeps the thesis's keyframes)
         kposes = _unturned(worlds.carry, [q_lift, *kposes])[1:]
-        back_poses = _unturned(worlds.back, [q_mouth, *back_poses])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]

@@ -11,7 +11,8 @@ checks the scene, sample by sample:
   starts to rise. With a tip gripper (its finger gaps as read) a pinch holds the food only
   while the fingers are closed on it, and lets go where they open;
 - **mouth** — reached when the carried food comes within ``mouth_tol_m`` of the mouth; it is
-  eaten (left in the mouth) where the trunk stops pushing it in;
+  eaten (left in the mouth) where the trunk stops pushing it in, or where a tip gripper lets
+  go of it there;
 - **table** — any sphere sunk into the table (top and near edge) by more than ``table_tol_m``;
 - **food** — before the grasp, any sphere sunk into the food deeper than ``pass_tol_m``
   (passing through it).
@@ -126,8 +127,12 @@ def simulate(model: TrunkModel, times: np.ndarray, angles: np.ndarray, scene: Sc
             gap = float(gripper[1][j]) if j >= 0 else math.inf
             closed_on = gap <= 2 * scene.food_radius_m + GRIP_TOL_M
             if attach is not None and not closed_on and not report.reached_mouth:
-                attach = None  # the fingers opened: the food stays where it is
                 report.released_t_s = float(t)
+                if report.food_to_mouth_min_m <= scene.mouth_tol_m:
+                    # let go at the mouth: eaten there (it stays, and is no obstacle)
+                    report.reached_mouth, report.mouth_t_s = True, float(t)
+                else:
+                    attach = None  # the fingers opened: the food stays where it is
         pose = model.pose(q)
         pts = pose.points
         tip = pts[-1]
