@@ -174,6 +174,9 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
     from trunkbot.planning import sampling
 
     path = sampling.plan(world, a, b)
+    if path is None:  # a second, independent try: the same leg grown from its other end
+        back = sampling.plan(world, b, a)
+        path = None if back is None else back[::-1]
     if path is not None:
         # a control pose every KNOT_STEP_RAD along the (few-vertex) path found: a spline of
         # its vertices alone would cut its corners, where the obstacles are
@@ -181,7 +184,7 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
                                                          own_turns=False))
         if part is not None:
             return part
-    tried.append(f"{what}: {sampling.describe()}")
+    tried.append(f"{what}: {sampling.describe()}, from either end")
     return None
 
 
