@@ -24,7 +24,7 @@ same grasp raised by a height, solved from the last: the joints move one way.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,10 +37,11 @@ from trunkbot.planning.collision import CHECK_TOL_M, World
 
 VERTICAL_DEG = 10.0  # a pinch's last two segments at most this far from straight down
 VERTICAL_AIM_DEG = 6.0  # the hinge aims this far in (the acceptance allows VERTICAL_DEG)
-WRAP_STEP_DEG = 20.0  # each wrapping point at least this far on round the food (aim: +5°)
+WRAP_STEP_DEG = 15.0  # each wrapping point at least this far on round the food (aim: +5°)
 WRAP_MIDDLE_WEIGHT = 0.02  # the middle point's pull toward its side (m per rad)
 TIP_WEIGHT = 1.0
 BUFFER_M = 0.002  # the margins' hinge aims this far beyond the requirement
+ANCHOR_WEIGHT = 0.0005  # m per rad: each joint's pull toward the start it was solved from
 MAX_EVALS = 80  # least_squares evaluations per start
 RANDOM_STARTS = 3  # seeded random starts after the given ones
 RANDOM_SEED = 9
@@ -77,6 +78,8 @@ class _Problem:
         self.wp = np.array(g.wrap_points(self.n))
         self.sign = 1.0 if spec.side == "left" else -1.0
         self.aim_sin = math.sin(math.radians(VERTICAL_AIM_DEG))
+        self.anchor = np.zeros(2 * self.n)  # the start of the current solve
+        self.anchor_weight = ANCHOR_WEIGHT
 
     def _points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = kin.chain(self.m, q[None])
@@ -122,7 +125,9 @@ class _Problem:
             r.append(dist - want)
             if jac:
                 jr.append(np.einsum("kj,kjd->kd", u, jp[ks]))
-            top = self.centre[2] + self.spec.radius_m
+            # aimed BUFFER_M below the top: the pull toward the start leaves a hinge a
+            # hair short of zero, and the acceptance allows none above the top
+            top = self.centre[2] + self.spec.radius_m - BUFFER_M
             above = d[:, 2] + self.centre[2] - top
             r.append(np.maximum(0.0, above))
             if jac:
@@ -143,6 +148,12 @@ class _Problem:
                 if jac:
                     row = 0.05 * (jb[lo_k] - jb[hi_k]) if short > 0 else np.zeros(2 * self.n)
                     jr.append(row[None])
+        # The pose nearest its start among those that meet the grasp: without this pull the
+        # many joints' free directions (the grasp fixes a few points only) drift wherever the
+        # steps take them, and a food moved by millimetres can end in another wrap.
+        r.append(self.anchor_weight * (x - self.anchor))
+        if jac:
+            jr.append(self.anchor_weight * np.eye(2 * self.n))
         return np.concatenate(r), (np.vstack(jr) if jac else None)
 
     def accept(self, q: np.ndarray, tol: float, hold_margin: float) -> bool:
@@ -159,7 +170,7 @@ class _Problem:
                     return False
         else:
             d = pts[self.wp] - self.centre
-            if np.any(d[:, 2] > self.spec.radius_m + 1e-4):
+            if np.any(d[:, 2] > self.spec.radius_m + 1e-6):
                 return False
             b = np.arctan2(self.sign * d[:, 1], d[:, 0])
             if min(_wrap(b[0] - b[1]), _wrap(b[1] - b[2])) < math.radians(WRAP_STEP_DEG):
@@ -169,15 +180,26 @@ class _Problem:
         return hold.holds
 
     def solve(self, start: np.ndarray) -> np.ndarray:
-        x0 = np.clip(np.asarray(start, float).ravel(), self.lo + 1e-9, self.hi - 1e-9)
+        x0 = np.minimum(np.maximum(np.asarray(start, float).ravel(), self.lo + 1e-9),
+                        self.hi - 1e-9)
+        self.anchor = x0.copy()
+        # least_squares asks for the residuals and then the Jacobian at the same x: both come
+        # from one evaluation (the point Jacobians are needed for either)
+        last: list[tuple[bytes, np.ndarray, np.ndarray]] = []
+
+        def both(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            key = x.tobytes()
+            if not last or last[0][0] != key:
+                r, j = self.residuals(x, jac=True)
+                assert j is not None
+                last[:] = [(key, r, j)]
+            return last[0][1], last[0][2]
 
         def fun(x: np.ndarray) -> np.ndarray:
-            return self.residuals(x, jac=False)[0]
+            return both(x)[0].copy()
 
         def jac(x: np.ndarray) -> np.ndarray:
-            out = self.residuals(x, jac=True)[1]
-            assert out is not None
-            return out
+            return both(x)[1].copy()
 
         res = least_squares(fun, x0, jac=jac, bounds=(self.lo, self.hi), method="trf",
                             max_nfev=MAX_EVALS, xtol=1e-10, ftol=1e-10, gtol=1e-10)
@@ -189,6 +211,15 @@ def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
            ) -> np.ndarray | None:
     """A grasp pose (N, 2) meeting ``spec`` and clear in ``world``, from the first of
     ``starts`` (then seeded random ones) that gives one; None when none does."""
+    return next(candidates(world, spec, starts, tol, hold_margin, random_starts), None)
+
+
+def candidates(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
+               hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS
+               ) -> Iterator[np.ndarray]:
+    """Every grasp pose (N, 2) meeting ``spec`` and clear in ``world`` that ``starts`` (then
+    seeded random ones) give, in order, lazily: the caller takes the first that also has a
+    clear way to it (a grasp at the edge of reach may have none, another pose may)."""
     prob = _Problem(world, spec)
     rng = np.random.default_rng(RANDOM_SEED)
     tries = list(starts) + [rng.uniform(0.5 * prob.lo, 0.5 * prob.hi).reshape(-1, 2)
@@ -196,20 +227,21 @@ def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
     for x0 in tries:
         q = prob.solve(x0)
         if prob.accept(q, tol, hold_margin):
-            return q
-    return None
+            yield q
 
 
 def raise_poses(world_at: Callable[[float], World], spec: GraspSpec, q: np.ndarray,
-                heights: list[float], tol: float) -> list[np.ndarray] | None:
+                heights: list[float], tol: float, partial: bool = False
+                ) -> list[np.ndarray] | None:
     """The grasp pose ``q`` walked up through ``heights`` (m, increasing): at each, the same
     grasp raised (its hold not required: raised, it holds nothing), solved from the last pose
-    and clear in ``world_at(height)``. None when a height has no such pose."""
+    and clear in ``world_at(height)``. None when a height has no such pose (``partial``: the
+    poses up to it, maybe none)."""
     out = []
     for h in heights:
         prob = _Problem(world_at(h), spec.raised(h))
         q = prob.solve(q)
         if not prob.accept(q, tol, hold_margin=-1.0):
-            return None
+            return out if partial else None
         out.append(q)
     return out
