@@ -69,6 +69,29 @@ def test_no_servo_holds_a_very_heavy_food() -> None:
     assert e.value.reason == "unsafe_load"
 
 
+def test_a_grid_placement_no_servo_holds_is_left_out_and_named() -> None:
+    # two feeds: the scene's 0.3 kg at 0.1 m (0.31 N·m: an XL330 pair holds it) and a grid
+    # point's 20 kg (19.6 N·m, beyond an XM540-W270's 0.8 x 10.6 N·m). The grid point is out of
+    # reach of any trunk of these servos: left out, named with the torque it would need (the
+    # strongest pair, 2 x 165 g, adds 9.81 x 0.33 x 0.05 N·m); the scene's feed is sized.
+    cfg, model, _ = _one_joint(0.0)
+    ws = Workspace(np.zeros((2, 1, 2)), np.array([0.3, 20.0]), np.array([[0.1, 0.0, 0.0]] * 2),
+                   np.zeros(2), np.array([0, 1]),
+                   [Placement("nut", scene="x"),
+                    Placement("nut", position_m=(0.1, 0.0, 0.0), grid=True)])
+    sizing = size_servos(cfg, model, ws)
+    assert [a.model for a in sizing.axes] == ["XL330-M288", "XL330-M288"]
+    assert len(sizing.beyond) == 1
+    b = sizing.beyond[0]
+    assert (b.placement, b.joint) == (1, 0)
+    assert b.torque_nm == pytest.approx(9.81 * (20.0 * 0.1 + 0.33 * 0.05), rel=1e-6)
+    assert b.fraction == pytest.approx(b.torque_nm / 10.6, rel=1e-6)
+    # the same food where the user asked for it (not a grid point) must be held: exit 3
+    ws.placements[1] = Placement("nut", position_m=(0.1, 0.0, 0.0))
+    with pytest.raises(PlanError, match=r"joint 0.*19\.\d\d N·m"):
+        size_servos(cfg, model, ws)
+
+
 def test_a_joint_stays_on_one_supply_unless_mixing_is_allowed() -> None:
     # 1.0 kg at 0.1 m: 0.98 N·m, beyond an XC330's 0.93. The lightest pair that holds is an
     # XL430-W250 (1.4 N·m, 12 V) on the loaded axis with an 18 g XL330-M288 (5 V) on the
@@ -130,16 +153,24 @@ def test_cli_refuses_a_trunk_too_heavy_for_any_servo(tmp_path, capsys) -> None:
     assert "N·m" in out["error"] and "shorter" in out["error"]
 
 
+# four nut placements within prototype8's reach (x 0.12 / 0.20 m, z -0.48 / -0.40 m)
+P8_NUTS = [(0.1196, 0.0, -0.478), (0.1993, 0.093, -0.399), (0.1993, 0.0, -0.478),
+           (0.1196, 0.093, -0.399)]
+
+
 def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> None:
-    """Not tuned for: prototype8, sized on its (scaled) grid; the written config is then
-    planned at every grid point with the planner's refusing load check."""
+    """Not tuned for: prototype8, sized on four nut placements (`--at`; the built-in scenes are
+    beyond its reach); the written config is then planned at each with the planner's refusing
+    load check."""
     out_path = tmp_path / "p8-sized.yaml"
-    code = main(["size", "--config", "prototype8", "--grid-only", "--food", "nut",
+    at = [a for p in P8_NUTS for a in ("--at", "nut", *map(str, p))]
+    code = main(["size", "--config", "prototype8", "--scenes-only", "--food", "nut", *at,
                  "--json", "--write", str(out_path)])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     limit = report["max_load_fraction"]
-    assert report["placements"]["planned"] >= 4
+    assert report["placements"]["planned"] == 4
+    assert len(report["placements"]["refused"]) == 3  # the scenes' nuts: out of its reach
     for j in report["joints"]:
         for role in ("head", "pitch"):
             assert j[role]["worst_load_fraction"] <= limit
@@ -150,14 +181,9 @@ def test_sized_prototype8_passes_the_planners_load_check(tmp_path, capsys) -> No
     assert len(written["servos"]) == 16
     cfg = load_config(out_path)
     model = TrunkModel(cfg)
-    planned = 0
-    for place in default_placements(kinds=["nut"], trunk_length_m=0.55):
-        if place.scene is not None or place.describe() in report["placements"]["refused"]:
-            continue
-        plan = plan_feed(model, "nut", np.array(place.position_m))  # load check: refuse
+    for pos in P8_NUTS:
+        plan = plan_feed(model, "nut", np.array(pos))  # load check: refuse
         assert plan.load.worst_fraction <= limit + 1e-9
-        planned += 1
-    assert planned == report["placements"]["planned"]
 
 
 def test_default_trunk_is_sized_to_hold_itself() -> None:
@@ -195,13 +221,34 @@ def test_size_refuses_a_bad_placement(at, capsys) -> None:
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_size_on_the_shipped_trunk_plans_or_names_the_flag_that_does(capsys):
-    # a builder runs `size` on the shipped trunk first: it sizes it, or its refusal names a
-    # rule to relax, and relaxing that rule sizes it
+def test_size_on_the_shipped_trunk_sizes_it(capsys):
+    # a builder runs `size` on the shipped trunk first: it sizes it (exit 0). Its scenes are
+    # part of the workspace the shipped servos were chosen for (the scenes and the benchmark's
+    # grid), so no servo it picks for them alone is stronger than the shipped one
     code = main(["size", "--scenes-only", "--json"])
-    err = capsys.readouterr().err
-    if code == 0:
-        return
-    assert code == 3 and "--ignore-fit" in err, err
-    assert main(["size", "--scenes-only", "--ignore-fit", "--json"]) == 0, \
-        capsys.readouterr().err
+    assert code == 0, capsys.readouterr().err
+    out = json.loads(capsys.readouterr().out)
+    assert out["worst_load_fraction"] <= out["max_load_fraction"]
+    assert out["placements"]["refused"] == [] and out["placements"]["beyond_catalogue"] == []
+    shipped = {(s.joint, s.role): s.model for s in load_config().servos}
+    for j in out["joints"]:
+        for role in ("head", "pitch"):
+            ours, theirs = j[role]["model"], shipped[(j["joint"], role)]
+            assert MODELS[ours].stall_torque_nm <= MODELS[theirs].stall_torque_nm, (j, theirs)
+
+
+def test_the_sizing_grid_is_the_feeding_benchmarks() -> None:
+    # `size` and benchmarks/feed_port.py (through benchmarks/feeding.py's generator) size and
+    # measure the same workspace: every food at the benchmark's grid points (one side, y >= 0:
+    # the trunk and the side rule are symmetric), relative to the trunk's length
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import feeding
+
+    length = float(sum(load_config().lengths_m))
+    ours = {(p.kind, p.position_m) for p in default_placements(trunk_length_m=length) if p.grid}
+    theirs = {(p["food"], tuple(p["pos"])) for p in feeding.placements("thesis", length, False)
+              if p["set"] == "grid" and p["pos"][1] >= 0.0}
+    assert ours == theirs and len(ours) == 200

@@ -46,6 +46,7 @@ from trunkbot.planning.ik_poses import (
     Obstacles,
     Solver,
     attach_offset,
+    carried_positions,
     holding_frame,
     mouth_by_ik,
     plan_wrap,
@@ -58,6 +59,7 @@ DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up wit
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
 MIN_KNOTS = 5  # grows with the number of variables)
+TURN_RAD = np.radians(4.0)  # a keyframe servo's turn at a stop this small is taken out
 OVER_FOOD = "over the food again"  # the key pose of the way back that reverses the approach
 TABLE_GAP_M = 0.008  # the wrap's flesh this much beyond the clearance above the table (the
 # flesh between the wrapping points sags below them)
@@ -177,7 +179,10 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
         back = sampling.plan(world, b, a)
         path = None if back is None else back[::-1]
     if path is not None:
-        part = _as_timed(world, scene, opt.optimise_path(world, path, own_turns=False))
+        # a control pose every KNOT_STEP_RAD along the (few-vertex) path found: a spline of
+        # its vertices alone would cut its corners, where the obstacles are
+        part = _as_timed(world, scene, opt.optimise_path(world, opt.densify(path, KNOT_STEP_RAD),
+                                                         own_turns=False))
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}, from either end")
@@ -202,17 +207,18 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
 
 
 def _through(req: Request, world: World, start: np.ndarray,
-             stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str]
+             stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str],
+             holds: Callable[[np.ndarray], bool] | None = None,
              ) -> list[tuple[tuple[str, np.ndarray], Part]] | None:
     """Legs from ``start`` through the key poses ``stops`` (name, pose) to the last: a key
     pose that no clear leg reaches is left out (the leg goes on to the next one); None when
-    the last cannot be reached."""
+    the last cannot be reached. ``holds``: as `_leg`'s, for every leg."""
     out = []
     a = start
     k = 0
     while k < len(stops):
         name, b = stops[k]
-        leg = _leg(req, world, a, b, scene, tried, f"to {name}")
+        leg = _leg(req, world, a, b, scene, tried, f"to {name}", holds)
         if leg is not None:
             out.append(((name, b), leg))
             a = b
@@ -277,6 +283,28 @@ def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: 
     return out_names, out_poses
 
 
+def _unturned(world: World, poses: list[np.ndarray]) -> list[np.ndarray]:
+    """``poses`` (each (N, 2)) with every interior one's small turns taken out: a servo that
+    reaches a key pose and then turns back by at most TURN_RAD (or leaves it the other way
+    after at most TURN_RAD) waits at its neighbour's angle instead, so it stops once and moves
+    one way. The thesis's keyframes are shapes of the whole trunk, fitted figure by figure;
+    their servos' turns of a degree or two at a stop are the fit's, not the style's. A pose
+    so changed that is not clear is left as it was."""
+    out = list(poses)
+    for k in range(1, len(out) - 1):
+        a, b, c = out[k - 1], out[k], out[k + 1]
+        into, on = b - a, c - b
+        turn = (into * on < 0) & (np.minimum(np.abs(into), np.abs(on)) <= TURN_RAD)
+        if not turn.any():
+            continue
+        q = np.where(turn & (np.abs(on) <= np.abs(into)), c, b)
+        q = np.where(turn & (np.abs(on) > np.abs(into)), a, q)
+        if float(world.worst(q[None])[0]) >= 0.0:
+            out[k] = q
+    return out
+
+
+
 def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
     """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
     gives clear poses meeting their goals and holding the food; else a clear one that does not
@@ -291,8 +319,12 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
     for k, (name, start) in enumerate(starts):
         if k == 1:  # the first start failed: the least-squares search, which starts from
             # the others too (and from where the first one's IK got); the thesis goals from
-            # the other starts only when the search finds nothing (they rarely do then)
-            found = _searched(req, worlds, solver, seeds + [s for _, s in starts], tried)
+            # the other starts only when the search finds nothing (they rarely do then).
+            # A fixed start first (the raised ``ready`` shape): the grasp it leads to moves
+            # with the food, where an IK result's start can jump between nearby placements
+            fixed = [s for name, s in starts if name == "ready"]
+            others = [s for name, s in starts if name != "ready"]
+            found = _searched(req, worlds, solver, fixed + seeds + others, tried)
             if found is not None:
                 return found
             if best is not None and not best[-1]:
@@ -398,7 +430,7 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
     u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
     m = world.model  # the plan is clipped to the joint limits: check what is executed
-    samples = np.clip(ptiming.curve_of(stack, curve)(u), m.lower(), m.upper())
+    samples = m.clip(ptiming.curve_of(stack, curve)(u))
     return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
@@ -411,7 +443,7 @@ def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
     if _timed_clear(world, res.poses, res.curve):
         return Part(scene, list(res.poses), res.curve)
     m = world.model
-    dense = np.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD), m.lower(), m.upper())
+    dense = m.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD))
     if _timed_clear(world, dense):
         return Part(scene, list(dense))
     return None
@@ -419,13 +451,14 @@ def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
 
 def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
           poses: list[np.ndarray], ok: bool) -> tuple[list[np.ndarray], bool]:
-    """The lift as it will be timed: the IK poses along the line when their curve is clear,
-    else straight up to the last in joint space, else the grasp raised by least squares (the
-    hold kept); the IK poses (not ok) when none is."""
-    if ok and _timed_clear(world, [q_grasp, *poses]):
-        return poses, True
+    """The lift as it will be timed: straight up to the last IK pose along the line in joint
+    space when that is clear (every joint moves one way, as on the way down: the IK poses can
+    turn a servo back just before the stop), else through the IK poses, else the grasp raised
+    by least squares (the hold kept); the IK poses (not ok) when none is."""
     if ok and _timed_clear(world, [q_grasp, poses[-1]]):
         return [poses[-1]], True
+    if ok and _timed_clear(world, [q_grasp, *poses]):
+        return poses, True
     heights = [req.distances.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
     ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
     if ups is not None and _timed_clear(world, [q_grasp, *ups]):
@@ -498,6 +531,10 @@ def _build_route(req: Request) -> Route:
                                             solver.tol, tried, keep_last=False)
         back_names.append(req.seq.to_rest[-1])
         back_poses.append(req.rest)
+        # the keyframes' small turns at their stops taken out, on the way to the mouth (the
+        # in-mouth pose, the goal, stays; the way back, which passes the eaten food at the
+        # mouth that no world holds, keeps the thesis's keyframes)
+        kposes = _unturned(worlds.carry, [q_lift, *kposes])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
@@ -517,9 +554,13 @@ def _build_route(req: Request) -> Route:
              Part(SCENES[1], [q_grasp, *lift_poses])]
     to_mouth = list(zip(names, kposes, strict=True))
     to_rest = list(zip(back_names, back_poses, strict=True))
-    for scene, world, start, stops in ((1, worlds.carry, q_lift, to_mouth),
-                                       (2, worlds.back, q_mouth, to_rest)):
-        legs = _through(req, world, start, stops, SCENES[scene], tried)
+    # the way to the mouth, like the way to the food, prefers a path the servos hold (with
+    # the food where the trunk carries it), and so does the way back
+    carrying = None if req.holds is None else (
+        lambda poses: req.holds(poses, food.mass_kg, carried_positions(m, poses, hold, offset)))
+    for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
+                                              (2, worlds.back, q_mouth, to_rest, req.holds)):
+        legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:
