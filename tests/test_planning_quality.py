@@ -138,7 +138,12 @@ def _overshoots(plan, spec) -> list[str]:
 
 
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
-    ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
+    ("thesis", "nut", (0.33, 0.05, -0.62)),
+    # a keyframe servo turns back by a degree or two at its stop on the way to the mouth; the
+    # planner's rule that took such turns out changed the pinch's approach so that the physics
+    # dry run knocked the table's nut off (tests/test_physics_gripper.py), and is not in it
+    pytest.param("thesis", "apple", (0.5, -0.2, -0.37), marks=pytest.mark.xfail(
+        strict=True, raises=AssertionError, reason="a keyframe turn at a stop (docs/planning.md)")),
     ("thesis", "carrot", (0.47, -0.08, -0.65)), ("prototype8", "banana", (0.22, 0.0, -0.25)),
     ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
 def test_no_servo_overshoots_a_stop(trunk, kind, at):

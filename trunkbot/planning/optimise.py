@@ -38,7 +38,6 @@ ACCEPT_M = 0.0005  # an optimised spline is taken with this much to spare at its
 DENSE_STEP_RAD = 0.015  # a path is checked every this much of its largest joint's travel
 STYLE_WEIGHT = 0.05
 BACK_WEIGHT = 100.0  # (× the smoothness's scale) per rad² a servo turns back beyond the style
-END_FRACTION = 0.3  # of a path's control polygon before its stop: no turning back there
 PENALTIES = (1e3, 1e4, 1e5, 1e6, 1e7)
 MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop once clear):
 # the result is then a smooth function of the scene, and close scenes give close paths
@@ -149,15 +148,7 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     way = np.where(np.abs(travel) > 1e-9, np.sign(travel), 0.0)
     # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
     # path's are not (its zig-zags are chance)
-    # A servo that ends where it starts (``still``) has no way to turn back from: for it any
-    # motion counts, beyond the style's own.
-    style_step = np.diff(style, axis=0)
-    still = np.broadcast_to(way[None] == 0.0, style_step.shape)
-    seed_back = np.where(still, np.abs(style_step),
-                         np.maximum(-way[None] * style_step, 0.0)) * float(own_turns)
-    # ... except near the end: a turn there is the curve overshooting its stop and coming back
-    if END_FRACTION > 0.0:
-        seed_back[-max(1, int(np.ceil(END_FRACTION * (kk - 1)))):] = 0.0
+    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -176,9 +167,8 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         # a servo turned back farther than the style turns it: a back-and-forth on the way
         # (the B-spline turns back only where its control poses do)
         poly = np.concatenate([seed[:1], inner, seed[-1:]])
-        step = np.diff(poly, axis=0)
-        over = np.maximum(np.where(still, np.abs(step), -way[None] * step) - seed_back, 0.0)
-        gb = 2 * back_weight * scale * over * np.where(still, np.sign(step), -way[None])
+        over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
+        gb = -2 * back_weight * scale * over * way[None]  # d/d(step)
         g += gb[:-1] - gb[1:]
         back = back_weight * scale * float(np.sum(over * over))
         return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,

@@ -59,7 +59,6 @@ DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up wit
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
 MIN_KNOTS = 5  # grows with the number of variables)
-TURN_RAD = np.radians(4.0)  # a keyframe servo's turn at a stop this small is taken out
 OVER_FOOD = "over the food again"  # the key pose of the way back that reverses the approach
 TABLE_GAP_M = 0.008  # the wrap's flesh this much beyond the clearance above the table (the
 # flesh between the wrapping points sags below them)
@@ -283,28 +282,6 @@ def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: 
     return out_names, out_poses
 
 
-def _unturned(world: World, poses: list[np.ndarray]) -> list[np.ndarray]:
-    """``poses`` (each (N, 2)) with every interior one's small turns taken out: a servo that
-    reaches a key pose and then turns back by at most TURN_RAD (or leaves it the other way
-    after at most TURN_RAD) waits at its neighbour's angle instead, so it stops once and moves
-    one way. The thesis's keyframes are shapes of the whole trunk, fitted figure by figure;
-    their servos' turns of a degree or two at a stop are the fit's, not the style's. A pose
-    so changed that is not clear is left as it was."""
-    out = list(poses)
-    for k in range(1, len(out) - 1):
-        a, b, c = out[k - 1], out[k], out[k + 1]
-        into, on = b - a, c - b
-        turn = (into * on < 0) & (np.minimum(np.abs(into), np.abs(on)) <= TURN_RAD)
-        if not turn.any():
-            continue
-        q = np.where(turn & (np.abs(on) <= np.abs(into)), c, b)
-        q = np.where(turn & (np.abs(on) > np.abs(into)), a, q)
-        if float(world.worst(q[None])[0]) >= 0.0:
-            out[k] = q
-    return out
-
-
-
 def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
     """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
     gives clear poses meeting their goals and holding the food; else a clear one that does not
@@ -451,14 +428,13 @@ def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
 
 def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
           poses: list[np.ndarray], ok: bool) -> tuple[list[np.ndarray], bool]:
-    """The lift as it will be timed: straight up to the last IK pose along the line in joint
-    space when that is clear (every joint moves one way, as on the way down: the IK poses can
-    turn a servo back just before the stop), else through the IK poses, else the grasp raised
-    by least squares (the hold kept); the IK poses (not ok) when none is."""
-    if ok and _timed_clear(world, [q_grasp, poses[-1]]):
-        return [poses[-1]], True
+    """The lift as it will be timed: the IK poses along the line when their curve is clear,
+    else straight up to the last in joint space, else the grasp raised by least squares (the
+    hold kept); the IK poses (not ok) when none is."""
     if ok and _timed_clear(world, [q_grasp, *poses]):
         return poses, True
+    if ok and _timed_clear(world, [q_grasp, poses[-1]]):
+        return [poses[-1]], True
     heights = [req.distances.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
     ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
     if ups is not None and _timed_clear(world, [q_grasp, *ups]):
@@ -531,10 +507,6 @@ def _build_route(req: Request) -> Route:
                                             solver.tol, tried, keep_last=False)
         back_names.append(req.seq.to_rest[-1])
         back_poses.append(req.rest)
-        # the keyframes' small turns at their stops taken out, on the way to the mouth (the
-        # in-mouth pose, the goal, stays; the way back, which passes the eaten food at the
-        # mouth that no world holds, keeps the thesis's keyframes)
-        kposes = _unturned(worlds.carry, [q_lift, *kposes])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]

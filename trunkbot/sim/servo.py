@@ -42,7 +42,6 @@ What the e-manual says and this model does (where it is not obvious):
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,6 +64,7 @@ from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, t
 from trunkbot.sim.plant import Plant
 from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.protocol import ErrorCode
+from trunkbot.sim.write_rules import limit_names, registers_covering
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
 PULSES_PER_S_PER_VELOCITY_UNIT = VELOCITY_UNIT_RPM * TICKS_PER_TURN / 60.0
@@ -79,14 +79,6 @@ _IN_POSITION_WINDOW = 1.0  # pulses
 # How long a load above stall torque is borne before Overload latches (the e-manual gives no
 # figure; a second is the order of magnitude users report).
 OVERLOAD_AFTER_S = 1.0
-
-@functools.cache
-def _limit_names(limits: tuple[str, str]) -> tuple[tuple[str, bool], tuple[str, bool]]:
-    """`Register.limits` read: for the lower and the upper bound, (the register, whether its
-    value is negated)."""
-    lo, hi = limits
-    return (lo.lstrip("-"), lo.startswith("-")), (hi.lstrip("-"), hi.startswith("-"))
-
 
 GoalHook = Callable[["EmulatedServo", float, int, bool], None]
 
@@ -398,24 +390,8 @@ class EmulatedServo:
         key = (address, length)  # a function of the model's table only: looked up once
         found = self._covering.get(key)
         if found is None:
-            found = self._covering[key] = self._find_registers(address, length)
+            found = self._covering[key] = registers_covering(self.spec, address, length)
         return found
-
-    def _find_registers(self, address: int, length: int) -> tuple[list[Register], int]:
-        if length < 1 or address < 0 or address + length > self.spec.table_size:
-            return [], ErrorCode.ACCESS
-        regs: list[Register] = []
-        addr = address
-        end = address + length
-        while addr < end:
-            reg = self.spec.containing(addr)
-            if reg is None:
-                return [], ErrorCode.ACCESS  # a reserved byte: not a defined address
-            if reg.address < address or reg.end > end:
-                return [], ErrorCode.DATA_LENGTH  # part of a multi-byte item
-            regs.append(reg)
-            addr = reg.end
-        return regs, ErrorCode.NONE
 
     def _check_one(self, reg: Register, value: int, new: dict[str, int]) -> int:
         # in the e-manual's order; the cheap tests first within each (this runs for every goal)
@@ -442,7 +418,7 @@ class EmulatedServo:
         elif reg.min is not None and reg.max is not None and not reg.min <= value <= reg.max:
             return ErrorCode.DATA_RANGE
         if reg.limits is not None:
-            (lo_name, lo_negated), (hi_name, hi_negated) = _limit_names(reg.limits)
+            (lo_name, lo_negated), (hi_name, hi_negated) = limit_names(reg.limits)
             lo = new[lo_name] if lo_name in new else self._raw(lo_name)
             hi = new[hi_name] if hi_name in new else self._raw(hi_name)
             if not (-lo if lo_negated else lo) <= value <= (-hi if hi_negated else hi):
