@@ -82,7 +82,6 @@ def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = 
                        ) -> list[Placement]:
     """Every kind of every built-in scene, then (``grid``) every kind at every point of the
     benchmark's grid for a trunk ``trunk_length_m`` long."""
-    k = trunk_length_m
     foods = foods or load_foods()
     wanted = kinds or list(foods.foods)
     out: list[Placement] = []
@@ -93,8 +92,9 @@ def default_placements(foods: FoodBook | None = None, kinds: list[str] | None = 
                 out.append(Placement(kind, scene=path.stem))
     if grid:
         for kind in wanted:
-            out += [Placement(kind, position_m=(round(k * x, 6), round(k * y, 6),
-                                                round(k * z, 6)), grid=True)
+            out += [Placement(kind, position_m=(round(trunk_length_m * x, 6),
+                                                round(trunk_length_m * y, 6),
+                                                round(trunk_length_m * z, 6)), grid=True)
                     for x in GRID_X for y in GRID_Y for z in GRID_Z]
     return out
 

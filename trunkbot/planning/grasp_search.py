@@ -79,7 +79,6 @@ class _Problem:
         self.sign = 1.0 if spec.side == "left" else -1.0
         self.aim_sin = math.sin(math.radians(VERTICAL_AIM_DEG))
         self.anchor = np.zeros(2 * self.n)  # the start of the current solve
-        self.anchor_weight = ANCHOR_WEIGHT
 
     def _points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = kin.chain(self.m, q[None])
@@ -151,9 +150,9 @@ class _Problem:
         # The pose nearest its start among those that meet the grasp: without this pull the
         # many joints' free directions (the grasp fixes a few points only) drift wherever the
         # steps take them, and a food moved by millimetres can end in another wrap.
-        r.append(self.anchor_weight * (x - self.anchor))
+        r.append(ANCHOR_WEIGHT * (x - self.anchor))
         if jac:
-            jr.append(self.anchor_weight * np.eye(2 * self.n))
+            jr.append(ANCHOR_WEIGHT * np.eye(2 * self.n))
         return np.concatenate(r), (np.vstack(jr) if jac else None)
 
     def accept(self, q: np.ndarray, tol: float, hold_margin: float) -> bool:

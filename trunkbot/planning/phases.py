@@ -184,7 +184,7 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
                                                          own_turns=False))
         if part is not None:
             return part
-    tried.append(f"{what}: {sampling.describe()}, from either end")
+    tried.append(f"{what}: {sampling.describe()}")
     return None
 
 

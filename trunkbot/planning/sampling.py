@@ -37,8 +37,9 @@ def available() -> bool:
 
 
 def describe() -> str:
-    return (f"OMPL RRT-Connect ({CHECKS} state checks) found no clear path" if available()
-            else "no sampling planner (the ompl package is not installed)")
+    if not available():
+        return "no sampling planner (the ompl package is not installed)"
+    return f"OMPL RRT-Connect ({CHECKS} state checks, from either end) found no clear path"
 
 
 def plan(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
