@@ -24,27 +24,17 @@ def _q(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
-_TOO_SHORT: dict[tuple[str, str], bool] = {}
+# The grasps the trunk's own rule refuses wherever the food is: a wrap on a trunk whose
+# wrapping end has fewer than 4 joints (`trunkbot.behaviors.wrap_reach`, reason
+# ``too_short_to_wrap``; prototype8 has 8 joints in all). Stated here, not asked of trunkbot,
+# so that a change to the rule shows in the coverage instead of moving the denominator with
+# it; tests/test_wrap_reach.py checks that the rule refuses exactly these.
+TOO_SHORT_TO_WRAP = frozenset({("prototype8", "apple"), ("prototype8", "cabbage")})
 
 
 def too_short(trunk: str, food: str) -> bool:
-    """Does the trunk's own rule refuse this food's grasp wherever it is (a wrap on a trunk
-    whose wrapping end is too short: `trunkbot.behaviors.wrap_reach`, reason
-    ``too_short_to_wrap``)? What the CLI and the library refuse before any solving."""
-    if (trunk, food) not in _TOO_SHORT:
-        import trunkbot
-        from trunkbot.behaviors.foods import load_foods
-        from trunkbot.behaviors.wrap_reach import check_wrap
-        from trunkbot.errors import PlanError
-        kind = load_foods().foods[food]
-        short = False
-        if kind.grasp == "wrap":
-            try:
-                check_wrap(trunkbot.load(None if trunk == "thesis" else trunk).model, kind)
-            except PlanError:
-                short = True
-        _TOO_SHORT[(trunk, food)] = short
-    return _TOO_SHORT[(trunk, food)]
+    """Does the trunk's own rule refuse this food's grasp wherever it is?"""
+    return (trunk, food) in TOO_SHORT_TO_WRAP
 
 
 def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:

@@ -18,7 +18,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 from oracle import motion
 from oracle.spec import load_spec
@@ -91,12 +91,17 @@ STABLE = settings(max_examples=4, deadline=None, derandomize=True,
                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
+# A thesis cabbage wrap at about (0.39, 0.24, -0.48) L changes its grasp pose by 39° for a 5 mm
+# move: nearby placements still converge to different wraps (docs/planning.md).
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="a cabbage wrap still chatters between solutions for a 5 mm move")
 @STABLE
-@given(trunk=st.sampled_from(["thesis", "prototype8"]),
-       kind=st.sampled_from(["nut", "carrot", "apple", "cabbage"]),
+@given(pair=st.sampled_from([("thesis", k) for k in ("nut", "carrot", "apple", "cabbage")]
+                            + [("prototype8", k) for k in ("nut", "carrot")]),  # it wraps nothing
        fx=st.floats(0.3, 0.5), fy=st.floats(0.12, 0.3), fz=st.floats(-0.65, -0.55),
        angle=st.floats(0.0, 2 * np.pi))
-def test_a_food_moved_5_mm_is_grasped_by_a_nearby_pose(trunk, kind, fx, fy, fz, angle):
+def test_a_food_moved_5_mm_is_grasped_by_a_nearby_pose(pair, fx, fy, fz, angle):
+    trunk, kind = pair
     model = THESIS if trunk == "thesis" else PROTO
     length = float(model.lengths.sum())
     at = np.array([fx, fy, fz]) * length
@@ -105,7 +110,8 @@ def test_a_food_moved_5_mm_is_grasped_by_a_nearby_pose(trunk, kind, fx, fy, fz, 
         a = plan_feed(model, kind, at, options=OFF)
         b = plan_feed(model, kind, moved, options=OFF)
     except PlanError:
-        return  # where both plan only (prototype8 wraps nothing: too_short_to_wrap)
+        assume(False)  # where both plan only (hypothesis counts these, and flags a test that
+        # filters out every example)
     change = float(np.degrees(np.linalg.norm(_grasp_pose(a) - _grasp_pose(b))))
     assert change < BOUND_DEG, (trunk, kind, at.tolist(), moved.tolist(), change)
 

@@ -237,14 +237,13 @@ def test_size_on_the_shipped_trunk_sizes_it(capsys):
             assert MODELS[ours].stall_torque_nm <= MODELS[theirs].stall_torque_nm, (j, theirs)
 
 
-def test_the_sizing_grid_is_the_feeding_benchmarks() -> None:
+def test_the_sizing_grid_is_the_feeding_benchmarks(monkeypatch) -> None:
     # `size` and benchmarks/feed_port.py (through benchmarks/feeding.py's generator) size and
     # measure the same workspace: every food at the benchmark's grid points (one side, y >= 0:
     # the trunk and the side rule are symmetric), relative to the trunk's length
-    import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import feeding
 
     length = float(sum(load_config().lengths_m))

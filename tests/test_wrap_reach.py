@@ -50,3 +50,27 @@ def test_a_meal_names_the_wrap_it_cannot_make_and_eats_the_rest(tmp_path, capsys
 def test_the_thesis_trunk_still_wraps(capsys) -> None:
     assert main(["plan", "apple", "--scene", "table", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["grasp"] == "wrap"
+
+
+def test_the_feeding_reports_too_short_list_is_what_the_rule_refuses(monkeypatch) -> None:
+    # benchmarks/feeding_report.py states the refused (trunk, food) pairs itself, so that the
+    # coverage denominator does not move with the rule: they must be exactly the rule's
+    from pathlib import Path
+
+    from trunkbot.behaviors.foods import load_foods
+    from trunkbot.behaviors.wrap_reach import check_wrap
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import feeding_report
+
+    refused = set()
+    for trunk in ("thesis", "prototype8"):
+        model = trunkbot.load(None if trunk == "thesis" else trunk).model
+        for name, food in load_foods().foods.items():
+            if food.grasp != "wrap":
+                continue
+            try:
+                check_wrap(model, food)
+            except PlanError:
+                refused.add((trunk, name))
+    assert refused == feeding_report.TOO_SHORT_TO_WRAP
