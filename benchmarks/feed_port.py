@@ -255,6 +255,15 @@ def one(p: dict, via: str, foods, config: list[str], feed_only: bool = False) ->
     return row
 
 
+def plan_beyond(p: dict, config: list[str]) -> dict:
+    """What `plan` says at a placement the oracle finds no held grasp pose for (its search is
+    a local one: the planner may find one it missed)."""
+    code, plan, _ = run_json(["plan", p["food"], *where(p), "--load-check", "refuse", "--json",
+                              *config], timeout=600)
+    return {"plan": "plans" if code == 0 else (plan.get("reason") or f"exit {code}"),
+            "plan_margin": plan.get("worst_load_margin")}
+
+
 def report(rows: list[dict], meta: dict) -> str:
     lines = ["# Plan and feed the default trunk with the default load check (issue 10)", "",
              f"`{meta['command']}` — {meta['date']}, commit {meta['commit']}.", "",
@@ -298,10 +307,19 @@ def report(rows: list[dict], meta: dict) -> str:
     if meta.get("beyond"):
         lines += ["", f"Out of reach of this trunk: {len(meta['beyond'])} placements where the "
                       f"oracle finds a grasp pose but none that the servos hold (its first "
-                      f"pose's worst servo, with the food):", "",
-                  "| placement | worst servo | torque | of stall |", "|---|---|---|---|"]
+                      f"pose's worst servo, with the food), and what `plan` (the default "
+                      f"load check) says there: the oracle's search is a local one, and "
+                      f"where the planner plans, the load check has found its whole motion "
+                      f"held:", "",
+                  "| placement | worst servo | torque | of stall | `plan` |",
+                  "|---|---|---|---|---|"]
         lines += [f"| {b['placement']} | {b['worst']} | {abs(b['torque_nm']):.2f} N·m | "
-                  f"{b['fraction']:.2f} |" for b in meta["beyond"]]
+                  f"{b['fraction']:.2f} | "
+                  + (f"plans ({b['plan_margin']:.3f})" if b.get("plan") == "plans"
+                     else f"`{b.get('plan', '')}`") + " |" for b in meta["beyond"]]
+        planned = sum(b.get("plan") == "plans" for b in meta["beyond"])
+        lines += ["", f"The planner plans {planned} of these {len(meta['beyond'])} with the "
+                      f"refusing load check."]
     plan_s = [r["plan_s"] for r in rows]
     feed_s = [r["feed_s"] for r in rows if "feed_s" in r]
     lines += ["", f"Wall time: plan median {float(np.median(plan_s)):.1f} s"
@@ -368,8 +386,8 @@ def main(argv: list[str] | None = None) -> int:
             "scenes": len(builtin_scenes()), "sampled": sampled, "in_reach": in_reach,
             "scenes_only": args.scenes_only, "config": args.config,
             "holdable": len(bench),
-            "beyond": [{"placement": describe_placement(p), **held[key_of(p)]}
-                       for p in beyond],
+            "beyond": [{"placement": describe_placement(p), **held[key_of(p)],
+                        **plan_beyond(p, config)} for p in beyond],
             "patient_bus": args.patient_bus,
             "wall_min": (time.monotonic() - start) / 60}
     args.out.parent.mkdir(parents=True, exist_ok=True)

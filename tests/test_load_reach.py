@@ -18,9 +18,11 @@ import trunkbot
 from trunkbot.behaviors.foods import load_foods
 from trunkbot.cli import main
 
-# a cabbage high and far out (x = 0.5 L, z = -0.45 L of the feeding benchmark's grid): the
-# trunk must be held out nearly level to wrap it
-CABBAGE_AT = (0.413869, 0.0, -0.372482)
+# a cabbage high, far out and to the side (a placement of the feeding benchmark's random set):
+# the trunk must be held out nearly level and twisted to wrap it. (The oracle's search is a
+# local one: where it finds no pose the servos hold, the planner may still find one, as it
+# does at x = 0.5 L, z = -0.45 L of the grid; this placement is well beyond: 114 % of stall.)
+CABBAGE_AT = (0.452255, -0.320071, -0.312864)
 
 
 def test_a_placement_no_servo_holds_is_refused_naming_joint_and_torque(capsys) -> None:

@@ -78,7 +78,8 @@ def test_food_below_the_table_is_bad_input(capsys, tmp_path):
 
 
 def test_load_check_can_be_relaxed_with_a_warning(capsys):
-    code, out, err = run(capsys, "plan", "nut", "--at", "0.18", "0.12", "-0.64", "--json",
+    # out in front (near the root and low, the planner finds a motion the X430s nearly hold)
+    code, out, err = run(capsys, "plan", "nut", "--at", "0.3", "0.0", "-0.5", "--json",
                          "--load-check", "warn", "--config", "thesis-x430")
     assert code == 0
     d = json.loads(out)

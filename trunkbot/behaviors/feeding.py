@@ -52,6 +52,7 @@ from trunkbot.planning import checks, keyframe_route, phases
 from trunkbot.planning import timing as ptiming
 from trunkbot.planning.checks import velocity_reversals
 from trunkbot.planning.ik_poses import carried_positions, holding_frame
+from trunkbot.planning.load_cost import Loads
 from trunkbot.planning.route import SCENES, Request, Route
 
 __all__ = ["SCENES", "FeedOptions", "FeedPlan", "holding_frame", "plan_feed",
@@ -394,7 +395,8 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
               [(k, np.asarray(p, float), foods.food(k).radius_m) for k, p in opt.others])
     req = Request(model, food, position, scene, grasp, side, seq, keys, rest, mouth,
                   opt.mouth, opt.method, dist, others if opt.planner == "optimise" else [],
-                  holds=None if opt.load_check == "off" else _holds(model))
+                  holds=None if opt.load_check == "off" else _holds(model),
+                  loads=None if opt.load_check == "off" else Loads.of(model.config))
     route = (phases.build_route(req) if opt.planner == "optimise"
              else keyframe_route.build_route(req))
     where = np.round(position, 3).tolist()

@@ -33,7 +33,8 @@ from scipy.optimize import least_squares
 from trunkbot.behaviors import grasp as g
 from trunkbot.model import TrunkModel
 from trunkbot.planning import kinematics as kin
-from trunkbot.planning.collision import CHECK_TOL_M, World
+from trunkbot.planning.collision import CHECK_TOL_M, Held, World
+from trunkbot.planning.load_cost import Loads
 
 VERTICAL_DEG = 10.0  # a pinch's last two segments at most this far from straight down
 VERTICAL_AIM_DEG = 6.0  # the hinge aims this far in (the acceptance allows VERTICAL_DEG)
@@ -41,6 +42,7 @@ WRAP_STEP_DEG = 15.0  # each wrapping point at least this far on round the food 
 WRAP_MIDDLE_WEIGHT = 0.02  # the middle point's pull toward its side (m per rad)
 TIP_WEIGHT = 1.0
 BUFFER_M = 0.002  # the margins' hinge aims this far beyond the requirement
+LOAD_WEIGHT = 0.05  # residual per unit of load fraction above the aim (the others are m)
 ANCHOR_WEIGHT = 0.0005  # m per rad: each joint's pull toward the start it was solved from
 MAX_EVALS = 80  # least_squares evaluations per start
 RANDOM_STARTS = 3  # seeded random starts after the given ones
@@ -67,9 +69,23 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+@dataclass(frozen=True)
+class LoadAim:
+    """The servos' static load as one more soft residual (`load_cost`): each servo's load
+    fraction above ``loads.aim``, with ``payload_kg`` of food at the food's centre (0: none
+    held, the way down), or, once ``held`` (the lift), where the trunk carries it."""
+
+    loads: Loads
+    payload_kg: float = 0.0
+    held: Held | None = None
+
+    def without_food(self) -> LoadAim:
+        return LoadAim(self.loads, 0.0)
+
+
 class _Problem:
-    def __init__(self, world: World, spec: GraspSpec) -> None:
-        self.world, self.spec = world, spec
+    def __init__(self, world: World, spec: GraspSpec, load: LoadAim | None = None) -> None:
+        self.world, self.spec, self.load = world, spec, load
         m: TrunkModel = world.model
         self.m, self.n = m, m.n
         self.lo, self.hi = m.lower().ravel(), m.upper().ravel()
@@ -147,6 +163,20 @@ class _Problem:
                 if jac:
                     row = 0.05 * (jb[lo_k] - jb[hi_k]) if short > 0 else np.zeros(2 * self.n)
                     jr.append(row[None])
+        if self.load is not None:
+            # a grasp the servos hold, among those that meet it (the grasp fixes a few
+            # points; the rest of the trunk can carry its weight nearer the root)
+            lo, pk = self.load.loads, self.load.payload_kg
+            food = self.centre if self.load.held is None else self.load.held
+            frac = lo.fractions(self.m, q[None], pk, food)[0].ravel()
+            over = np.maximum(frac - lo.aim, 0.0)
+            r.append(LOAD_WEIGHT * over)
+            if jac:
+                j = np.zeros((over.size, 2 * self.n))
+                idx = np.flatnonzero(over > 0)
+                if idx.size:
+                    j[idx] = LOAD_WEIGHT * lo.jacobian(self.m, q, idx, pk, food)
+                jr.append(j)
         # The pose nearest its start among those that meet the grasp: without this pull the
         # many joints' free directions (the grasp fixes a few points only) drift wherever the
         # steps take them, and a food moved by millimetres can end in another wrap.
@@ -206,20 +236,22 @@ class _Problem:
 
 
 def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
-           hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS
-           ) -> np.ndarray | None:
+           hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS,
+           load: LoadAim | None = None) -> np.ndarray | None:
     """A grasp pose (N, 2) meeting ``spec`` and clear in ``world``, from the first of
     ``starts`` (then seeded random ones) that gives one; None when none does."""
-    return next(candidates(world, spec, starts, tol, hold_margin, random_starts), None)
+    return next(candidates(world, spec, starts, tol, hold_margin, random_starts, load), None)
 
 
 def candidates(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,
-               hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS
-               ) -> Iterator[np.ndarray]:
+               hold_margin: float = g.PLAN_HOLD_MARGIN_M, random_starts: int = RANDOM_STARTS,
+               load: LoadAim | None = None) -> Iterator[np.ndarray]:
     """Every grasp pose (N, 2) meeting ``spec`` and clear in ``world`` that ``starts`` (then
     seeded random ones) give, in order, lazily: the caller takes the first that also has a
-    clear way to it (a grasp at the edge of reach may have none, another pose may)."""
-    prob = _Problem(world, spec)
+    clear way to it (a grasp at the edge of reach may have none, another pose may). With
+    ``load``, each solve also aims for a pose the servos hold (not required: the caller
+    ranks)."""
+    prob = _Problem(world, spec, load)
     rng = np.random.default_rng(RANDOM_SEED)
     tries = list(starts) + [rng.uniform(0.5 * prob.lo, 0.5 * prob.hi).reshape(-1, 2)
                             for _ in range(random_starts)]
@@ -230,15 +262,15 @@ def candidates(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: flo
 
 
 def raise_poses(world_at: Callable[[float], World], spec: GraspSpec, q: np.ndarray,
-                heights: list[float], tol: float, partial: bool = False
-                ) -> list[np.ndarray] | None:
+                heights: list[float], tol: float, partial: bool = False,
+                load: LoadAim | None = None) -> list[np.ndarray] | None:
     """The grasp pose ``q`` walked up through ``heights`` (m, increasing): at each, the same
     grasp raised (its hold not required: raised, it holds nothing), solved from the last pose
     and clear in ``world_at(height)``. None when a height has no such pose (``partial``: the
-    poses up to it, maybe none)."""
+    poses up to it, maybe none). ``load``: each also aims for a pose the servos hold."""
     out = []
     for h in heights:
-        prob = _Problem(world_at(h), spec.raised(h))
+        prob = _Problem(world_at(h), spec.raised(h), load)
         q = prob.solve(q)
         if not prob.accept(q, tol, hold_margin=-1.0):
             return out if partial else None

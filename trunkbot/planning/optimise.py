@@ -10,7 +10,9 @@
   goal; dropped when no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
   SUBSAMPLES points per knot interval); L-BFGS-B within the joint limits, analytic gradients
   (`collision.World.penalty`). The obstacle weight μ is raised until the densely sampled path
-  is clear (TrajOpt's penalty loop), each round warm-started from the last.
+  is clear (TrajOpt's penalty loop), each round warm-started from the last. Optionally a
+  gravity-torque cost (`PathLoad`): each servo's static load fraction above its aim, the
+  same hinge, so a path the servos already hold is not bent by it.
 - `clear_pose`: one pose, as close as possible to a seed, holding its goals (equalities) and
   clear of everything (inequalities, one per pair near contact): SLSQP.
 
@@ -28,7 +30,8 @@ from scipy.interpolate import BSpline
 from scipy.optimize import minimize
 
 from trunkbot.planning import kinematics as kin
-from trunkbot.planning.collision import CHECK_TOL_M, World
+from trunkbot.planning.collision import CHECK_TOL_M, Held, World
+from trunkbot.planning.load_cost import Loads
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +46,7 @@ MAX_ITERATIONS = 60  # per stage; each stage runs to convergence (no early stop 
 # the result is then a smooth function of the scene, and close scenes give close paths
 SUBSAMPLES = 3  # obstacle cost points per knot interval of an optimised spline
 ACTIVE_M = 0.04  # clear_pose constrains the pairs within this of contact at the seed
+LOAD_ACTIVE = 0.15  # ... and (with a load) the servos within this of their load aim
 
 
 def densify(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarray:
@@ -68,6 +72,7 @@ class PathResult:
     rounds: int
     curve: str = "linear"  # "linear" (the poses as given) or "spline" (`spline_basis`)
     need_m: float = ACCEPT_M  # a spline's margin to be taken (`accept_of`)
+    load_ok: bool = True  # with a load cost: the servos hold the densely sampled curve
 
     @property
     def clear(self) -> bool:
@@ -107,24 +112,44 @@ def spline_samples(poses: np.ndarray, step: float = DENSE_STEP_RAD) -> np.ndarra
     return (spline_basis(poses.shape[0], s) @ flat).reshape(s, *poses.shape[1:])
 
 
+@dataclass(frozen=True)
+class PathLoad:
+    """The servos' static load along a path as a cost (`load_cost`): ``payload_kg`` of food
+    ``held`` (None: nothing held)."""
+
+    loads: Loads
+    payload_kg: float = 0.0
+    held: Held | None = None
+
+    def worst(self, model, poses: np.ndarray) -> float:
+        return float(self.loads.fractions(model, poses, self.payload_kg, self.held).max())
+
+
 def optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None = None,
-                  buffer: float = BUFFER_M, own_turns: bool = True) -> PathResult:
+                  buffer: float = BUFFER_M, own_turns: bool = True,
+                  load: PathLoad | None = None) -> PathResult:
     """`_optimise_path` with the cost of turning back (a path with no back-and-forth on the
     way), and, when that finds no clear path, without it (a clear path first)."""
-    res = _optimise_path(world, seed, style, buffer, own_turns, BACK_WEIGHT)
-    if res.clear or res.rounds == 0:
+    res = _optimise_path(world, seed, style, buffer, own_turns, BACK_WEIGHT, load)
+    if (res.clear and res.load_ok) or res.rounds == 0:
         return res
-    return _optimise_path(world, seed, style, buffer, own_turns, 0.0)
+    again = _optimise_path(world, seed, style, buffer, own_turns, 0.0, load)
+    # a clear path that only the load cost found wanting is kept over one no better
+    return res if res.clear and not (again.clear and again.load_ok) else again
 
 
 def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
-                   buffer: float, own_turns: bool, back_weight: float) -> PathResult:
+                   buffer: float, own_turns: bool, back_weight: float,
+                   load: PathLoad | None = None) -> PathResult:
     """Optimise the interior knots of ``seed`` (K, N, 2) (its first and last pose stay) for
     a clear, smooth B-spline (`spline_basis`) near ``style`` (default: the seed). The obstacle
     cost is taken at SUBSAMPLES points of the spline per knot interval (through
     `spline_basis`, so its gradient is exact), the result checked on the spline sampled
     densely. A servo turning back between control poses farther than the style does (any
-    turn, without ``own_turns``) costs ``back_weight`` × scale per rad²."""
+    turn, without ``own_turns``) costs ``back_weight`` × scale per rad². With ``load``, every
+    servo's load fraction above `load_cost.Loads.aim` costs μ per unit² at the same points
+    (a gravity-torque penalty, raised with the obstacles' until the path is clear and held
+    at or below `Loads.pose_limit`)."""
     model = world.model
     # rounded far below any servo's resolution: the two sides of a mirrored scene then start
     # from exactly mirrored seeds (their blends differ in the last bits), and the optimiser,
@@ -163,6 +188,9 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         g += 2 * STYLE_WEIGHT * dev
         samples = (fixed + inner_basis @ x.reshape(k, -1)).reshape(-1, model.n, 2)
         pv, pg = world.penalty(samples, buffer)
+        if load is not None:
+            lv, lg = load.loads.penalty(model, samples, load.payload_kg, load.held)
+            pv, pg = pv + lv, pg + lg
         g += mu * (inner_basis.T @ pg.reshape(pg.shape[0], -1)).reshape(shape)
         # a servo turned back farther than the style turns it: a back-and-forth on the way
         # (the B-spline turns back only where its control poses do)
@@ -179,7 +207,7 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
 
     x = seed[1:-1].ravel().copy()
     need = accept_of(world, seed)
-    rounds, margin, poses = 0, -np.inf, seed
+    rounds, margin, poses, worst = 0, -np.inf, seed, 0.0
     for mu in PENALTIES:
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
@@ -187,11 +215,15 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
                        options={"maxiter": MAX_ITERATIONS, "ftol": 1e-7})
         x = res.x
         poses = knots(x)
-        margin = float(world.worst(spline_samples(poses)).min())
-        log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
-        if margin >= need:
+        dense = spline_samples(poses)
+        margin = float(world.worst(dense).min())
+        worst = 0.0 if load is None else load.worst(model, dense)
+        log.debug("optimise_path: mu=%g margin=%.4f load=%.3f (%s)", mu, margin, worst,
+                  res.message)
+        if margin >= need and (load is None or worst <= load.loads.pose_limit):
             break
-    return PathResult(poses, margin, rounds, "spline", need)
+    return PathResult(poses, margin, rounds, "spline", need,
+                      load is None or worst <= load.loads.pose_limit)
 
 
 @dataclass
@@ -230,11 +262,29 @@ def _goal_error(world: World, q: np.ndarray, goals: list[tuple[int, np.ndarray]]
     return float(max(np.linalg.norm(p - t) for p, (_, t) in zip(pts, goals, strict=True)))
 
 
+def _load_constraints(model, load: PathLoad, x: np.ndarray) -> list[dict]:
+    """SLSQP inequalities: each servo within LOAD_ACTIVE of its aim at ``x`` held at or
+    below the aim (`load_cost.Loads.aim`)."""
+    lo, n = load.loads, model.n
+
+    def frac(v: np.ndarray) -> np.ndarray:
+        return lo.fractions(model, v.reshape(1, n, 2), load.payload_kg, load.held)[0].ravel()
+
+    rows = np.flatnonzero(frac(x) > lo.aim - LOAD_ACTIVE)
+    if not rows.size:
+        return []
+    return [{"type": "ineq", "fun": lambda v: lo.aim - frac(v)[rows],
+             "jac": lambda v: -lo.jacobian(model, v.reshape(n, 2), rows, load.payload_kg,
+                                           load.held)}]
+
+
 def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray]],
-               buffer: float = BUFFER_M, rounds: int = 3) -> PoseResult:
+               buffer: float = BUFFER_M, rounds: int = 3, load: PathLoad | None = None
+               ) -> PoseResult:
     """The pose nearest ``seed`` (N, 2) that meets ``goals`` [(body, target (3,))] and keeps
     ``buffer`` beyond every requirement (SLSQP). A body is a point P_k (0 … N) or, as N + 1,
-    the food the world's trunk holds."""
+    the food the world's trunk holds. With ``load``, every servo near its aim
+    (`load_cost.Loads.aim`) is one more inequality: the nearest pose the servos hold."""
     model = world.model
     q0 = np.asarray(seed, dtype=float)
     ks = np.array([k for k, _ in goals], dtype=int)
@@ -264,6 +314,8 @@ def clear_pose(world: World, seed: np.ndarray, goals: list[tuple[int, np.ndarray
                 return _goal_points(world, v.reshape(model.n, 2), ks)[1]
 
             cons.append({"type": "eq", "fun": eq, "jac": eq_jac})
+        if load is not None:
+            cons.extend(_load_constraints(model, load, x))
         res = minimize(lambda v: (float(np.sum((v - q0.ravel()) ** 2)), 2 * (v - q0.ravel())),
                        x, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
                        options={"maxiter": 60, "ftol": 1e-9})

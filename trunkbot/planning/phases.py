@@ -112,12 +112,25 @@ def _lerp_goals(a: list[ik.Goal], b: list[ik.Goal], f: float) -> list[ik.Goal]:
 
 
 def _clear(world: World, q: np.ndarray, goals: list[ik.Goal], tol: float,
-           converged: bool = True) -> tuple[np.ndarray, bool]:
-    """``q`` if it meets its goals and is clear, else the nearest such pose (or a failure)."""
+           converged: bool = True, load: opt.PathLoad | None = None
+           ) -> tuple[np.ndarray, bool]:
+    """``q`` if it meets its goals and is clear, else the nearest such pose (or a failure).
+    With ``load``, the nearest such pose that the servos hold when that one is not held
+    and there is one (else as without)."""
+    def held(p: np.ndarray) -> bool:
+        return load is None or load.worst(world.model, p[None]) <= load.loads.pose_limit
+
     if converged and world.worst(q[None])[0] >= 0.0:
-        return q, True
-    res = opt.clear_pose(world, q, _goals(goals))
-    return res.angles, res.ok(tol)
+        out, ok = q, True
+    else:
+        res = opt.clear_pose(world, q, _goals(goals))
+        out, ok = res.angles, res.ok(tol)
+    if held(out):
+        return out, ok
+    res = opt.clear_pose(world, q, _goals(goals), load=load)
+    if res.ok(tol) and held(res.angles):
+        return res.angles, True
+    return out, ok
 
 
 def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal],
@@ -145,30 +158,36 @@ def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
 
 
 def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
-         tried: list[str], what: str, holds: Callable[[np.ndarray], bool] | None = None
-         ) -> Part | None:
+         tried: list[str], what: str, holds: Callable[[np.ndarray], bool] | None = None,
+         load: opt.PathLoad | None = None) -> Part | None:
     """A clear path from ``a`` to ``b`` (a Part of ``scene``, from rest to rest), or None;
     what was tried goes to ``tried``. With ``holds``, a clear path the servos would not hold
-    (the static load check on its poses) gives way to the next seed's; if no seed's is held,
-    the first clear one is returned (the behaviour's load check then says why)."""
+    (the static load check on its poses) is optimised again with the gravity-torque cost
+    ``load``, then gives way to the next seed's; if no seed's is held, the first clear one is
+    returned (the behaviour's load check then says why)."""
     seeds = [("the blend", [a, b])]
     if req.keys.ready is not None:
         seeds.append(("the blend through the ready shape",
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
     unheld: Part | None = None
     for name, vias in seeds:
-        part, res = _seeded_leg(world, scene, vias)
+        part, res = _seeded_leg(world, scene, vias, load)
         if part is None:
             assert res is not None
             tried.append(f"{what}: optimised {name} "
                          f"({world.explain_path(opt.spline_samples(res.poses))})")
             continue
-        poses = np.stack(part.poses)
-        if holds is None or holds(opt.spline_samples(poses) if part.curve == "spline"
-                                  else poses):
+        if holds is None or _part_held(part, holds):
             return part
         tried.append(f"{what}: {name}: clear, but the servos would not hold it")
         unheld = unheld or part
+        if load is not None:
+            knots = (np.stack(part.poses) if part.curve == "spline"
+                     else _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
+            bent = _as_timed(world, scene, opt.optimise_path(world, knots, load=load))
+            if bent is not None and _part_held(bent, holds):
+                tried.append(f"{what}: {name} bent to a path the servos hold")
+                return bent
     if unheld is not None:
         return unheld
     from trunkbot.planning import sampling
@@ -180,23 +199,37 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
     if path is not None:
         # a control pose every KNOT_STEP_RAD along the (few-vertex) path found: a spline of
         # its vertices alone would cut its corners, where the obstacles are
-        part = _as_timed(world, scene, opt.optimise_path(world, opt.densify(path, KNOT_STEP_RAD),
-                                                         own_turns=False))
+        knots = opt.densify(path, KNOT_STEP_RAD)
+        part = _as_timed(world, scene, opt.optimise_path(world, knots, own_turns=False,
+                                                         load=load))
+        if part is None and load is not None:
+            part = _as_timed(world, scene, opt.optimise_path(world, knots, own_turns=False))
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}")
     return None
 
 
-def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
+def _part_held(part: Part, holds: Callable[[np.ndarray], bool]) -> bool:
+    """Do the servos hold ``part`` (its curve sampled densely)?"""
+    poses = np.stack(part.poses)
+    return holds(opt.spline_samples(poses) if part.curve == "spline" else poses)
+
+
+def _seeded_leg(world: World, scene: str, vias: list[np.ndarray],
+                load: opt.PathLoad | None = None
                 ) -> tuple[Part | None, opt.PathResult | None]:
     """A clear, timed path through ``vias`` (the thesis's own blend if it is clear, else the
-    blend optimised; None when neither is clear), and the optimiser's result."""
+    blend optimised, with the gravity-torque cost ``load`` if that is clear too; None when
+    neither is clear), and the optimiser's result."""
     fine = _blend(vias, SEED_STEP_RAD)
     if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
         # the thesis's own blend is clear: keep it
         return Part(scene, list(fine)), None
-    res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
+    seed = _blend(vias, KNOT_STEP_RAD, MIN_KNOTS)
+    res = opt.optimise_path(world, seed, load=load)
+    if not res.clear and load is not None:
+        res = opt.optimise_path(world, seed)
     part = _as_timed(world, scene, res)
     if part is None and res.clear:
         # clear where the planner sampled it, not where timing does: more to spare
@@ -208,16 +241,17 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
 def _through(req: Request, world: World, start: np.ndarray,
              stops: list[tuple[str, np.ndarray]], scene: str, tried: list[str],
              holds: Callable[[np.ndarray], bool] | None = None,
+             load: opt.PathLoad | None = None,
              ) -> list[tuple[tuple[str, np.ndarray], Part]] | None:
     """Legs from ``start`` through the key poses ``stops`` (name, pose) to the last: a key
     pose that no clear leg reaches is left out (the leg goes on to the next one); None when
-    the last cannot be reached. ``holds``: as `_leg`'s, for every leg."""
+    the last cannot be reached. ``holds``, ``load``: as `_leg`'s, for every leg."""
     out = []
     a = start
     k = 0
     while k < len(stops):
         name, b = stops[k]
-        leg = _leg(req, world, a, b, scene, tried, f"to {name}", holds)
+        leg = _leg(req, world, a, b, scene, tried, f"to {name}", holds, load)
         if leg is not None:
             out.append(((name, b), leg))
             a = b
@@ -230,19 +264,20 @@ def _through(req: Request, world: World, start: np.ndarray,
 
 
 def _in_mouth(req: Request, world: World, solver: Solver, q: np.ndarray, name: str,
-              hold: int, offset: np.ndarray) -> tuple[np.ndarray, bool]:
+              hold: int, offset: np.ndarray, load: opt.PathLoad | None = None
+              ) -> tuple[np.ndarray, bool]:
     """The in-mouth keyframe moved the least that puts the food at the mouth: from ``q`` (the
     keyframe as `_keyframes` cleared it), else from the keyframe itself (clearing it without
     the goal can end far from it, over a high table near the root), else from where IK takes
     the food to the mouth from it."""
     goal = [ik.Goal(req.model.n + 1, req.mouth)]
-    q_fit, ok = _clear(world, q, goal, solver.tol, converged=False)
+    q_fit, ok = _clear(world, q, goal, solver.tol, converged=False, load=load)
     if ok:
         return q_fit, True
     raw = req.keys.pose(req.model, name, req.side)
     for seed in (raw, lambda: mouth_by_ik(req.model, solver, raw, hold, offset, req.mouth)[1]):
         start = seed() if callable(seed) else seed
-        q_try, ok = _clear(world, start, goal, solver.tol, converged=False)
+        q_try, ok = _clear(world, start, goal, solver.tol, converged=False, load=load)
         if ok:
             return q_try, True
     return q_fit, False
@@ -267,14 +302,24 @@ def _back_the_way_it_came(req: Request, world: World, start: np.ndarray,
 
 
 def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: list[str],
-               keep_last: bool = True) -> tuple[list[str], list[np.ndarray]]:
-    """The thesis's keyframes (the style), each moved clear when it is not; one that cannot
-    be is left out (the way goes from its neighbour to the next) — except the last with
-    ``keep_last`` (in the mouth), which the next step then refuses if it is not clear."""
+               keep_last: bool = True, load: opt.PathLoad | None = None
+               ) -> tuple[list[str], list[np.ndarray]]:
+    """The thesis's keyframes (the style), each moved clear (and, with ``load``, to a pose the
+    servos hold) when it is not; one that cannot be cleared is left out (the way goes from its
+    neighbour to the next) — except the last with ``keep_last`` (in the mouth), which the next
+    step then refuses if it is not clear."""
     out_names, out_poses = [], []
     for k, name in enumerate(names):
-        q, ok = _clear(world, req.keys.pose(req.model, name, req.side), [], tol)
-        if ok or (keep_last and k == len(names) - 1):
+        q, ok = _clear(world, req.keys.pose(req.model, name, req.side), [], tol, load=load)
+        last = keep_last and k == len(names) - 1
+        heavy = 0.0 if load is None else load.worst(req.model, q[None])
+        if load is not None and ok and not last and heavy > load.loads.limit:
+            # no pose near it that the servos hold: the way goes from its neighbour to the
+            # next, bent below the load limit (`_leg`)
+            tried.append(f"left out the keyframe {name} (the servos would not hold it: "
+                         f"{heavy:.0%} of a stall torque)")
+            continue
+        if ok or last:
             out_names.append(name)
             out_poses.append(q)
         else:
@@ -302,7 +347,8 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
             fixed = [s for name, s in starts if name == "ready"]
             others = [s for name, s in starts if name != "ready"]
             found = _searched(req, worlds, solver, fixed + seeds + others, tried)
-            if found is not None:
+            if found is not None and (best is None or not best[-1]
+                                      or _lighter(req, found, best)):
                 return found
             if best is not None and not best[-1]:
                 break
@@ -325,7 +371,17 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         hold = g.hold_check(m, q_grasp, req.grasp, pos, food.radius_m, g.PLAN_HOLD_MARGIN_M)
         got = (q_above, descent, q_grasp, goals, err, ok_a and ok_d)
         if ok_a and ok_d and hold.holds:
-            return got
+            heavy = _grasp_load(req, got)
+            if heavy is None:
+                return got
+            # reached and held, but the servos would not hold it: on to the search (which
+            # aims for a pose they hold); this one if none is better
+            tried.append(f"grasp from {name}: the servos would not hold it ({heavy:.0%} of a "
+                         f"stall torque)")
+            if best is None or not best[-1]:
+                best = got
+            seeds.append(q_grasp)
+            continue
         why = (f"the pose above the food not clear ({worlds.approach.explain(q_above)})"
                if not ok_a else
                f"the way down not clear ({worlds.touch.explain_path(np.stack(descent))})"
@@ -336,6 +392,34 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         best = best or got
         seeds.append(q_grasp)
     return best
+
+
+def _servo_fraction(req: Request, poses: list[np.ndarray], food: bool) -> float:
+    """The largest load fraction of any servo over ``poses``, the food (``food``) held at
+    its place on the table (the grasp) or none (the way down)."""
+    lo = req.loads
+    held = np.asarray(req.position, float) if food else None
+    return float(lo.fractions(req.model, np.stack(poses), req.food.mass_kg, held).max())
+
+
+def _grasp_load(req: Request, got: tuple) -> float | None:
+    """The worst servo's load fraction at a grasp's poses (``_grasp_poses``' tuple) when it
+    is above ``mass.max_load_fraction``, else None (held, or no load planned for). The
+    thesis's own grasp is kept up to the limit itself: a grasp by the search instead, aimed
+    lower, is another pose, whose way may be blocked."""
+    if req.loads is None:
+        return None
+    q_above, descent, q_grasp = got[0], got[1], got[2]
+    worst = max(_servo_fraction(req, [q_grasp], True),
+                _servo_fraction(req, [q_above, *descent[:-1]], False))
+    return worst if worst > req.loads.limit else None
+
+
+def _lighter(req: Request, a: tuple, b: tuple) -> bool:
+    """Does grasp ``a`` load the servos less than ``b`` (both reached)?"""
+    if req.loads is None:
+        return False
+    return (_grasp_load(req, a) or 0.0) < (_grasp_load(req, b) or 0.0)
 
 
 def grasp_spec(req: Request) -> gs.GraspSpec:
@@ -353,12 +437,16 @@ def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarr
     heights = [dist.approach_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
     top = heights[-1] - 1e-9
     found, lower, why = None, None, f"no clear {req.grasp} pose"
+    heavy = None  # a clear grasp whose way down is clear too, but the servos would not hold
+    load = None if req.loads is None else gs.LoadAim(req.loads, req.food.mass_kg)
     # the first grasp pose whose way down is clear (at the edge of reach one grasp may have
-    # none where another, from another start, has); else one whose way down starts lower
-    # (at the top of reach no pose is the full approach height above the grasp)
-    for q_grasp in gs.candidates(worlds.touch, spec, seeds, solver.tol):
+    # none where another, from another start, has) and that the servos hold; else one whose
+    # way down starts lower (at the top of reach no pose is the full approach height above
+    # the grasp); else the first that they do not hold (the load check says why)
+    for q_grasp in gs.candidates(worlds.touch, spec, seeds, solver.tol, load=load):
         ups = gs.raise_poses(lambda h: worlds.approach if h >= top else worlds.touch, spec,
-                             q_grasp, heights, solver.tol, partial=True)
+                             q_grasp, heights, solver.tol, partial=True,
+                             load=None if load is None else load.without_food())
         assert ups is not None
         if len(ups) < len(heights):
             why = "found, but no clear way down onto it from the approach height"
@@ -369,9 +457,17 @@ def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarr
                 lower = (q_grasp, ups)
             continue
         if _down_clear(worlds.touch, q_grasp, ups):
-            found = (q_grasp, ups)
-            break
+            if req.loads is None or (_servo_fraction(req, [q_grasp], True) <= req.loads.pose_limit
+                                     and _servo_fraction(req, ups, False)
+                                     <= req.loads.pose_limit):
+                found = (q_grasp, ups)
+                break
+            heavy = heavy or (q_grasp, ups)
+            why = "found, but the servos would not hold it"
+            continue
         why = "found, but the way down between its poses not clear"
+    if found is None and heavy is not None:
+        found = heavy
     if found is None and lower is not None and _down_clear(worlds.touch, *lower):
         found = lower
         tried.append(f"grasp by least squares: the way down from "
@@ -427,16 +523,30 @@ def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
 
 
 def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
-          poses: list[np.ndarray], ok: bool) -> tuple[list[np.ndarray], bool]:
+          poses: list[np.ndarray], ok: bool, load: opt.PathLoad | None = None
+          ) -> tuple[list[np.ndarray], bool]:
     """The lift as it will be timed: the IK poses along the line when their curve is clear,
     else straight up to the last in joint space, else the grasp raised by least squares (the
-    hold kept); the IK poses (not ok) when none is."""
-    if ok and _timed_clear(world, [q_grasp, *poses]):
-        return poses, True
-    if ok and _timed_clear(world, [q_grasp, poses[-1]]):
-        return [poses[-1]], True
+    hold kept); the IK poses (not ok) when none is. With ``load``, the first of these that
+    the servos also hold (the raised grasp then aims for one they hold), else as without."""
+    def held(ups: list[np.ndarray]) -> bool:  # the lift is short: up to the limit itself
+        return load is None or (load.worst(world.model, opt.densify(np.stack([q_grasp, *ups])))
+                                <= load.loads.limit)
+
+    clear = [c for c in ([*poses], [poses[-1]]) if ok and _timed_clear(world, [q_grasp, *c])]
+    for c in clear:
+        if held(c):
+            return c, True
     heights = [req.distances.lift_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
-    ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
+    aim = None if load is None else gs.LoadAim(load.loads, load.payload_kg, load.held)
+    ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol,
+                         load=aim)
+    if ups is not None and _timed_clear(world, [q_grasp, *ups]) and held(ups):
+        return ups, True
+    if clear:
+        return clear[0], True
+    if aim is not None:  # none held: the raised grasp as without a load
+        ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
     if ups is not None and _timed_clear(world, [q_grasp, *ups]):
         return ups, True
     return poses, False
@@ -474,8 +584,9 @@ def _build_route(req: Request) -> Route:
 
     if not ok:
         return refuse("out_of_reach")
+    free = None if req.loads is None else opt.PathLoad(req.loads)  # nothing held
     approach = _leg(req, worlds.approach, req.rest, q_above, SCENES[0], tried,
-                    "rest -> above the food", req.holds)
+                    "rest -> above the food", req.holds, free)
     if approach is None:
         return refuse("no_path")
 
@@ -487,16 +598,17 @@ def _build_route(req: Request) -> Route:
     solver.table = req.scene.table
     lift_poses, lift_ok = _line(worlds.lift, solver, q_grasp, goals,
                                 g.lifted(goals, dist.lift_m), carry)
-    lift_poses, lift_ok = _lift(req, worlds.lift, solver, q_grasp, lift_poses, lift_ok)
+    fed = None if req.loads is None else opt.PathLoad(req.loads, food.mass_kg, held)
+    lift_poses, lift_ok = _lift(req, worlds.lift, solver, q_grasp, lift_poses, lift_ok, fed)
     q_lift = lift_poses[-1]
     key_poses.append(("lift", 1, q_lift))
     mouth_ok = True
     if req.mouth_mode == "keyframes":
         names, kposes = _keyframes(worlds.carry, req, list(req.seq.to_mouth), solver.tol,
-                                   tried)
+                                   tried, load=fed)
         # the last keyframe (in the mouth) moved the least that puts the food at the mouth
         q_fit, fit_ok = _in_mouth(req, worlds.carry, solver, kposes[-1], names[-1], hold,
-                                  offset)
+                                  offset, fed)
         if fit_ok:
             kposes[-1] = q_fit
         else:
@@ -504,7 +616,7 @@ def _build_route(req: Request) -> Route:
                          "food at the mouth)")
         q_mouth = kposes[-1]
         back_names, back_poses = _keyframes(worlds.back, req, list(req.seq.to_rest[:-1]),
-                                            solver.tol, tried, keep_last=False)
+                                            solver.tol, tried, keep_last=False, load=free)
         back_names.append(req.seq.to_rest[-1])
         back_poses.append(req.rest)
     else:
@@ -530,9 +642,10 @@ def _build_route(req: Request) -> Route:
     # the food where the trunk carries it), and so does the way back
     carrying = None if req.holds is None else (
         lambda poses: req.holds(poses, food.mass_kg, carried_positions(m, poses, hold, offset)))
-    for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
-                                              (2, worlds.back, q_mouth, to_rest, req.holds)):
-        legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
+    for scene, world, start, stops, holds, load in (
+            (1, worlds.carry, q_lift, to_mouth, carrying, fed),
+            (2, worlds.back, q_mouth, to_rest, req.holds, free)):
+        legs = _through(req, world, start, stops, SCENES[scene], tried, holds, load)
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:

@@ -50,6 +50,9 @@ class Request:
     # or nothing held (the behaviour's static load check): every leg prefers a seed whose
     # path they hold
     holds: Callable[..., bool] | None = None
+    # the servos' static load as a planning cost (`load_cost.Loads`; None: not planned for):
+    # grasp poses ranked by it, paths bent below it
+    loads: object = None
 
 
 @dataclass
