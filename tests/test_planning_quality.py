@@ -18,7 +18,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 from oracle import motion
 from oracle.spec import load_spec
@@ -91,10 +91,11 @@ STABLE = settings(max_examples=4, deadline=None, derandomize=True,
                   suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
-# A thesis cabbage wrap at about (0.39, 0.24, -0.48) L changes its grasp pose by 39° for a 5 mm
-# move: nearby placements still converge to different wraps (docs/planning.md).
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="a cabbage wrap still chatters between solutions for a 5 mm move")
+# Where hypothesis once found a thesis cabbage wrap changing its grasp pose by 39° for a 5 mm
+# move (the search's solver, pulled too weakly toward its start, stopped wherever its steps
+# had taken it): checked every run.
+@example(pair=("thesis", "cabbage"), fx=0.477112863165214, fy=0.2924559191141997,
+         fz=-0.576253996474174, angle=5.510396570418017)
 @STABLE
 @given(pair=st.sampled_from([("thesis", k) for k in ("nut", "carrot", "apple", "cabbage")]
                             + [("prototype8", k) for k in ("nut", "carrot")]),  # it wraps nothing
@@ -144,15 +145,28 @@ def _overshoots(plan, spec) -> list[str]:
 
 
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
-    ("thesis", "nut", (0.33, 0.05, -0.62)),
-    # a keyframe servo turns back by a degree or two at its stop on the way to the mouth; the
-    # planner's rule that took such turns out changed the pinch's approach so that the physics
-    # dry run knocked the table's nut off (tests/test_physics_gripper.py), and is not in it
-    pytest.param("thesis", "apple", (0.5, -0.2, -0.37), marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError, reason="a keyframe turn at a stop (docs/planning.md)")),
+    ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
     ("thesis", "carrot", (0.47, -0.08, -0.65)), ("prototype8", "banana", (0.22, 0.0, -0.25)),
     ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
 def test_no_servo_overshoots_a_stop(trunk, kind, at):
     model = THESIS if trunk == "thesis" else PROTO
     plan = plan_feed(model, kind, np.array(at), options=OFF)
     assert _overshoots(plan, load_spec(None if trunk == "thesis" else "prototype8")) == []
+
+
+# The benchmark's measure (benchmarks/motion_quality.py, `oracle.motion.goal_reversals`): in
+# the last 20 % of each scene — the approach to the grasp, to the mouth, to rest — no servo
+# changes direction, neither on the way nor through a stop. The thesis's keyframes turn
+# eight servos of every pinch back by 0.2-1.9° at `entering_mouth`, inside the way to the
+# mouth's last fifth: the planner takes such turns out (`planning.stops`).
+@pytest.mark.parametrize(("trunk", "kind", "at"), [
+    ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "carrot", (0.47, -0.08, -0.65)),
+    ("thesis", "banana", (0.4, 0.1, -0.6)), ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
+def test_no_servo_turns_back_in_the_last_fifth_of_a_scene(trunk, kind, at):
+    model = THESIS if trunk == "thesis" else PROTO
+    plan = plan_feed(model, kind, np.array(at), options=OFF)
+    traj = plan.trajectory
+    phases = [(p.name, p.start_s, p.end_s) for p in traj.phases]
+    rev = motion.goal_reversals(traj.times, traj.angles,
+                                load_spec(None if trunk == "thesis" else "prototype8"), phases)
+    assert (rev.at_stops, rev.moving, rev.small) == (0, 0, 0), rev

@@ -42,6 +42,7 @@ WRAP_MIDDLE_WEIGHT = 0.02  # the middle point's pull toward its side (m per rad)
 TIP_WEIGHT = 1.0
 BUFFER_M = 0.002  # the margins' hinge aims this far beyond the requirement
 ANCHOR_WEIGHT = 0.0005  # m per rad: each joint's pull toward the start it was solved from
+FIRM_ANCHOR_WEIGHT = 0.005  # m per rad: the first stage's pull (`_Problem.solve`)
 MAX_EVALS = 80  # least_squares evaluations per start
 RANDOM_STARTS = 3  # seeded random starts after the given ones
 RANDOM_SEED = 9
@@ -85,7 +86,8 @@ class _Problem:
         jp = kin.point_jacobians(c, c.points[0], np.arange(-1, self.n))  # (N+1, 3, 2N)
         return c.points[0], jp
 
-    def residuals(self, x: np.ndarray, jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    def residuals(self, x: np.ndarray, jac: bool, anchor_weight: float = ANCHOR_WEIGHT
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
         q = x.reshape(self.n, 2)
         rows_all = self.world.margin_rows(q)
         finite = np.isfinite(rows_all)
@@ -150,9 +152,9 @@ class _Problem:
         # The pose nearest its start among those that meet the grasp: without this pull the
         # many joints' free directions (the grasp fixes a few points only) drift wherever the
         # steps take them, and a food moved by millimetres can end in another wrap.
-        r.append(ANCHOR_WEIGHT * (x - self.anchor))
+        r.append(anchor_weight * (x - self.anchor))
         if jac:
-            jr.append(ANCHOR_WEIGHT * np.eye(2 * self.n))
+            jr.append(anchor_weight * np.eye(2 * self.n))
         return np.concatenate(r), (np.vstack(jr) if jac else None)
 
     def accept(self, q: np.ndarray, tol: float, hold_margin: float) -> bool:
@@ -179,9 +181,22 @@ class _Problem:
         return hold.holds
 
     def solve(self, start: np.ndarray) -> np.ndarray:
-        x0 = np.minimum(np.maximum(np.asarray(start, float).ravel(), self.lo + 1e-9),
-                        self.hi - 1e-9)
-        self.anchor = x0.copy()
+        """The grasp pose nearest ``start``, in two stages: pulled firmly toward the start
+        (FIRM_ANCHOR_WEIGHT), then, from there, weakly (ANCHOR_WEIGHT, the grasp met more
+        exactly). With the weak pull alone, from a start tens of degrees away the solver runs
+        out of evaluations wherever its steps have taken it, and two placements 5 mm apart
+        can end in wraps 39° apart; firmly pulled it converges to the nearest grasp, which
+        moves with the food, and the second stage only refines it."""
+        x = self._inside(np.asarray(start, float).ravel())
+        self.anchor = x.copy()
+        for weight in (FIRM_ANCHOR_WEIGHT, ANCHOR_WEIGHT):
+            x = self._inside(self._least_squares(x, weight))
+        return x.reshape(self.n, 2)
+
+    def _inside(self, x: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(x, self.lo + 1e-9), self.hi - 1e-9)
+
+    def _least_squares(self, x0: np.ndarray, weight: float) -> np.ndarray:
         # least_squares asks for the residuals and then the Jacobian at the same x: both come
         # from one evaluation (the point Jacobians are needed for either)
         last: list[tuple[bytes, np.ndarray, np.ndarray]] = []
@@ -189,7 +204,7 @@ class _Problem:
         def both(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             key = x.tobytes()
             if not last or last[0][0] != key:
-                r, j = self.residuals(x, jac=True)
+                r, j = self.residuals(x, jac=True, anchor_weight=weight)
                 assert j is not None
                 last[:] = [(key, r, j)]
             return last[0][1], last[0][2]
@@ -202,7 +217,7 @@ class _Problem:
 
         res = least_squares(fun, x0, jac=jac, bounds=(self.lo, self.hi), method="trf",
                             max_nfev=MAX_EVALS, xtol=1e-10, ftol=1e-10, gtol=1e-10)
-        return res.x.reshape(self.n, 2)
+        return res.x
 
 
 def search(world: World, spec: GraspSpec, starts: list[np.ndarray], tol: float,

@@ -52,6 +52,7 @@ from trunkbot.planning.ik_poses import (
     plan_wrap,
 )
 from trunkbot.planning.route import SCENES, Part, Request, Route
+from trunkbot.planning.stops import unturned
 
 log = logging.getLogger(__name__)
 
@@ -507,6 +508,10 @@ def _build_route(req: Request) -> Route:
                                             solver.tol, tried, keep_last=False)
         back_names.append(req.seq.to_rest[-1])
         back_poses.append(req.rest)
+        # no servo turns back at a keyframe on the way to the mouth (`stops`); the in-mouth
+        # pose, the goal, stays, and so do the way back's keyframes (it passes the eaten food
+        # at the mouth, which no world holds)
+        kposes = unturned(worlds.carry, [q_lift, *kposes])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
