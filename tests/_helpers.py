@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 
 @contextlib.contextmanager
@@ -21,3 +22,19 @@ def deadline(seconds: int = 5) -> Iterator[None]:
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
+
+
+class ScriptedPerson(io.StringIO):
+    """stdin of a person at the trunk: before answering each prompt, do what they would do."""
+
+    def __init__(self, *steps: tuple[Callable[[], None] | None, str]) -> None:
+        super().__init__()
+        self.steps = list(steps)
+
+    def readline(self, size: int | None = -1) -> str:  # type: ignore[override]
+        if not self.steps:
+            return ""
+        action, answer = self.steps.pop(0)
+        if action is not None:
+            action()
+        return answer + "\n"

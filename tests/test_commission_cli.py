@@ -8,13 +8,13 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
+from _helpers import ScriptedPerson
 
 from trunkbot.cli import main
 from trunkbot.config import load_config
@@ -220,22 +220,6 @@ def test_assign_id_refuses_a_second_servo_at_the_chain_baud(trunk_file: Path,
 
 
 # ------------------------------------------------------------------ calibrate
-
-
-class ScriptedPerson(io.StringIO):
-    """stdin of a person at the trunk: before answering each prompt, do what they would do."""
-
-    def __init__(self, *steps: tuple[Callable[[], None] | None, str]) -> None:
-        super().__init__()
-        self.steps = list(steps)
-
-    def readline(self, size: int | None = -1) -> str:  # type: ignore[override]
-        if not self.steps:
-            return ""
-        action, answer = self.steps.pop(0)
-        if action is not None:
-            action()
-        return answer + "\n"
 
 
 def calibrate_holding(chain: Chain, straight: dict[int, int], trunk_file: Path,

@@ -4,7 +4,6 @@ XL330-M288, Operating Mode 5), and each with the gripper unplugged (not on the b
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import subprocess
@@ -16,6 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
+from _helpers import ScriptedPerson
 
 from trunkbot.cli import main
 from trunkbot.config import default_config_path, load_config
@@ -129,22 +129,6 @@ def test_check_is_not_ready_without_the_gripper(capsys) -> None:
 
 
 # ------------------------------------------------------------------ calibrate
-
-
-class ScriptedPerson(io.StringIO):
-    """stdin of a person at the trunk: before answering each prompt, do what they would do."""
-
-    def __init__(self, *steps: tuple[Callable[[], None] | None, str]) -> None:
-        super().__init__()
-        self.steps = list(steps)
-
-    def readline(self, size: int | None = -1) -> str:  # type: ignore[override]
-        if not self.steps:
-            return ""
-        action, answer = self.steps.pop(0)
-        if action is not None:
-            action()
-        return answer + "\n"
 
 
 def test_calibrate_teaches_the_grippers_closed_and_open_angles(tmp_path, monkeypatch,
