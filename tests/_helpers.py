@@ -6,6 +6,7 @@ import contextlib
 import io
 import signal
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 
 @contextlib.contextmanager
@@ -38,3 +39,28 @@ class ScriptedPerson(io.StringIO):
         if action is not None:
             action()
         return answer + "\n"
+
+
+SEGMENT_KG, LENGTH_M = 0.6, 0.20  # one_joint's segment: heavy enough to load an XM430
+
+
+def one_joint(tmp_path: Path, tilt_deg: float, mass_kg: float = SEGMENT_KG,
+              model: str = "XM430-W350", extra: str = "") -> Path:
+    """A trunk config of one segment (ids 1 head, 2 pitch) whose straight pose points
+    ``tilt_deg`` from straight down; ``extra`` is appended YAML (e.g. a ``gains:`` section)."""
+    p = tmp_path / f"one-{tilt_deg:g}-{mass_kg:g}-{model}-{abs(hash(extra))}.yaml"
+    p.write_text(f"""name: one-joint
+geometry:
+  segments: [{{length_m: {LENGTH_M}, radius_m: 0.03}}]
+  tip_radius_m: 0.02
+base: {{position_m: [0, 0, 0], tilt_deg: {tilt_deg}}}
+mouth_m: [-0.05, 0, -0.2]
+joints: {{default_limits: {{head_deg: [-90, 90], pitch_deg: [-90, 90]}}}}
+servos:
+  - {{joint: 0, role: head, id: 1, model: {model}}}
+  - {{joint: 0, role: pitch, id: 2, model: {model}}}
+mass: {{segments_kg: [{mass_kg}]}}
+bus: {{baud: 1000000}}
+{extra}
+""")
+    return p

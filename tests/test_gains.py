@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import one_joint
 
 from trunkbot.commands.check import inspect
 from trunkbot.config import load_config
@@ -25,29 +26,6 @@ from trunkbot.sim.ports import InProcessPort
 
 pytest.importorskip("mujoco")
 from trunkbot.sim.physics import PhysicsWorld
-
-SEGMENT_KG, LENGTH_M = 0.6, 0.20
-
-
-def one_joint(tmp_path: Path, tilt_deg: float, gains: str = "", mass_kg: float = SEGMENT_KG
-              ) -> Path:
-    """One XM430-W350 segment pointing ``tilt_deg`` from straight down, with ``gains``."""
-    p = tmp_path / f"one-{tilt_deg:g}-{mass_kg:g}-{abs(hash(gains))}.yaml"
-    p.write_text(f"""name: one-joint
-geometry:
-  segments: [{{length_m: {LENGTH_M}, radius_m: 0.03}}]
-  tip_radius_m: 0.02
-base: {{position_m: [0, 0, 0], tilt_deg: {tilt_deg}}}
-mouth_m: [-0.05, 0, -0.2]
-joints: {{default_limits: {{head_deg: [-90, 90], pitch_deg: [-90, 90]}}}}
-servos:
-  - {{joint: 0, role: head, id: 1, model: XM430-W350}}
-  - {{joint: 0, role: pitch, id: 2, model: XM430-W350}}
-mass: {{segments_kg: [{mass_kg}]}}
-bus: {{baud: 1000000}}
-{gains}
-""")
-    return p
 
 
 class Brought:
@@ -87,7 +65,7 @@ GAINS = "gains:\n  XM430-W350: {position_p: 1600, position_i: 1500}\n"
 def test_bring_up_writes_the_gains_and_the_servo_tracks_with_them(tmp_path):
     results = {}
     for name, gains in (("factory", ""), ("configured", GAINS)):
-        rig = Brought(one_joint(tmp_path, 90.0, gains))
+        rig = Brought(one_joint(tmp_path, 90.0, extra=gains))
         try:
             if gains:  # the servo holds what the config says, read back through the SDK
                 for sid in (1, 2):
@@ -113,7 +91,7 @@ SPEED = 0.25  # of the no-load speed
 def _ramp_lag(tmp_path: Path, ff1: int) -> float:
     """The mean lag (pulses) of a nearly massless joint turning at a steady SPEED."""
     gains = f"gains:\n  XM430-W350: {{feedforward_1st: {ff1}}}\n" if ff1 else ""
-    rig = Brought(one_joint(tmp_path, 0.0, gains, mass_kg=0.005))
+    rig = Brought(one_joint(tmp_path, 0.0, extra=gains, mass_kg=0.005))
     try:
         speed = SPEED * model("XM430-W350").no_load_speed_rpm / 60 * TICKS_PER_TURN  # pulses/s
         start = rig.present.copy()
@@ -143,7 +121,7 @@ def test_feedforward_1st_gain_takes_the_back_emf_lag_off_a_moving_joint(tmp_path
 
 
 def test_check_reports_gains_a_servo_lacks_and_apply_writes_them(tmp_path):
-    cfg = load_config(one_joint(tmp_path, 0.0, GAINS))
+    cfg = load_config(one_joint(tmp_path, 0.0, extra=GAINS))
     chain = emulated_chain(cfg, VirtualClock())
     bus = DynamixelBus.from_config(cfg, port=InProcessPort(chain))
     bus.open()
@@ -176,13 +154,13 @@ def test_check_reports_gains_a_servo_lacks_and_apply_writes_them(tmp_path):
 ])
 def test_a_bad_gain_names_its_key(tmp_path, gains, where):
     with pytest.raises(ConfigError) as info:
-        load_config(one_joint(tmp_path, 0.0, gains))
+        load_config(one_joint(tmp_path, 0.0, extra=gains))
     message = str(info.value)
     assert where in message and "\n" not in message
 
 
 def test_a_servos_own_gains_win_over_its_models(tmp_path):
-    p = one_joint(tmp_path, 0.0, GAINS)
+    p = one_joint(tmp_path, 0.0, extra=GAINS)
     p.write_text(p.read_text().replace(
         "id: 2, model: XM430-W350}", "id: 2, model: XM430-W350, gains: {position_p: 900}}"))
     cfg = load_config(p)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from _helpers import one_joint
 from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
 
 from trunkbot.behaviors.foods import data_path
@@ -33,27 +34,6 @@ PH = PacketHandler(2.0)
 TORQUE_ENABLE, HW_ERROR, P_GAIN, GOAL, PRESENT_CURRENT, PRESENT_POSITION = 64, 70, 84, 116, \
     126, 132
 OVERLOAD = 0x20
-SEGMENT_KG, LENGTH_M = 0.6, 0.20
-
-
-def one_joint(tmp_path: Path, tilt_deg: float, mass_kg: float = SEGMENT_KG,
-              model: str = "XM430-W350") -> Path:
-    """A trunk of one segment whose straight pose points ``tilt_deg`` from straight down."""
-    p = tmp_path / f"one-{tilt_deg:g}-{mass_kg:g}.yaml"
-    p.write_text(f"""name: one-joint
-geometry:
-  segments: [{{length_m: {LENGTH_M}, radius_m: 0.03}}]
-  tip_radius_m: 0.02
-base: {{position_m: [0, 0, 0], tilt_deg: {tilt_deg}}}
-mouth_m: [-0.05, 0, -0.2]
-joints: {{default_limits: {{head_deg: [-90, 90], pitch_deg: [-90, 90]}}}}
-servos:
-  - {{joint: 0, role: head, id: 1, model: {model}}}
-  - {{joint: 0, role: pitch, id: 2, model: {model}}}
-mass: {{segments_kg: [{mass_kg}]}}
-bus: {{baud: 1000000}}
-""")
-    return p
 
 
 class Rig:
