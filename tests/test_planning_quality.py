@@ -158,10 +158,15 @@ def test_no_servo_overshoots_a_stop(trunk, kind, at):
 # the last 20 % of each scene — the approach to the grasp, to the mouth, to rest — no servo
 # changes direction, neither on the way nor through a stop. The thesis's keyframes turn
 # eight servos of every pinch back by 0.2-1.9° at `entering_mouth`, inside the way to the
-# mouth's last fifth: the planner takes such turns out (`planning.stops`).
+# mouth's last fifth: the planner takes such turns out (`planning.stops`). A servo so made to
+# wait through a stretch must then stay put on it: the optimised curve of the two pinches at
+# y = ±0.21 m once swung such servos out by 3° and back (`optimise`: any motion of a servo
+# that ends where it starts costs, beyond the style's own).
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
     ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "carrot", (0.47, -0.08, -0.65)),
-    ("thesis", "banana", (0.4, 0.1, -0.6)), ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
+    ("thesis", "banana", (0.4, 0.1, -0.6)), ("prototype8", "nut", (0.22, 0.1375, -0.4125)),
+    ("thesis", "carrot", (0.248321, -0.206934, -0.496643)),
+    ("thesis", "banana", (0.248321, 0.206934, -0.496643))])
 def test_no_servo_turns_back_in_the_last_fifth_of_a_scene(trunk, kind, at):
     model = THESIS if trunk == "thesis" else PROTO
     plan = plan_feed(model, kind, np.array(at), options=OFF)

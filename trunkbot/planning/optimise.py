@@ -6,8 +6,9 @@
   the poses do not have). Cost: smoothness of the deformation
   (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
   replaced), style (Σ ||d_k||²), turning back (a servo's control poses stepping against its
-  start-to-end direction farther than the style's do: a back-and-forth on the way to the
-  goal; dropped when no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
+  start-to-end direction farther than the style's do — for a servo that ends where it
+  starts, any step beyond the style's: a back-and-forth on the way to the goal; dropped when
+  no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
   SUBSAMPLES points per knot interval); L-BFGS-B within the joint limits, analytic gradients
   (`collision.World.penalty`). The obstacle weight μ is raised until the densely sampled path
   is clear (TrajOpt's penalty loop), each round warm-started from the last.
@@ -147,8 +148,13 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     travel = seed[-1] - seed[0]
     way = np.where(np.abs(travel) > 1e-9, np.sign(travel), 0.0)
     # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
-    # path's are not (its zig-zags are chance)
-    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
+    # path's are not (its zig-zags are chance). A servo that ends where it starts
+    # (``still``: one that waits at a stop, `planning.stops`) has no way to turn back from:
+    # for it any motion counts, beyond the style's own.
+    style_step = np.diff(style, axis=0)
+    still = np.broadcast_to(way[None] == 0.0, style_step.shape)
+    seed_back = np.where(still, np.abs(style_step),
+                         np.maximum(-way[None] * style_step, 0.0)) * float(own_turns)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -167,8 +173,9 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         # a servo turned back farther than the style turns it: a back-and-forth on the way
         # (the B-spline turns back only where its control poses do)
         poly = np.concatenate([seed[:1], inner, seed[-1:]])
-        over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
-        gb = -2 * back_weight * scale * over * way[None]  # d/d(step)
+        step = np.diff(poly, axis=0)
+        over = np.maximum(np.where(still, np.abs(step), -way[None] * step) - seed_back, 0.0)
+        gb = 2 * back_weight * scale * over * np.where(still, np.sign(step), -way[None])
         g += gb[:-1] - gb[1:]
         back = back_weight * scale * float(np.sum(over * over))
         return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,

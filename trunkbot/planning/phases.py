@@ -52,7 +52,7 @@ from trunkbot.planning.ik_poses import (
     plan_wrap,
 )
 from trunkbot.planning.route import SCENES, Part, Request, Route
-from trunkbot.planning.stops import unturned
+from trunkbot.planning.stops import held_still, swings, unturned
 
 log = logging.getLogger(__name__)
 
@@ -194,10 +194,13 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
     """A clear, timed path through ``vias`` (the thesis's own blend if it is clear, else the
     blend optimised; None when neither is clear), and the optimiser's result."""
     fine = _blend(vias, SEED_STEP_RAD)
+    if len(vias) == 2:  # a servo waiting through the stretch stays put (`stops`)
+        fine = held_still(fine)
     if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
         # the thesis's own blend is clear: keep it
         return Part(scene, list(fine)), None
-    res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
+    seed = _blend(vias, KNOT_STEP_RAD, MIN_KNOTS)
+    res = opt.optimise_path(world, held_still(seed) if len(vias) == 2 else seed)
     part = _as_timed(world, scene, res)
     if part is None and res.clear:
         # clear where the planner sampled it, not where timing does: more to spare
@@ -412,6 +415,14 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
+def _curve(part: Part) -> np.ndarray:
+    """The curve timing runs through ``part``, densely sampled (S, N, 2)."""
+    stack = np.stack(part.poses)
+    travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
+    u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
+    return ptiming.curve_of(stack, part.curve)(u)
+
+
 def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
     """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
     bulges, or overshoots a joint limit between its knots) its dense samples, within the
@@ -511,7 +522,7 @@ def _build_route(req: Request) -> Route:
         # no servo turns back at a keyframe on the way to the mouth (`stops`); the in-mouth
         # pose, the goal, stays, and so do the way back's keyframes (it passes the eaten food
         # at the mouth, which no world holds)
-        kposes = unturned(worlds.carry, [q_lift, *kposes])[1:]
+        raw_kposes, kposes = kposes, unturned(worlds.carry, [q_lift, *kposes])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
@@ -538,6 +549,13 @@ def _build_route(req: Request) -> Route:
     for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
                                               (2, worlds.back, q_mouth, to_rest, req.holds)):
         legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
+        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and any(
+                swings(_curve(leg)) for _, leg in legs) and any(
+                not np.array_equal(a, b) for a, b in zip(kposes, raw_kposes, strict=True)):
+            # a keyframe servo made to wait can make a leg's curve swing another servo
+            # (the blend moves a joint's two servos together): the thesis's keyframes then
+            legs = _through(req, world, start, list(zip(names, raw_kposes, strict=True)),
+                            SCENES[scene], tried, holds)
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:

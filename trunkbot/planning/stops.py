@@ -11,8 +11,8 @@ pinch turn back by 0.2-1.9°, the fit's, not the style's.
 an interior pose waits at its neighbour's angle instead (the nearer one: it reaches that
 neighbour's angle one leg early, or leaves the previous one a leg late), so it moves one way
 through the stop. Small turns (``TURN_RAD``) go everywhere; at the last stop before the goal
-(in the last stretch of the scene) every turn goes. A pose so changed that is not clear stays
-as it was.
+(in the last stretch of the scene) every turn goes — as many of them, the smallest first, as
+leave the pose clear.
 """
 
 from __future__ import annotations
@@ -38,8 +38,50 @@ def unturned(world: World, poses: list[np.ndarray], last_any: bool = True
         if not turn.any():
             continue
         # the shorter of the two moves is given up: the servo waits at that neighbour's angle
-        q = np.where(turn & (np.abs(on) <= np.abs(into)), c, b)
-        q = np.where(turn & (np.abs(on) > np.abs(into)), a, q)
-        if float(world.worst(q[None])[0]) >= 0.0:
-            out[k] = q
+        wait = np.where(np.abs(on) <= np.abs(into), c, a)
+        # all the turns if the pose stays clear, else as many as keep it clear, the smallest
+        # first
+        q = np.where(turn, wait, b)
+        if float(world.worst(q[None])[0]) < 0.0:
+            q = b.copy()
+            for i in np.argsort(np.where(turn, small, np.inf), axis=None)[:int(turn.sum())]:
+                j, r = np.unravel_index(i, b.shape)
+                trial = q.copy()
+                trial[j, r] = wait[j, r]
+                if float(world.worst(trial[None])[0]) >= 0.0:
+                    q = trial
+        out[k] = q
     return out
+
+
+def held_still(path: np.ndarray) -> np.ndarray:
+    """``path`` (K, N, 2) between two poses with every servo that ends exactly where it
+    starts (one `unturned` made wait through the stretch) held there throughout: the
+    thesis's quaternion blend moves a joint's two servos together, and would swing a waiting
+    head servo out and back by a degree or so while its pitch servo moves."""
+    still = path[0] == path[-1]
+    if not still.any():
+        return path
+    out = path.copy()
+    out[:, still] = path[0][still]
+    return out
+
+
+WIGGLE_RAD = np.radians(1.0)  # a servo turning back after this much travel, and going this
+# far back, swings back and forth (the oracle's REVERSAL_DEG)
+
+
+def swings(path: np.ndarray) -> bool:
+    """Does a servo go back and forth along ``path`` (S, N, 2), densely sampled: a turn with
+    more than WIGGLE_RAD of travel on both sides?"""
+    steps = np.diff(path.reshape(path.shape[0], -1), axis=0)  # (S-1, D)
+    for x in steps.T:
+        moving = x[np.abs(x) > 1e-12]
+        if moving.size < 2:
+            continue
+        # the runs of one sign and their travel
+        cut = np.flatnonzero(np.diff(np.sign(moving)) != 0) + 1
+        runs = np.array([abs(float(r.sum())) for r in np.split(moving, cut)])
+        if np.any((runs[:-1] > WIGGLE_RAD) & (runs[1:] > WIGGLE_RAD)):
+            return True
+    return False
