@@ -65,6 +65,10 @@ class EmulatorPortHandler(WaitingPortHandler):
     """
 
     HARD_LIMIT_MS = 5000.0
+    # The emulator's thread computes every reply in this process: waking every 1 ms to find
+    # it not there yet costs both threads CPU (each wake takes the GIL from the emulator).
+    # A byte arriving ends the wait at once; a packet times out at most this much later.
+    WAIT_S = 0.02
 
     def __init__(self, port_name: str, vbus: VirtualBus, latency_timer_ms: float | None = None
                  ) -> None:

@@ -27,7 +27,7 @@ class BodyServo(EmulatedServo):
 
     def write(self, address: int, data: bytes) -> int:
         error = super().write(address, data)
-        if not error:
+        if not error and self.partner is not None:
             share_with_partner(self, address, len(data))
         return error
 

@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from trunkbot.hardware.control_table import model
+from trunkbot.hardware.control_table import BAUD_RATES, model
 from trunkbot.sim.body import BodyServo
 from trunkbot.sim.clock import Clock, VirtualClock
 from trunkbot.sim.dual_axis import pair_dual_axis
@@ -55,7 +55,7 @@ from trunkbot.sim.protocol import (
     Packet,
     PacketParser,
     build_status,
-    crc16,
+    crc16_buypass,
 )
 from trunkbot.sim.servo import EmulatedServo
 
@@ -262,8 +262,12 @@ class Chain:
             self._parser.discard_partial()
 
     def _listeners(self, client_baud: int | None) -> list[EmulatedServo]:
+        if client_baud is None:
+            return [s for s in self.servos if s.plugged]
+        # `s.baud`, inline (every packet asks every servo); the register only ever holds a
+        # defined value (writes are range-checked)
         return [s for s in self.servos
-                if s.plugged and (client_baud is None or s.baud == client_baud)]
+                if s.plugged and BAUD_RATES[s.memory[s._at.baud_rate]] == client_baud]
 
     def _dispatch(self, item: Packet | CrcMismatch, client_baud: int | None
                   ) -> list[Transmission]:
@@ -541,42 +545,44 @@ class Chain:
                    listeners: list[EmulatedServo], instruction: int) -> list[Transmission]:
         if not requests:
             return []
+        # this runs every control cycle for the whole chain: `_answers` and `_error_byte`
+        # inline (a read instruction is answered from Status Return Level 1 on)
         by_id = {s.id: s for s in listeners}
-        blocks: list[tuple[EmulatedServo, int, bytes]] = []
+        blocks: list[tuple[EmulatedServo, bytes]] = []
+        delay = 0.0
         for servo_id, address, length in requests:
             s = by_id.get(servo_id)
-            if (s is None or not s.spec.supports_fast_read(s.firmware)
-                    or not self._answers(s, instruction)):
+            if (s is None or s.firmware < s.spec.fast_read_min_firmware
+                    or s.memory[s._at.status_return_level] < 1):
                 break  # the servos after it wait for a block that never comes
             error, data = s.read(address, length)
             if error:
                 data = bytes(length)
-            blocks.append((s, self._error_byte(s, error), data))
+            err = error | (ErrorCode.ALERT if s.memory[s._at.hardware_error] else 0)
+            blocks.append((s, bytes((err, servo_id)) + data))
+            delay += s.return_delay_s
         if not blocks:
             return []
-        full_length = 1 + sum(len(d) + 4 for _, _, d in blocks)
-        expected = 1 + sum(length + 4 for _, _, length in requests)
-        if len(blocks) < len(requests):
-            full_length = expected  # the header announces the whole packet
+        full_length = 1 + sum(len(b) + 2 for _, b in blocks)
+        if len(blocks) < len(requests):  # the header announces the whole packet
+            full_length = 1 + sum(length + 4 for _, _, length in requests)
         packet = bytearray(HEADER + bytes([BROADCAST_ID, full_length & 0xFF, full_length >> 8,
                                            Instruction.STATUS]))
-        crc = crc16(packet)
-        for s, err, data in blocks:
-            block = bytes((err, s.id)) + data
+        crc = crc16_buypass(bytes(packet))
+        for _, block in blocks:
             packet += block
-            crc = crc16(block, crc)  # running CRC of the packet so far
+            crc = crc16_buypass(block, crc)  # running CRC of the packet so far
             tail = bytes((crc & 0xFF, crc >> 8))
             packet += tail
-            crc = crc16(tail, crc)
+            crc = crc16_buypass(tail, crc)
         first = blocks[0][0]
         if self.faults.take_drop():
             return []
         if self.faults.take_corrupt():
             packet[-1] ^= 0xFF
         latency = self.faults.latency_s
-        delay = sum(s.return_delay_s for s, _, _ in blocks) + latency
-        return [Transmission(bytes(packet), delay, wire_time(len(packet), first.baud), latency)]
-
+        return [Transmission(bytes(packet), delay + latency, wire_time(len(packet), first.baud),
+                             latency)]
 
 _HANDLERS = {
     Instruction.PING: Chain._ping,

@@ -70,16 +70,19 @@ class PhysicsMonitor:
         self.food_path: list[tuple[float, np.ndarray]] = []
 
     # ------------------------------------------------------------------ per step
-    def on_step(self, t: float, goal: np.ndarray, present: np.ndarray,
-                torque: np.ndarray) -> None:
-        err = np.where(self.w.ever_on, np.abs(goal - present), 0.0)
+    def on_step(self, t: float, error: np.ndarray, torque: np.ndarray, all_on: bool) -> None:
+        """After a step: each servo's tracking ``error`` (profile − present, pulses) and the
+        magnitude of its ``torque`` (N·m); ``all_on``: every servo has been driven."""
+        err = np.abs(error) if all_on else np.where(self.w.ever_on, np.abs(error), 0.0)
         worse = err > self.worst_err
-        self.worst_err[worse] = err[worse]
-        self.worst_err_t[worse] = t
+        if worse.any():
+            self.worst_err[worse] = err[worse]
+            self.worst_err_t[worse] = t
         frac = torque / self.w.stall
         worse = frac > self.worst_frac
-        self.worst_frac[worse] = frac[worse]
-        self.worst_frac_t[worse] = t
+        if worse.any():
+            self.worst_frac[worse] = frac[worse]
+            self.worst_frac_t[worse] = t
 
     def note_overload(self, t: float, k: int) -> None:
         self.overloads.append({"servo": self.w.labels[k], "t_s": round(t, 3)})

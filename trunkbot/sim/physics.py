@@ -162,8 +162,10 @@ class PhysicsWorld:
         self._per_joint = self.share / self.gear  # joint force per N·m of the servo
         self._fric_per_joint = self.share / np.abs(self.gear)
         self._damping_key: tuple[bytes, bytes] | None = None  # see _advance
-        self._gains_of: bytes | None = None
+        self._registers_raw: list[bytearray] | None = None
         self._gains: tuple[np.ndarray, ...] = ()
+        self._state: list[tuple[int, bool, bool]] | None = None  # see _advance
+        self._state_arrays: tuple = ()
         self._emf = np.zeros(len(motors))
         # Goal Current's unit in A (0 on models without a current sensor)
         self.amp_unit = np.array([(s.spec.current_unit_ma or 0.0) / 1000.0
@@ -196,8 +198,10 @@ class PhysicsWorld:
                            s.spec.register("Moving Threshold").address,
                            s.spec.register("Goal Position").layout.unpack_from,
                            s.spec.register("Goal Position").address,
-                           s.spec.register("Torque Enable").address, round(v * 10))
+                           s.spec.register("Torque Enable").address, round(v * 10),
+                           s._present.layout.pack_into, s._present.start)
                        for k, (s, v) in enumerate(zip(self.servos, self.supply_v, strict=True))}
+        self._now = chain.clock.now
         has_current = [s.spec.has_current_sensor for s in self.servos]
         self._has_current = np.array(has_current)
         # Present Current's unit in mA (1 where the model reports Present Load instead)
@@ -209,9 +213,11 @@ class PhysicsWorld:
         self._snapshots = [(s, register_snapshot(s.spec, self._REGISTERS)) for s in self.servos]
         shapes = {(snap.start, snap.layout.format, snap.order) for _, snap in self._snapshots}
         self._snapshot = None
+        self._snapshot_span: slice | None = None  # the bytes _REGISTERS occupy, where shared
         if len(shapes) == 1:
             snap = self._snapshots[0][1]
             self._snapshot = (snap.start, snap.layout.unpack_from, list(snap.order))
+            self._snapshot_span = slice(snap.start, snap.start + snap.layout.size)
         self._version = 0  # bumped by every physics step batch (for write_present's cache)
         self._written: list[tuple | None] = [None] * len(self.servos)
         self.monitor = PhysicsMonitor(self, TrunkModel(cfg))
@@ -244,7 +250,8 @@ class PhysicsWorld:
         after every write and before every read."""
         if servo._t >= self.t + self.dt:
             self.sync(servo._t, force=True)  # a read: the physics up to the servo's time
-        k, threshold, threshold_at, goal_of, goal_at, torque_at, voltage = self._slots[servo]
+        k, threshold, threshold_at, goal_of, goal_at, torque_at, voltage, pack, start = \
+            self._slots[servo]
         mem = servo.memory
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
@@ -265,8 +272,8 @@ class PhysicsWorld:
             status |= 0x01
         if moving:
             status |= 0x02 | (servo._profile_type << 4)
-        servo._present.pack_into(
-            mem, int(servo.clock.now() * 1000) % 32768,
+        pack(
+            mem, start, int(self._now() * 1000) % 32768,
             1 if moving or abs(vel) > threshold(mem, threshold_at)[0] else 0, status, pwms[k],
             loads[k], vel, pos, round(servo._vel / PULSES_PER_S_PER_VELOCITY_UNIT),
             round(servo._pos), voltage, round(servo.temperature_c))
@@ -280,29 +287,28 @@ class PhysicsWorld:
     # ------------------------------------------------------------------ stepping
     def _advance(self, now: float) -> None:
         servos = self.servos
-        pos, modes, torque_on, jams = [], [], [], []
         for s in servos:
-            s.update(now)  # the profile generators to now (their sync calls return at once)
-            pos.append(s._pos)
-            modes.append(s.memory[11])  # Operating Mode
-            torque_on.append(s.torque_on)
-            jams.append(s.grip.jammed)
-        target = np.array(pos)  # pulses, at `now`
-        on = np.array([t and mode in _POSITION_MODES
-                       for t, mode in zip(torque_on, modes, strict=True)])
-        # current-based position (Operating Mode 5): the position loop's output is a current,
-        # clipped at Goal Current, that the current loop drives within the PWM limit
-        cur = np.flatnonzero(on & (np.array(modes) == OperatingMode.CURRENT_BASED_POSITION))
-        goal_units = np.array([float(servos[k]._raw("Goal Current")) for k in cur])
-        jammed = np.array(jams)
+            if now > s._t:
+                s.update(now)  # the profile generators to now (their sync calls return at once)
+        target = np.array([s._pos for s in servos])  # pulses, at `now`
+        # what decides which servos are driven, and how: recomputed only when it changes
+        state = [(s.memory[11], s.torque_on, s.grip.jammed) for s in servos]  # 11: Op. Mode
+        if state != self._state:
+            self._state = state
+            self._state_arrays = self._driven(state)
+        on, cur, jammed, all_on, explicit, damping_key = self._state_arrays
+        goal_units = [float(servos[k]._raw("Goal Current")) for k in cur]
         self.ever_on |= on
-        regs = self._read_registers()
-        if regs.tobytes() != self._gains_of:  # registers written since: the loop's constants
-            self._gains_of = regs.tobytes()
+        raw = [s.memory[self._snapshot_span] for s in servos] if self._snapshot_span else None
+        if raw is None or raw != self._registers_raw:  # registers written since: the constants
+            self._registers_raw = raw
+            regs = self._read_registers()
             limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
+            homing = regs[:, 5]
             self._gains = (regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0, limit,
-                           -limit, regs[:, 5], regs[:, 6], regs[:, 7])
-        kpp, kpi, kdp, limit, lower, homing, ff1, ff2 = self._gains
+                           -limit, homing, regs[:, 6], regs[:, 7],
+                           self.centre + homing)  # the horn's zero, with the Homing Offset
+        kpp, kpi, kdp, limit, lower, homing, ff1, ff2, base = self._gains
         span_v = max(now - self._profile_t, 1e-9)
         profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
         ff = feedforward_pwm(ff1, ff2, profile_v, (profile_v - self._profile_v) / span_v)
@@ -318,21 +324,21 @@ class PhysicsWorld:
             steps = MAX_CATCHUP_STEPS
         start, span = self.t, max(now - self.t, 1e-12)
         previous = self._profile
-        delta = target - previous
-        self.integral[~on] = 0.0
+        dt = self.dt
+        # each step's goal on the line from the last sync's profile to this one's (k, S)
+        fractions = np.array([min(1.0, ((k + 1) * dt) / span) for k in range(steps)])
+        goals = previous + (target - previous) * fractions.reshape(-1, 1)
+        if not all_on:
+            self.integral[~on] = 0.0
         stuck = ~self.ever_on  # never driven: on its stand
         pin_q, pin_dof, pin_val = self._jams(jammed)
-        ms_per_step = self.dt * 1000.0
+        ms_per_step = dt * 1000.0
         # constant over the batch (bitwise the same as computing them at every step: on a
         # hinge gear is ±1, so dividing by it is exact)
-        base = self.centre + homing
         scale = self.scale
         drive, per_joint, fric_per_joint = self._drive, self._per_joint, self._fric_per_joint
-        explicit = np.zeros(len(servos), dtype=bool)
-        explicit[cur] = True  # the current loop cancels back-EMF: applied as a force
-        key = (on.tobytes(), explicit.tobytes())
-        if key != self._damping_key:  # which servos brake by back-EMF changed: new damping
-            self._damping_key = key
+        if damping_key != self._damping_key:  # which servos brake by back-EMF changed
+            self._damping_key = damping_key
             self._emf = np.where(on, self.k_emf / self.gear, 0.0)  # per unit of joint speed
             damping = (self.viscous + np.where(on & ~explicit, self.k_emf, 0.0)) \
                 * fric_per_joint / np.abs(self.gear)
@@ -340,24 +346,27 @@ class PhysicsWorld:
             m.dof_damping[self.twin_dof] = damping[self.twin]
         emf = self._emf
         qadr, dof = self._qadr_index, self._dof_index
-        dt, twin, twin_dof, monitor = self.dt, self.twin, self.twin_dof, self.monitor
+        twin, monitor = self.twin, self.monitor
+        # MuJoCo's arrays as numpy views, taken once: mj_step works in place
+        qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
+        frictionloss = m.dof_frictionloss
+        twins = [(int(t), int(t_dof)) for t, t_dof in zip(twin, self.twin_dof, strict=True)]
         # The same arithmetic as one numpy expression per quantity, with the work that is
         # idle in a batch left out (every servo on, nothing on its stand, nothing saturated):
         # each numpy call on ~40 values costs about what its arithmetic does. The servos in
         # current-based position mode (the gripper) are few: plain floats.
-        all_on, any_stuck = bool(on.all()), bool(stuck.any())
-        gripper = [(int(k), float(goal_units[j]), float(self.amp_unit[k]), float(self.kt[k]),
+        any_stuck = bool(stuck.any())
+        all_ever_on = not any_stuck
+        gripper = [(int(k), goal_units[j], float(self.amp_unit[k]), float(self.kt[k]),
                     float(self.k_emf[k]), float(self.gear[k]), float(drive[k]),
-                    float(limit[k] / PWM_FULL)) for j, k in enumerate(cur)]
+                    float(limit[k] / PWM_FULL), float(per_joint[k])) for j, k in enumerate(cur)]
         integral, last_error = self.integral, self.last_error
         coulomb, static, stribeck = self.coulomb, self.static, self.stribeck
         load_fric = self.load_fric
         for k in range(steps):
-            frac = ((k + 1) * dt) / span
-            goal = previous + delta * min(1.0, frac)
-            w = d.qvel[dof]
-            present = base + scale * d.qpos[qadr]
-            error = goal - present
+            w = qvel[dof]
+            present = base + scale * qpos[qadr]
+            error = goals[k] - present
             integral += error * ms_per_step
             pwm = kpp * error + kpi * integral + kdp * (error - last_error) / ms_per_step + ff
             last_error = error
@@ -375,46 +384,50 @@ class PhysicsWorld:
             # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
             torque = drive * duty
-            for c, goal_c, amp_unit, kt, k_emf, gear, drive_c, c_limit in gripper:
+            for c, goal_c, amp_unit, kt, k_emf, gear, drive_c, c_limit, _ in gripper:
                 command = float(pwm[c])  # Goal Current units
                 amps = min(max(command, -goal_c), goal_c) * amp_unit
                 # held at Goal Current (closed on food): the integral does not wind up
-                if abs(command) >= goal_c and _sign(command) == _sign(float(error[c])):
-                    integral[c] -= error[c] * ms_per_step
+                error_c = float(error[c])
+                if abs(command) >= goal_c and _sign(command) == _sign(error_c):
+                    integral[c] -= error_c * ms_per_step
                 want = (kt * amps + k_emf * float(w[c]) / gear) / drive_c
                 sat[c] = abs(want) >= c_limit
-                duty[c] = min(max(want, -c_limit), c_limit)
-                torque[c] = drive_c * duty[c]
+                duty_c = min(max(want, -c_limit), c_limit)
+                duty[c] = duty_c
+                torque[c] = drive_c * duty_c
             friction = (coulomb + static * np.exp(-(np.abs(w) / stribeck) ** 2)
                         + load_fric * np.abs(torque))
             if any_stuck:
                 friction = np.where(stuck, _STAND_FRICTION_NM, friction)
             friction = friction * fric_per_joint
             # what the current sensor sees: drive minus back-EMF
-            self.torque = torque - emf * w
+            sensed = self.torque = torque - emf * w
             force = torque * per_joint
-            if cur.size:  # the current loop's output is applied as a force, back-EMF and all
-                force[cur] = self.torque[cur] * per_joint[cur]
-            m.dof_frictionloss[dof] = friction
-            d.qfrc_applied[dof] = force
-            if twin.size:
-                m.dof_frictionloss[twin_dof] = friction[twin]
-                d.qfrc_applied[twin_dof] = force[twin]
+            for c, *_, per_joint_c in gripper:
+                # the current loop's output is applied as a force, back-EMF and all
+                force[c] = float(sensed[c]) * per_joint_c
+            frictionloss[dof] = friction
+            qfrc[dof] = force
+            for t, t_dof in twins:
+                frictionloss[t_dof] = friction[t]
+                qfrc[t_dof] = force[t]
             mj.mj_step(m, d)
             if pin_q.size:  # a jammed gear train does not turn, whatever the motor gives
-                d.qpos[pin_q] = pin_val
-                d.qvel[pin_dof] = 0.0
+                qpos[pin_q] = pin_val
+                qvel[pin_dof] = 0.0
             monitor.hold()
             self.saturated_s = np.where(sat, self.saturated_s + dt, 0.0)
             self.duty = duty
-            monitor.on_step(start + (k + 1) * dt, goal, present, np.abs(self.torque))
+            monitor.on_step(start + (k + 1) * dt, error, np.abs(sensed), all_ever_on)
         self.last_error = last_error
         self.t = start + steps * self.dt
         self._profile = target
         self._profile_t = now
-        for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
-            servos[i]._pos = float(base[i] + scale[i] * d.qpos[self.qadr[i]])
-            servos[i]._vel = 0.0
+        if not all_on:
+            for i in np.flatnonzero(~on):  # torque off: the profile follows the horn
+                servos[i]._pos = float(base[i] + scale[i] * qpos[self.qadr[i]])
+                servos[i]._vel = 0.0
         self._present(homing)
         self._version += 1
         self.monitor.on_sync(self.t, target, homing)
@@ -426,6 +439,20 @@ class PhysicsWorld:
                 self.monitor.note_overload(self.t, int(i))
                 s.raise_hardware_error(HardwareError.OVERLOAD)
             self.saturated_s[i] = 0.0
+
+    def _driven(self, state: list[tuple[int, bool, bool]]) -> tuple:
+        """From each servo's (Operating Mode, torque on, jammed): which are driven (S,) bool,
+        the indices in current-based position mode, which are jammed (S,) bool, whether all
+        are driven, which apply their output as a force (S,) bool, and the damping's key."""
+        modes = np.array([mode for mode, _, _ in state])
+        on = np.array([t and mode in _POSITION_MODES for mode, t, _ in state])
+        # current-based position (Operating Mode 5): the position loop's output is a current,
+        # clipped at Goal Current, that the current loop drives within the PWM limit
+        cur = np.flatnonzero(on & (modes == OperatingMode.CURRENT_BASED_POSITION))
+        jammed = np.array([j for _, _, j in state])
+        explicit = np.zeros(len(state), dtype=bool)
+        explicit[cur] = True  # the current loop cancels back-EMF: applied as a force
+        return on, cur, jammed, bool(on.all()), explicit, (on.tobytes(), explicit.tobytes())
 
     def _jams(self, jammed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(qpos addresses, dof addresses, positions) of the joints of jammed servos: each

@@ -73,8 +73,13 @@ def crc16(data: bytes | bytearray, crc: int = 0) -> int:
     return crc16_buypass(data if type(data) is bytes else bytes(data), crc)
 
 
+_STUFFED = b"\xff\xff\xfd"  # the header's pattern, which stuffing breaks up inside a packet
+
+
 def stuff(body: bytes | bytearray) -> bytes:
     """Insert an FD after every ``FF FF FD`` in INST..PARAMS (``body``)."""
+    if _STUFFED not in body:  # most packets: nothing to insert
+        return bytes(body)
     out = bytearray()
     for b in body:
         out.append(b)
@@ -85,6 +90,8 @@ def stuff(body: bytes | bytearray) -> bytes:
 
 def unstuff(body: bytes | bytearray) -> bytes:
     """Remove the FD after every ``FF FF FD`` (the inverse of :func:`stuff`)."""
+    if _STUFFED not in body:  # most packets: nothing to remove
+        return bytes(body)
     out = bytearray()
     i = 0
     n = len(body)

@@ -126,6 +126,7 @@ class EmulatedServo:
         self._readers = {r.name: (r.layout.unpack_from, r.address) for r in spec.registers}
         self._present = present_block(spec)
         self._covering: dict[tuple[int, int], tuple[list[Register], int]] = {}
+        self._write_plans: dict[tuple[int, int], tuple[int | None, bool, bool]] = {}
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -156,6 +157,8 @@ class EmulatedServo:
         # what the profile generator reads at every step, in one struct call
         self._profile_registers = register_snapshot(
             spec, ("Profile Velocity", "Profile Acceleration", "Goal Position"))
+        self._bus_watchdog = self._readers["Bus Watchdog"]
+        self._velocity_limit = self._readers["Velocity Limit"]
         self._factory_reset_eeprom(keep_id=False, keep_baud=False)
         baud_value = baud_to_value(baud)
         if baud_value > (spec.register("Baud Rate").max or 0):
@@ -261,16 +264,20 @@ class EmulatedServo:
     # ------------------------------------------------------------------ instructions
     def note_instruction(self) -> None:
         """An instruction packet for this servo arrived: feeds the Bus Watchdog."""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         self._last_instruction_t = self.clock.now()
 
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         """(error, data) of a READ; data is empty on error."""
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return ErrorCode.ACCESS, b""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         if self._present_stale:
             self._refresh_present()
+        if not self._indirect or address + length <= self._indirect_lo:
+            return ErrorCode.NONE, bytes(self.memory[address: address + length])
         data = bytearray(self.memory[address: address + length])
         if self._indirect and address + length > self._indirect_lo:
             for i in range(length):
@@ -298,12 +305,16 @@ class EmulatedServo:
 
     def write(self, address: int, data: bytes) -> int:
         """Apply a WRITE; returns the error code (nothing is written on error)."""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         error = self.check_write(address, data)
         end = address + len(data)
-        goal = self._goal_position
-        if goal.address >= address and goal.end <= end:
-            ticks = goal.layout.unpack_from(data, goal.address - address)[0]
+        plan = self._write_plans.get((address, end))
+        if plan is None:
+            plan = self._write_plans[(address, end)] = self._write_plan(address, end)
+        goal_at, homing, indirect = plan
+        if goal_at is not None:
+            ticks = self._goal_position.layout.unpack_from(data, goal_at)[0]
             if self.on_goal is not None:
                 self.on_goal(self, self.clock.now(), ticks, error == ErrorCode.NONE)
         if error:
@@ -311,11 +322,9 @@ class EmulatedServo:
         mem = self.memory
         before_torque = mem[self._at.torque_enable] == 1
         before_mode = mem[self._at.operating_mode]
-        offset = self._homing_offset
-        before_offset = (self._raw("Homing Offset")
-                         if address < offset.end and end > offset.address else None)
+        before_offset = self._raw("Homing Offset") if homing else None
         mem[address:end] = data
-        if self._indirect and self._indirect_lo < end and address <= self._indirect_hi:
+        if indirect:
             # the write reaches an Indirect Data byte
             for i, b in enumerate(data):
                 target = self._indirect_target(address + i)
@@ -323,6 +332,16 @@ class EmulatedServo:
                     mem[target] = b
         self._after_write(before_torque, before_mode, before_offset)
         return ErrorCode.NONE
+
+    def _write_plan(self, address: int, end: int) -> tuple[int | None, bool, bool]:
+        """What a write of bytes ``address``..``end`` reaches besides memory (a function of the
+        model's table only): where Goal Position starts in its data (None: not all of it),
+        whether it touches Homing Offset, whether it reaches an Indirect Data byte."""
+        goal, offset = self._goal_position, self._homing_offset
+        goal_at = goal.address - address if goal.address >= address and goal.end <= end else None
+        homing = address < offset.end and end > offset.address
+        indirect = bool(self._indirect) and self._indirect_lo < end and address <= self._indirect_hi
+        return goal_at, homing, indirect
 
     def reg_write(self, address: int, data: bytes) -> int:
         """REG_WRITE: check now, store, apply on ACTION (Registered Instruction = 1)."""
@@ -401,7 +420,7 @@ class EmulatedServo:
         if reg.area == "EEPROM" and mem[at.torque_enable] == 1:
             return ErrorCode.ACCESS
         name = reg.name
-        if name in _GOAL_REGISTERS and self._raw("Bus Watchdog") == -1:
+        if name in _GOAL_REGISTERS and self._bus_watchdog[0](mem, self._bus_watchdog[1])[0] == -1:
             return ErrorCode.DATA_RANGE
         if reg.allowed is not None and value not in reg.allowed:
             return ErrorCode.DATA_RANGE
@@ -435,18 +454,19 @@ class EmulatedServo:
     def _after_write(self, before_torque: bool, before_mode: int, before_offset: int | None
                      ) -> None:
         offset = self._raw("Homing Offset") if before_offset is not None else None
-        if offset is not None and offset != before_offset:
+        if offset is not None and offset != before_offset:  # (None: not written)
             # Present Position = actual position + Homing Offset: the horn stays put, the
             # number that describes it moves
             self._pos += offset - before_offset
             self.set("Goal Position", round(self._pos))
-        if self.torque_on and not before_torque:
+        torque_on = self.memory[self._at.torque_enable] == 1
+        if torque_on and not before_torque:
             # hold where the horn is: Goal Position <- Present Position
             self.set("Goal Position", round(self._pos))
             self._planned_goal = None
             self._vel = 0.0
             self._last_instruction_t = self.clock.now()
-        elif not self.torque_on and before_torque:
+        elif not torque_on and before_torque:
             self._torque_off()
         if self.memory[self._at.operating_mode] != before_mode:
             self.set("Goal Position", round(self._pos))
@@ -468,14 +488,21 @@ class EmulatedServo:
         now = self.clock.now() if now is None else now
         if now <= self._t:
             return
-        deadline = self._watchdog_deadline()
-        if deadline is not None and deadline <= now:
-            if deadline > self._t:
-                self._integrate(deadline - self._t)
-                self._t = deadline
-            self._watchdog_expire()
+        mem = self.memory
+        if mem[self._at.torque_enable] == 1:  # `_watchdog_deadline`, inline: every packet
+            read, address = self._bus_watchdog
+            wd = read(mem, address)[0]
+            deadline = self._last_instruction_t + wd * BUS_WATCHDOG_UNIT_S
+            if wd >= 1 and deadline <= now:
+                if deadline > self._t:
+                    self._integrate(deadline - self._t)
+                    self._t = deadline
+                self._watchdog_expire()
         self._integrate(now - self._t)
-        self._check_overload(now - self._t)
+        if self.external_torque_nm:
+            self._check_overload(now - self._t)
+        else:
+            self._overloaded_s = 0.0
         self._t = now
         self._present_stale = True
         if self.plant is not None and self.plant.follows_clock:
@@ -535,8 +562,16 @@ class EmulatedServo:
             self._acc = 0.0
             return
         if mode in _POSITION_MODES:
-            profile_v, profile_a, target = self._profile_registers.read(self.memory)
-            vmax, accel = self._profile_limits(target, profile_v, profile_a)
+            mem = self.memory
+            profile_v, profile_a, target = self._profile_registers.read(mem)
+            if mem[self._at.drive_mode] & 0x04:  # time-based profile
+                vmax, accel = self._profile_limits(target, profile_v, profile_a)
+            else:  # `_profile_limits`, inline: this runs for every servo at every packet
+                read, address = self._velocity_limit
+                vel_limit = read(mem, address)[0] * PULSES_PER_S_PER_VELOCITY_UNIT
+                vmax = vel_limit if profile_v == 0 else min(
+                    profile_v * PULSES_PER_S_PER_VELOCITY_UNIT, vel_limit)
+                accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
             if target != self._planned_goal:
                 self._profile_type = self._classify_profile(target, vmax, accel, profile_v)
                 self._planned_goal = target
