@@ -6,7 +6,11 @@ above both: the simulator never imports the real bus.
 
 - Virtual time (default): the emulator runs in this process and shares the controller's
   `VirtualClock`; a 10 s motion takes well under 10 s (the clock jumps over the controller's
-  sleeps and advances by each packet's wire time) and every run is the same.
+  sleeps and advances by each packet's wire time) and every run is the same. The pty is
+  served from the controller's own thread: each packet the SDK writes is answered before its
+  write returns (`VirtualBus.pump`), so no thread switch costs CPU per packet. With a fault
+  plan that delays replies (latency), which must hold a reply back in real time while the
+  SDK's timeout runs, a server thread answers instead.
 - ``realtime=True``: the emulator runs in a child process with wire timing (bytes × 10 / baud
   on the pty), like a device at the end of a cable. In one process the SDK's busy-waiting
   receive loop would hold the GIL while the emulator waits for it, and the loop rate would
@@ -75,6 +79,17 @@ class EmulatorPortHandler(WaitingPortHandler):
         super().__init__(port_name, latency_timer_ms=latency_timer_ms)
         self.vbus = vbus
 
+    def writePort(self, packet) -> int:
+        written = super().writePort(packet)
+        if self.vbus.pumped:  # the emulator answers now, in this thread
+            self.vbus.pump(written)
+        return written
+
+    def readPort(self, length: int) -> bytes:
+        if self.vbus.pumped:
+            self.vbus.flush()
+        return super().readPort(length)
+
     def isPacketTimeout(self) -> bool:
         elapsed = self.getTimeSinceStart()
         if elapsed <= self.packet_timeout:
@@ -84,6 +99,12 @@ class EmulatorPortHandler(WaitingPortHandler):
             return False
         self.packet_timeout = 0
         return True
+
+
+def _delays_replies(faults: FaultPlan | None) -> bool:
+    """Whether ``faults`` may hold status packets back (latency, now or scheduled)."""
+    return faults is not None and (faults.latency_s > 0 or any(
+        event.kind == "latency-ms" for event in faults.scheduled))
 
 
 def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None,
@@ -133,7 +154,7 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
     switch = sys.getswitchinterval()
     sys.setswitchinterval(_FAST_SWITCH_S)
     try:
-        with open_virtual_bus(chain) as vbus:
+        with open_virtual_bus(chain, pumped=not _delays_replies(faults)) as vbus:
             bus = _ready(cfg, vbus.port, VIRTUAL_TIME_LATENCY_MS, vbus)
             try:
                 yield DryRun(bus=bus, chain=chain, clock=clock, virtual_bus=vbus, joint_map=jm,

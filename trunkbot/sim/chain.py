@@ -283,12 +283,16 @@ class Chain:
             return self._status(target, ErrorCode.CRC)
         self.packets_received += 1
         pid = item.id
+        now = self.clock.now
         for s in listeners:
             if s.plant is not None and s._present_stale:
                 s.plant.sync(s._t, force=True)  # every packet brings a plant up to its servos
             mem, at = s.memory, s._at
             if pid == BROADCAST_ID or pid == mem[at.id] or pid == mem[at.shadow_id]:
-                s.note_instruction()
+                # `note_instruction`, inline (every servo, every packet): feeds the watchdog
+                if now() > s._t:
+                    s.update()
+                s._last_instruction_t = now()
         handler = _HANDLERS.get(item.instruction)
         if handler is None:
             target = self._unicast_target(listeners, item.id)
@@ -310,7 +314,7 @@ class Chain:
     def _shadow_targets(listeners: Sequence[EmulatedServo], packet_id: int
                         ) -> list[EmulatedServo]:
         return [s for s in listeners
-                if s.id != packet_id and s.get("Secondary(Shadow) ID") == packet_id]
+                if s.id != packet_id and s.memory[s._at.shadow_id] == packet_id]
 
     @staticmethod
     def _answers(servo: EmulatedServo, instruction: int) -> bool:

@@ -20,6 +20,7 @@ import numpy as np
 from trunkbot.model import TrunkModel
 from trunkbot.sim.motor import PULSES_PER_RAD
 
+_any = np.logical_or.reduce  # ndarray.any without its Python wrapper (runs at every step)
 SAMPLE_S = 0.01
 LIFTED_M = 0.01  # the food's centre this far above where it lay, off the table: lifted
 SELF_CONTACT_TOL_M = 0.003  # spheres of segments apart (not neighbours) this far into each other
@@ -75,12 +76,12 @@ class PhysicsMonitor:
         magnitude of its ``torque`` (N·m); ``all_on``: every servo has been driven."""
         err = np.abs(error) if all_on else np.where(self.w.ever_on, np.abs(error), 0.0)
         worse = err > self.worst_err
-        if worse.any():
+        if _any(worse):
             self.worst_err[worse] = err[worse]
             self.worst_err_t[worse] = t
         frac = torque / self.w.stall
         worse = frac > self.worst_frac
-        if worse.any():
+        if _any(worse):
             self.worst_frac[worse] = frac[worse]
             self.worst_frac_t[worse] = t
 

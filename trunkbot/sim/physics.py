@@ -84,6 +84,9 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
     return index
 
 
+_any = np.logical_or.reduce  # ndarray.any without its Python wrapper (runs at every step)
+
+
 def _sign(x: float) -> int:
     return (x > 0) - (x < 0)
 
@@ -172,6 +175,7 @@ class PhysicsWorld:
                                   for s in self.servos])
         n = len(self.servos)
         self.ever_on = np.zeros(n, dtype=bool)
+        self._all_ever_on = False
         self.integral = np.zeros(n)
         self.last_error = np.zeros(n)
         self.saturated_s = np.zeros(n)
@@ -185,6 +189,11 @@ class PhysicsWorld:
             slide = float(np.clip((self.servos[k]._pos - self.centre[k]) / self.scale[k], lo, hi))
             self.data.qpos[[self.qadr[k], *self.twin_qadr]] = slide
         self.mj.mj_forward(self.model, self.data)
+        # MuJoCo's arrays as numpy views, taken once: its buffers stay where they are
+        self._views = (self.data.qpos, self.data.qvel, self.data.qfrc_applied,
+                       self.model.dof_frictionloss)
+        self._twins = [(int(t), int(t_dof)) for t, t_dof in zip(self.twin, self.twin_dof,
+                                                                   strict=True)]
         self.t = chain.clock.now()
         self._virtual = bool(getattr(chain.clock, "virtual", False))
         self.follows_clock = not self._virtual  # see sync
@@ -253,9 +262,10 @@ class PhysicsWorld:
         k, threshold, threshold_at, goal_of, goal_at, torque_at, voltage, pack, start = \
             self._slots[servo]
         mem = servo.memory
+        torque = mem[torque_at]
         # most calls follow a write that changed no input of these registers: skip them (a
         # new Goal Position shows in Moving Status's in-position bit from the next step on)
-        key = (self._version, servo._pos, servo._vel, mem[torque_at])
+        key = (self._version, servo._pos, servo._vel, torque)
         if self._written[k] == key:
             return
         self._written[k] = key
@@ -267,11 +277,12 @@ class PhysicsWorld:
         positions, velocities, loads, pwms = self._lists
         moving = servo._moving()
         vel, pos = velocities[k], positions[k]
-        status = 0
-        if mem[torque_at] == 1 and not moving and abs(goal_of(mem, goal_at)[0] - pos) <= 1:
-            status |= 0x01
-        if moving:
-            status |= 0x02 | (servo._profile_type << 4)
+        if moving:  # profile ongoing, its type
+            status = 0x02 | (servo._profile_type << 4)
+        elif torque == 1 and abs(goal_of(mem, goal_at)[0] - pos) <= 1:
+            status = 0x01  # in position
+        else:
+            status = 0
         pack(
             mem, start, int(self._now() * 1000) % 32768,
             1 if moving or abs(vel) > threshold(mem, threshold_at)[0] else 0, status, pwms[k],
@@ -298,7 +309,9 @@ class PhysicsWorld:
             self._state_arrays = self._driven(state)
         on, cur, jammed, all_on, explicit, damping_key = self._state_arrays
         goal_units = [float(servos[k]._raw("Goal Current")) for k in cur]
-        self.ever_on |= on
+        if not self._all_ever_on:
+            self.ever_on |= on
+            self._all_ever_on = bool(self.ever_on.all())
         raw = [s.memory[self._snapshot_span] for s in servos] if self._snapshot_span else None
         if raw is None or raw != self._registers_raw:  # registers written since: the constants
             self._registers_raw = raw
@@ -330,7 +343,8 @@ class PhysicsWorld:
         goals = previous + (target - previous) * fractions.reshape(-1, 1)
         if not all_on:
             self.integral[~on] = 0.0
-        stuck = ~self.ever_on  # never driven: on its stand
+        any_stuck = not self._all_ever_on
+        stuck = ~self.ever_on if any_stuck else None  # never driven: on its stand
         pin_q, pin_dof, pin_val = self._jams(jammed)
         ms_per_step = dt * 1000.0
         # constant over the batch (bitwise the same as computing them at every step: on a
@@ -346,16 +360,13 @@ class PhysicsWorld:
             m.dof_damping[self.twin_dof] = damping[self.twin]
         emf = self._emf
         qadr, dof = self._qadr_index, self._dof_index
-        twin, monitor = self.twin, self.monitor
-        # MuJoCo's arrays as numpy views, taken once: mj_step works in place
-        qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
-        frictionloss = m.dof_frictionloss
-        twins = [(int(t), int(t_dof)) for t, t_dof in zip(twin, self.twin_dof, strict=True)]
+        monitor = self.monitor
+        qpos, qvel, qfrc, frictionloss = self._views
+        twins = self._twins
         # The same arithmetic as one numpy expression per quantity, with the work that is
         # idle in a batch left out (every servo on, nothing on its stand, nothing saturated):
         # each numpy call on ~40 values costs about what its arithmetic does. The servos in
         # current-based position mode (the gripper) are few: plain floats.
-        any_stuck = bool(stuck.any())
         all_ever_on = not any_stuck
         gripper = [(int(k), goal_units[j], float(self.amp_unit[k]), float(self.kt[k]),
                     float(self.k_emf[k]), float(self.gear[k]), float(drive[k]),
@@ -373,7 +384,7 @@ class PhysicsWorld:
             sat = np.abs(pwm) >= limit
             if not all_on:
                 sat &= on
-            if sat.any():
+            if _any(sat):
                 # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated
                 # output does not integrate further in the direction that saturates it
                 wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))

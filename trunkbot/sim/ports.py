@@ -8,6 +8,10 @@
    With ``wire_timing`` the server waits bytes x 10 / baud plus the Return Delay Time before
    each reply, so loop rates measured through it are those of a real bus; injected latency is
    always waited for in real time (the SDK's own timeouts run on ``time.time()``).
+   ``pumped``: no thread; the client's port calls :meth:`VirtualBus.pump` after each write,
+   which answers the packet in the client's thread before the write returns (a dry run in
+   virtual time: no thread switch, no GIL handover per packet). A reply cannot then be held
+   back while the client's timeout runs, so injected latency needs the thread.
 
 2. :class:`InProcessPort` - a ``dynamixel_sdk.PortHandler`` whose bytes go straight to the
    chain, with no thread and no pty: the fastest tests. Its idea of time is the chain's clock,
@@ -37,6 +41,7 @@ from trunkbot.sim.chain import Chain, Transmission, wire_time
 _TCGETS2 = 0x802C542A  # _IOR('T', 0x2A, struct termios2), Linux
 _TERMIOS2_SIZE = 44  # 4 flags x 4 + c_line + 19 c_cc + c_ispeed + c_ospeed
 _VIRTUAL_POLL_STEP_S = 0.001  # virtual time an empty read of the in-process port lets pass
+PUMP_WAIT_S = 1.0  # pumped: how long the client's bytes may take to cross the pty
 
 _B_CONSTANTS = {
     getattr(termios, f"B{rate}"): rate
@@ -66,8 +71,10 @@ class VirtualBus:
     """A pty serving ``chain`` from a background thread; use :func:`open_virtual_bus`."""
 
     def __init__(self, chain: Chain, *, wire_timing: bool = False,
-                 idle_reset_s: float = 0.05) -> None:
+                 idle_reset_s: float = 0.05, pumped: bool = False) -> None:
         self.chain = chain
+        self.pumped = pumped
+        self._unsent = bytearray()  # pumped: reply bytes the pty had no room for yet
         self.wire_timing = wire_timing
         self.idle_reset_s = idle_reset_s
         self._master, self._slave = os.openpty()
@@ -90,6 +97,8 @@ class VirtualBus:
         return pty_baud(self._master)
 
     def start(self) -> VirtualBus:
+        if self.pumped:
+            return self  # the client's port pumps it
         self._thread = threading.Thread(target=self._serve, name=f"virtual-bus {self.port}",
                                         daemon=True)
         self._thread.start()
@@ -148,6 +157,36 @@ class VirtualBus:
             finally:
                 self._busy.clear()
 
+    def pump(self, n_bytes: int) -> None:
+        """Pumped mode: read the ``n_bytes`` the client has just written and answer them, in
+        the client's thread (the pty hands bytes over asynchronously: wait for them, at most
+        ``PUMP_WAIT_S``; what never arrives is lost, as on a line)."""
+        self.flush()
+        data = bytearray()
+        deadline = time.monotonic() + PUMP_WAIT_S
+        while len(data) < n_bytes:
+            ready, _, _ = select.select([self._master], [], [],
+                                        max(deadline - time.monotonic(), 0.0))
+            if not ready:
+                break
+            try:
+                data += os.read(self._master, 65536)
+            except BlockingIOError:
+                continue
+        if data:
+            self.bytes_in += len(data)
+            try:
+                self._answer(bytes(data))
+            except BaseException as exc:  # as from the thread: surfaced through .error too
+                self.error = exc
+                raise
+
+    def flush(self) -> None:
+        """Pumped mode: write what the pty had no room for (the client is reading now)."""
+        if self._unsent:
+            data, self._unsent = bytes(self._unsent), bytearray()
+            self._write(Transmission(data, 0.0, 0.0))
+
     def quiet(self) -> bool:
         """Everything the client wrote has been read and answered (or, under an injected
         latency, is on its way): a reply not in the client's buffer now will not come from
@@ -200,6 +239,8 @@ class VirtualBus:
             try:
                 n = os.write(self._master, view)
             except BlockingIOError:
+                if self.pumped:  # the client reads once the write that asked returns
+                    self._unsent += view
                 return  # nobody reads the slave: the bytes are lost, as on an open line
             self.bytes_out += n
             view = view[n:]
@@ -216,13 +257,14 @@ def sleep_until(deadline: float) -> None:
 
 
 @contextlib.contextmanager
-def open_virtual_bus(chain: Chain, *, wire_timing: bool = False) -> Iterator[VirtualBus]:
+def open_virtual_bus(chain: Chain, *, wire_timing: bool = False, pumped: bool = False
+                     ) -> Iterator[VirtualBus]:
     """Serve ``chain`` on a new pseudo-terminal; ``bus.port`` is the path to open.
 
     >>> with open_virtual_bus(chain) as bus:          # doctest: +SKIP
     ...     port = PortHandler(bus.port); port.openPort(); port.setBaudRate(1_000_000)
     """
-    bus = VirtualBus(chain, wire_timing=wire_timing).start()
+    bus = VirtualBus(chain, wire_timing=wire_timing, pumped=pumped).start()
     try:
         yield bus
     finally:

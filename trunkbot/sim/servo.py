@@ -126,7 +126,7 @@ class EmulatedServo:
         self._readers = {r.name: (r.layout.unpack_from, r.address) for r in spec.registers}
         self._present = present_block(spec)
         self._covering: dict[tuple[int, int], tuple[list[Register], int]] = {}
-        self._write_plans: dict[tuple[int, int], tuple[int | None, bool, bool]] = {}
+        self._write_plans: dict[tuple[int, int], tuple[int | None, bool, bool, bool]] = {}
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -157,6 +157,8 @@ class EmulatedServo:
         # what the profile generator reads at every step, in one struct call
         self._profile_registers = register_snapshot(
             spec, ("Profile Velocity", "Profile Acceleration", "Goal Position"))
+        snap = self._profile_registers  # read at every motion update: the struct call itself
+        self._profile_read = (snap.layout.unpack_from, snap.start, snap.order)
         self._bus_watchdog = self._readers["Bus Watchdog"]
         self._velocity_limit = self._readers["Velocity Limit"]
         self._factory_reset_eeprom(keep_id=False, keep_baud=False)
@@ -312,7 +314,7 @@ class EmulatedServo:
         plan = self._write_plans.get((address, end))
         if plan is None:
             plan = self._write_plans[(address, end)] = self._write_plan(address, end)
-        goal_at, homing, indirect = plan
+        goal_at, homing, indirect, plain = plan
         if goal_at is not None:
             ticks = self._goal_position.layout.unpack_from(data, goal_at)[0]
             if self.on_goal is not None:
@@ -320,6 +322,12 @@ class EmulatedServo:
         if error:
             return error
         mem = self.memory
+        if plain:  # a goal, a gain...: of `_after_write` only the Present* and plant part
+            mem[address:end] = data
+            self._present_stale = True
+            if self.plant is not None:
+                self.plant.sync(self._t, force=True)
+            return ErrorCode.NONE
         before_torque = mem[self._at.torque_enable] == 1
         before_mode = mem[self._at.operating_mode]
         before_offset = self._raw("Homing Offset") if homing else None
@@ -333,15 +341,19 @@ class EmulatedServo:
         self._after_write(before_torque, before_mode, before_offset)
         return ErrorCode.NONE
 
-    def _write_plan(self, address: int, end: int) -> tuple[int | None, bool, bool]:
+    def _write_plan(self, address: int, end: int) -> tuple[int | None, bool, bool, bool]:
         """What a write of bytes ``address``..``end`` reaches besides memory (a function of the
         model's table only): where Goal Position starts in its data (None: not all of it),
-        whether it touches Homing Offset, whether it reaches an Indirect Data byte."""
+        whether it touches Homing Offset, whether it reaches an Indirect Data byte, and
+        whether it is plain: none of those nor Torque Enable or Operating Mode, whose changes
+        `_after_write` acts on."""
         goal, offset = self._goal_position, self._homing_offset
         goal_at = goal.address - address if goal.address >= address and goal.end <= end else None
         homing = address < offset.end and end > offset.address
         indirect = bool(self._indirect) and self._indirect_lo < end and address <= self._indirect_hi
-        return goal_at, homing, indirect
+        acted_on = (self._at.torque_enable, self._at.operating_mode)
+        plain = not (homing or indirect or any(address <= a < end for a in acted_on))
+        return goal_at, homing, indirect, plain
 
     def reg_write(self, address: int, data: bytes) -> int:
         """REG_WRITE: check now, store, apply on ACTION (Registered Instruction = 1)."""
@@ -563,7 +575,9 @@ class EmulatedServo:
             return
         if mode in _POSITION_MODES:
             mem = self.memory
-            profile_v, profile_a, target = self._profile_registers.read(mem)
+            unpack, start, (v_at, a_at, goal_at) = self._profile_read
+            values = unpack(mem, start)
+            profile_v, profile_a, target = values[v_at], values[a_at], values[goal_at]
             if mem[self._at.drive_mode] & 0x04:  # time-based profile
                 vmax, accel = self._profile_limits(target, profile_v, profile_a)
             else:  # `_profile_limits`, inline: this runs for every servo at every packet
