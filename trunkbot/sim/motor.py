@@ -32,6 +32,7 @@ import numpy as np
 from trunkbot.hardware.control_table import TICKS_PER_TURN, model
 
 PWM_FULL = 885  # PWM register units for 100 % duty
+_any = np.logical_or.reduce  # ndarray.any without its Python wrapper (runs at every step)
 PULSES_PER_RAD = TICKS_PER_TURN / (2.0 * math.pi)
 
 
@@ -100,3 +101,44 @@ def motor_params(model_name: str) -> MotorParams:
         no_load_speed_rad_s=spec.no_load_speed_rpm * 2.0 * math.pi / 60.0,
         armature_kgm2=arm, coulomb_nm=coulomb, static_nm=static, stribeck_rad_s=0.05,
         load_friction=load, viscous_nms=viscous)
+
+
+def loop_gains(p_gain: np.ndarray, i_gain: np.ndarray, d_gain: np.ndarray,
+               pwm_limit: np.ndarray, goal_pwm: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The position loop's constants for S servos from their registers ((S,) each): KPP, KPI,
+    KDP (the e-manual's P/128, I/65536, D/16), and the output limit min(PWM Limit,
+    |Goal PWM|) with its negative."""
+    limit = np.minimum(pwm_limit, np.abs(goal_pwm))
+    return p_gain / 128.0, i_gain / 65536.0, d_gain / 16.0, limit, -limit
+
+
+def position_loop(error: np.ndarray, last_error: np.ndarray, integral: np.ndarray,
+                  gains: tuple[np.ndarray, ...], ff: np.ndarray, ms_per_sample: float,
+                  on: np.ndarray | None = None, current_mode: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One sample of the X-series position loop for S servos at once (the e-manual's block
+    diagram, "Position Control Mode"; every argument (S,) unless said): ``error`` = profile −
+    present and ``last_error`` in pulses, ``integral`` Σe in pulse·ms (updated in place),
+    ``gains`` from `loop_gains`, ``ff`` the feedforward PWM (`feedforward_pwm`), ``on`` the
+    servos driven (None: all), ``current_mode`` the servos whose output is a current command
+    (their windup is the current loop's; None: none).
+
+    PWM = KPP·e + KPI·Σe + KDP·Δe + ff; saturated where |PWM| ≥ the limit; anti-windup (the
+    diagram's Ka): a saturated output does not integrate further in the direction that
+    saturates it; duty = PWM clipped at ±limit / 885 (0 where not driven).
+    Returns (PWM, duty, saturated). One numpy call per quantity: this runs at every step."""
+    kpp, kpi, kdp, limit, lower = gains
+    integral += error * ms_per_sample
+    pwm = kpp * error + kpi * integral + kdp * (error - last_error) / ms_per_sample + ff
+    sat = np.abs(pwm) >= limit
+    if on is not None:
+        sat &= on
+    if _any(sat):
+        wind = sat & (np.sign(error) == np.sign(pwm))
+        if current_mode is not None:
+            wind &= ~current_mode
+        integral[wind] -= error[wind] * ms_per_sample
+    duty = np.minimum(np.maximum(pwm, lower), limit) / PWM_FULL
+    if on is not None:
+        duty = np.where(on, duty, 0.0)
+    return pwm, duty, sat

@@ -51,7 +51,13 @@ from trunkbot.export.mjcf import TIMESTEP_S, to_mjcf
 from trunkbot.hardware.control_table import HardwareError, OperatingMode
 from trunkbot.model import TrunkModel
 from trunkbot.sim.monitor import PhysicsMonitor
-from trunkbot.sim.motor import PULSES_PER_RAD, PWM_FULL, feedforward_pwm
+from trunkbot.sim.motor import (
+    PULSES_PER_RAD,
+    PWM_FULL,
+    feedforward_pwm,
+    loop_gains,
+    position_loop,
+)
 from trunkbot.sim.present import register_snapshot
 from trunkbot.sim.servo import OVERLOAD_AFTER_S, PULSES_PER_S_PER_VELOCITY_UNIT
 
@@ -82,9 +88,6 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
     if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
         return slice(int(index[0]), int(index[0]) + index.size)
     return index
-
-
-_any = np.logical_or.reduce  # ndarray.any without its Python wrapper (runs at every step)
 
 
 def _sign(x: float) -> int:
@@ -316,12 +319,12 @@ class PhysicsWorld:
         if raw is None or raw != self._registers_raw:  # registers written since: the constants
             self._registers_raw = raw
             regs = self._read_registers()
-            limit = np.minimum(regs[:, 3], np.abs(regs[:, 4]))
             homing = regs[:, 5]
-            self._gains = (regs[:, 0] / 128.0, regs[:, 1] / 65536.0, regs[:, 2] / 16.0, limit,
-                           -limit, homing, regs[:, 6], regs[:, 7],
+            self._gains = (loop_gains(regs[:, 0], regs[:, 1], regs[:, 2], regs[:, 3], regs[:, 4]),
+                           homing, regs[:, 6], regs[:, 7],
                            self.centre + homing)  # the horn's zero, with the Homing Offset
-        kpp, kpi, kdp, limit, lower, homing, ff1, ff2, base = self._gains
+        gains, homing, ff1, ff2, base = self._gains
+        limit = gains[3]
         span_v = max(now - self._profile_t, 1e-9)
         profile_v = (target - self._profile) / span_v  # the profile's mean velocity, pulses/s
         ff = feedforward_pwm(ff1, ff2, profile_v, (profile_v - self._profile_v) / span_v)
@@ -343,6 +346,8 @@ class PhysicsWorld:
         goals = previous + (target - previous) * fractions.reshape(-1, 1)
         if not all_on:
             self.integral[~on] = 0.0
+        driven = None if all_on else on  # (for the position loop: None is all)
+        current_mode = explicit if cur.size else None
         any_stuck = not self._all_ever_on
         stuck = ~self.ever_on if any_stuck else None  # never driven: on its stand
         pin_q, pin_dof, pin_val = self._jams(jammed)
@@ -378,20 +383,9 @@ class PhysicsWorld:
             w = qvel[dof]
             present = base + scale * qpos[qadr]
             error = goals[k] - present
-            integral += error * ms_per_step
-            pwm = kpp * error + kpi * integral + kdp * (error - last_error) / ms_per_step + ff
+            pwm, duty, sat = position_loop(error, last_error, integral, gains, ff, ms_per_step,
+                                           driven, current_mode)
             last_error = error
-            sat = np.abs(pwm) >= limit
-            if not all_on:
-                sat &= on
-            if _any(sat):
-                # anti-windup (the e-manual's block diagram has one, gain Ka): a saturated
-                # output does not integrate further in the direction that saturates it
-                wind = sat & ~explicit & (np.sign(error) == np.sign(pwm))
-                integral[wind] -= error[wind] * ms_per_step
-            duty = np.minimum(np.maximum(pwm, lower), limit) / PWM_FULL
-            if not all_on:
-                duty = np.where(on, duty, 0.0)
             # the driven motor's own torque (back-EMF braking is the joint damping above,
             # integrated implicitly by MuJoCo)
             torque = drive * duty
