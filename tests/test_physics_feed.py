@@ -2,11 +2,12 @@
 physics emulator's pty, ends with the apple in the mouth, moved there by contacts only.
 
 It does not (docs/physics.md, "What physics shows about today's feeds"): the shipped trunk's
-wrap presses on the apple from one side only (about 85° of it), and friction holds a ball only
-between flesh on opposite sides. Played by ideal servos the same plan fails the same way
-(benchmarks/wrap_ideal.py), and no wrap of this trunk reaches more than 137° around the
-table's apple. The test is kept, strict: the day a trunk, a wrap or a grasp makes it pass, the
-mark must go.
+wrap presses on the apple from one side only (about 85° of it), where two squeezed ends of an
+arc hold a ball by friction only beyond 90° (μ = 1). Played by ideal servos the same plan fails
+the same way (benchmarks/wrap_ideal.py), while a wrap laid by hand from P11 (129°) with its
+ends squeezed together lifts the apple: the planner does not make that wrap yet, and the
+emulated servos sag several centimetres off the plan at the wrapping end while they move. The
+test is kept, strict: the day a trunk, a wrap or a grasp makes it pass, the mark must go.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ pytest.importorskip("mujoco")
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the shipped trunk's wrap presses on the apple from one side only: "
-                   "friction cannot hold it (docs/physics.md)")
+                   reason="the planned wrap covers 87° of the apple, one-sided: two squeezed "
+                   "ends hold it only beyond 90° (docs/physics.md)")
 def test_the_apple_feed_in_physics_ends_in_the_mouth(tmp_path):
     res = subprocess.run([sys.executable, "-m", "trunkbot", "feed", "apple", "--scene", "table",
                           "--dry-run", "--physics", "--json", "--no-progress"],

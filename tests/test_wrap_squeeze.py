@@ -127,8 +127,8 @@ def test_a_squeeze_out_of_range_names_its_key(tmp_path):
 
 def test_the_plan_says_how_far_around_the_food_the_wrap_reaches(trunk, plans):
     """On the shipped trunk the wrap's flesh lies on one side of the apple: the bearings of the
-    wrapping points that touch it (within the hold rule's 25 mm) span well under 180°, which is
-    why no squeeze holds it by friction (docs/physics.md)."""
+    wrapping points that touch it (within the hold rule's 25 mm) span well under 180° (87°,
+    under the 90° two squeezed ends need to hold it by friction: docs/physics.md)."""
     m, sq = trunk.model, plans[0.01]
     t = sq.trajectory.times
     grasp_t = next(k.t_s for k in sq.key_poses if k.name == "wrapped")

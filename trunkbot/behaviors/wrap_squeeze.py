@@ -95,8 +95,10 @@ def squeeze_offset(model: TrunkModel, q_wrapped: np.ndarray, food_at: np.ndarray
 def wrap_arc_deg(model: TrunkModel, angles: np.ndarray, food_at: np.ndarray, radius_m: float
                  ) -> float:
     """How far around the food (degrees, about its vertical axis) the wrapping flesh that
-    touches it (within the hold rule's tolerance) reaches. Friction holds a ball only between
-    flesh on opposite sides: below 180° a squeeze pushes the food away instead of holding it."""
+    touches it (within the hold rule's tolerance) reaches. Two regions of flesh squeezed
+    together at the ends of an arc θ hold a ball by friction only when the chord between them
+    lies inside both friction cones, (180° − θ)/2 < atan μ: below that (θ ≤ 90° for μ = 1) a
+    squeeze pushes the food away instead of holding it."""
     ks = g.contact_points(model, "wrap")
     pts = model.fk(angles)[ks]
     c = np.asarray(food_at, dtype=float)

@@ -73,7 +73,11 @@ def to_mjcf(trunk: TrunkBodies, scene: SceneBodies | None = None,
     w(f"<mujoco model={quoteattr(trunk.name)}>")
     w('  <compiler angle="radian" autolimits="true"/>')
     # implicitfast: the back-EMF braking (joint damping) is stiff for the light tip segments
-    w(f'  <option timestep="{timestep_s:g}" integrator="implicitfast" gravity="0 0 -9.81"/>')
+    # elliptic friction cones with impratio 10 (MuJoCo's advice for grasping): with the default
+    # pyramidal cones and impratio 1, friction is soft and a squeezed food creeps out of a
+    # grip at centimetres a second under a steady load
+    w(f'  <option timestep="{timestep_s:g}" integrator="implicitfast" gravity="0 0 -9.81" '
+      f'cone="elliptic" impratio="10"/>')
     w("  <default>")
     w('    <default class="trunk">')
     w('      <joint type="hinge" limited="true"/>')
