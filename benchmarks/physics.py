@@ -1,6 +1,7 @@
 """Physics benchmark: how fast a physics dry run is, and what torque the servos really give.
 
     nice .venv/bin/python benchmarks/physics.py     # writes benchmarks/results/physics.md
+    nice .venv/bin/python benchmarks/physics.py --baseline REV   # also: before/after
 
 Speed. The README's main feed (`feed apple --scene table --dry-run`) is planned once, as the
 command plans it, and run ``--repeats`` times each through the real bus on the
@@ -11,6 +12,11 @@ the pty from a thread), the CPU time of the motion loop alone, and their ratios,
 factors. The machine is shared: the CPU-time ratio is the figure that does not depend on the
 other processes, and the one the goal (>= 5x) is judged by; the wall ratio is shown with the
 load average.
+
+Before/after (``--baseline REV``): the physics run of the same feed, timed the same way, by
+the trunkbot of git revision REV and by the working tree's, each in its own fresh process
+(``python -S``, the package from that source, the same installed libraries), alternating
+for ``--rounds`` rounds, so both meet the same machine load.
 
 Torque. For the plan of every food of the built-in table scene, the static load check's
 estimate (`trunkbot.behaviors.load.gravity_torques`: gravity on the plan's poses, the gripper
@@ -23,8 +29,14 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import statistics
+import subprocess
+import sys
+import sysconfig
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -139,6 +151,73 @@ loop alone. Load average (1 min) over the runs: {min(loads):.1f}–{max(loads):.
     return text, runs["physics"][0]
 
 
+def speed_json(repeats: int) -> None:
+    """``--speed-json``: plan the main feed and print its physics runs' timings (JSON)."""
+    trunk, plan = feed_plan("apple")
+    runs = [timed_run(trunk, plan, True, check_grip=True) for _ in range(repeats)]
+    print(json.dumps([{k: r[k] for k in ("virtual_s", "wall_s", "cpu_s", "loop_cpu_s")}
+                      for r in runs]))
+
+
+def timed_elsewhere(source: Path, repeats: int) -> list[dict[str, float]]:
+    """The physics runs of ``speed_json`` in a fresh process whose ``trunkbot`` is the one in
+    ``source`` (-S: no .pth files, so not the editable install; the same site-packages)."""
+    paths = dict.fromkeys([str(source), sysconfig.get_paths()["purelib"],
+                           sysconfig.get_paths()["platlib"]])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+    out = subprocess.run([sys.executable, "-S", str(Path(__file__).resolve()), "--speed-json",
+                          str(repeats)], env=env, check=True, capture_output=True, text=True,
+                         timeout=1200).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def baseline_section(rev: str, rounds: int) -> str:
+    """Before/after: REV's trunkbot against the working tree's, alternating."""
+    root = HERE.parent
+    sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", rev], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    runs: dict[str, list[dict[str, float]]] = {"before": [], "after": []}
+    loads = [os.getloadavg()[0]]
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = Path(tmp) / "src.tar"
+        subprocess.run(["git", "-C", str(root), "archive", "-o", str(archive), sha, "trunkbot"],
+                       check=True)
+        with tarfile.open(archive) as tar:
+            tar.extractall(Path(tmp) / "before", filter="data")
+        for _ in range(rounds):
+            runs["before"] += timed_elsewhere(Path(tmp) / "before", 2)
+            runs["after"] += timed_elsewhere(root, 2)
+            loads.append(os.getloadavg()[0])
+    lines = []
+    for name, rs in runs.items():
+        for k, r in enumerate(rs):
+            lines.append(f"| {name} | {k + 1} | {r['virtual_s']:.2f} | {r['wall_s']:.2f} | "
+                         f"{r['cpu_s']:.2f} | {r['loop_cpu_s']:.2f} | "
+                         f"{r['virtual_s'] / r['wall_s']:.1f}x | "
+                         f"{r['virtual_s'] / r['cpu_s']:.1f}x | "
+                         f"{r['virtual_s'] / r['loop_cpu_s']:.1f}x |")
+
+    def median(name: str, key: str) -> float:
+        return statistics.median(r["virtual_s"] / r[key] for r in runs[name])
+
+    summary = "\n".join(
+        f"- {name}: median {median(name, 'cpu_s'):.1f}x real time by CPU "
+        f"({median(name, 'loop_cpu_s'):.1f}x for the motion loop alone), "
+        f"{median(name, 'wall_s'):.1f}x by wall clock" for name in runs)
+    cpu = {name: statistics.median(r["cpu_s"] for r in rs) for name, rs in runs.items()}
+    summary += (f"\n- CPU per run, median: {cpu['before']:.2f} s before, {cpu['after']:.2f} s "
+                f"after ({1 - cpu['after'] / cpu['before']:.0%} less)")
+    return f"""## Before and after: {sha} against this tree
+
+The physics run of the same feed, by the trunkbot of {sha} ("before") and by this tree's
+("after"), each in a fresh process (planning included there, not timed), alternating for
+{rounds} rounds of two runs each. Load average (1 min): {min(loads):.1f}–{max(loads):.1f}.
+
+| code | # | virtual s | wall s | CPU s | loop CPU s | x real time (wall) | x (CPU) | x (loop CPU) |
+|---|---|---|---|---|---|---|---|---|
+""" + "\n".join(lines) + "\n\n" + summary + "\n"
+
+
 def torque_section(trunk, scene, main_food: str, main_run: dict[str, object]) -> str:
     stall = stall_torques(trunk.config)
     models = sorted({s.model for s in trunk.config.servos},
@@ -207,11 +286,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="runs of each kind (default 3)")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "physics.md")
+    ap.add_argument("--baseline", metavar="REV",
+                    help="also time git revision REV's trunkbot against this tree's")
+    ap.add_argument("--rounds", type=int, default=3, help="before/after rounds (default 3)")
+    ap.add_argument("--speed-json", type=int, metavar="N", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.speed_json:
+        speed_json(args.speed_json)
+        return
     trunk, plan = feed_plan("apple")
     scene = load_scene(SCENE)
     speed, main_run = speed_section(trunk, plan, max(1, args.repeats))
     torque = torque_section(trunk, scene, "apple", main_run)
+    if args.baseline:
+        speed += "\n" + baseline_section(args.baseline, max(1, args.rounds))
     text = (f"""# Physics dry runs: speed and torque
 
 `nice .venv/bin/python benchmarks/physics.py` ({dt.date.today().isoformat()}, trunkbot
