@@ -157,8 +157,8 @@ def test_no_import_cycle() -> None:
 def test_no_module_is_a_god_module() -> None:
     # one module, one idea: a few hundred lines (the hard cap of the code standards)
     exempt = {
-        # the physics plant's hooks took it past 600; the write addressing is in
-        # sim/write_rules.py, and the value checks (_check_one) are the next piece to move out
+        # the physics plant's hooks took it past 600; the write addressing and the value
+        # checks are in sim/write_rules.py
         "trunkbot.sim.servo": 630,
     }
     long = {name: len(path.read_text(encoding="utf-8").splitlines())

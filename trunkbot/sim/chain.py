@@ -264,8 +264,7 @@ class Chain:
     def _listeners(self, client_baud: int | None) -> list[EmulatedServo]:
         if client_baud is None:
             return [s for s in self.servos if s.plugged]
-        # `s.baud`, inline (every packet asks every servo); the register only ever holds a
-        # defined value (writes are range-checked)
+        # `s.baud` inline (every packet, every servo; writes keep the register defined)
         return [s for s in self.servos
                 if s.plugged and BAUD_RATES[s.memory[s._at.baud_rate]] == client_baud]
 
@@ -549,8 +548,7 @@ class Chain:
                    listeners: list[EmulatedServo], instruction: int) -> list[Transmission]:
         if not requests:
             return []
-        # this runs every control cycle for the whole chain: `_answers` and `_error_byte`
-        # inline (a read instruction is answered from Status Return Level 1 on)
+        # every cycle, every servo: `_answers` (level >= 1 for reads), `_error_byte` inline
         by_id = {s.id: s for s in listeners}
         blocks: list[tuple[EmulatedServo, bytes]] = []
         delay = 0.0
@@ -560,33 +558,29 @@ class Chain:
                     or s.memory[s._at.status_return_level] < 1):
                 break  # the servos after it wait for a block that never comes
             error, data = s.read(address, length)
-            if error:
-                data = bytes(length)
             err = error | (ErrorCode.ALERT if s.memory[s._at.hardware_error] else 0)
-            blocks.append((s, bytes((err, servo_id)) + data))
+            blocks.append((s, bytes((err, servo_id)) + (bytes(length) if error else data)))
             delay += s.return_delay_s
         if not blocks:
             return []
-        full_length = 1 + sum(len(b) + 2 for _, b in blocks)
-        if len(blocks) < len(requests):  # the header announces the whole packet
-            full_length = 1 + sum(length + 4 for _, _, length in requests)
+        full_length = 1 + (sum(len(b) + 2 for _, b in blocks) if len(blocks) == len(requests)
+                           else sum(n + 4 for _, _, n in requests))  # announces the whole packet
         packet = bytearray(HEADER + bytes([BROADCAST_ID, full_length & 0xFF, full_length >> 8,
                                            Instruction.STATUS]))
         crc = crc16_buypass(bytes(packet))
         for _, block in blocks:
             packet += block
             crc = crc16_buypass(block, crc)  # running CRC of the packet so far
-            tail = bytes((crc & 0xFF, crc >> 8))
-            packet += tail
+            packet += (tail := bytes((crc & 0xFF, crc >> 8)))
             crc = crc16_buypass(tail, crc)
-        first = blocks[0][0]
         if self.faults.take_drop():
             return []
         if self.faults.take_corrupt():
             packet[-1] ^= 0xFF
         latency = self.faults.latency_s
-        return [Transmission(bytes(packet), delay + latency, wire_time(len(packet), first.baud),
-                             latency)]
+        return [Transmission(bytes(packet), delay + latency,
+                             wire_time(len(packet), blocks[0][0].baud), latency)]
+
 
 _HANDLERS = {
     Instruction.PING: Chain._ping,

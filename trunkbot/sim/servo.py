@@ -64,15 +64,12 @@ from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, t
 from trunkbot.sim.plant import Plant
 from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.protocol import ErrorCode
-from trunkbot.sim.write_rules import limit_names, registers_covering
+from trunkbot.sim.write_rules import check_value, registers_covering, write_plan
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
 PULSES_PER_S_PER_VELOCITY_UNIT = VELOCITY_UNIT_RPM * TICKS_PER_TURN / 60.0
 PULSES_PER_S2_PER_ACCEL_UNIT = ACCELERATION_UNIT_RPM2 * TICKS_PER_TURN / 3600.0
 
-GOAL_REGISTERS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
-_GOAL_REGISTERS = frozenset(GOAL_REGISTERS)
-EXTENDED_POSITION_RANGE = 1_048_575
 _POSITION_MODES = (OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION,
                    OperatingMode.CURRENT_BASED_POSITION)
 _IN_POSITION_WINDOW = 1.0  # pulses
@@ -313,7 +310,7 @@ class EmulatedServo:
         end = address + len(data)
         plan = self._write_plans.get((address, end))
         if plan is None:
-            plan = self._write_plans[(address, end)] = self._write_plan(address, end)
+            plan = self._write_plans[(address, end)] = write_plan(self, address, end)
         goal_at, homing, indirect, plain = plan
         if goal_at is not None:
             ticks = self._goal_position.layout.unpack_from(data, goal_at)[0]
@@ -340,20 +337,6 @@ class EmulatedServo:
                     mem[target] = b
         self._after_write(before_torque, before_mode, before_offset)
         return ErrorCode.NONE
-
-    def _write_plan(self, address: int, end: int) -> tuple[int | None, bool, bool, bool]:
-        """What a write of bytes ``address``..``end`` reaches besides memory (a function of the
-        model's table only): where Goal Position starts in its data (None: not all of it),
-        whether it touches Homing Offset, whether it reaches an Indirect Data byte, and
-        whether it is plain: none of those nor Torque Enable or Operating Mode, whose changes
-        `_after_write` acts on."""
-        goal, offset = self._goal_position, self._homing_offset
-        goal_at = goal.address - address if goal.address >= address and goal.end <= end else None
-        homing = address < offset.end and end > offset.address
-        indirect = bool(self._indirect) and self._indirect_lo < end and address <= self._indirect_hi
-        acted_on = (self._at.torque_enable, self._at.operating_mode)
-        plain = not (homing or indirect or any(address <= a < end for a in acted_on))
-        return goal_at, homing, indirect, plain
 
     def reg_write(self, address: int, data: bytes) -> int:
         """REG_WRITE: check now, store, apply on ACTION (Registered Instruction = 1)."""
@@ -425,36 +408,7 @@ class EmulatedServo:
         return found
 
     def _check_one(self, reg: Register, value: int, new: dict[str, int]) -> int:
-        # in the e-manual's order; the cheap tests first within each (this runs for every goal)
-        if reg.access != "RW":
-            return ErrorCode.ACCESS
-        mem, at = self.memory, self._at
-        if reg.area == "EEPROM" and mem[at.torque_enable] == 1:
-            return ErrorCode.ACCESS
-        name = reg.name
-        if name in _GOAL_REGISTERS and self._bus_watchdog[0](mem, self._bus_watchdog[1])[0] == -1:
-            return ErrorCode.DATA_RANGE
-        if reg.allowed is not None and value not in reg.allowed:
-            return ErrorCode.DATA_RANGE
-        if value == -1 and name == "Bus Watchdog":
-            return ErrorCode.DATA_RANGE
-        if value == 1 and name == "Torque Enable" and mem[at.hardware_error]:
-            return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
-        if name == "Goal Position":
-            if not -EXTENDED_POSITION_RANGE <= value <= EXTENDED_POSITION_RANGE:
-                return ErrorCode.DATA_RANGE
-            mode = new["Operating Mode"] if "Operating Mode" in new else mem[at.operating_mode]
-            if mode != OperatingMode.POSITION:
-                return ErrorCode.NONE  # extended/current-based/other modes: no position limits
-        elif reg.min is not None and reg.max is not None and not reg.min <= value <= reg.max:
-            return ErrorCode.DATA_RANGE
-        if reg.limits is not None:
-            (lo_name, lo_negated), (hi_name, hi_negated) = limit_names(reg.limits)
-            lo = new[lo_name] if lo_name in new else self._raw(lo_name)
-            hi = new[hi_name] if hi_name in new else self._raw(hi_name)
-            if not (-lo if lo_negated else lo) <= value <= (-hi if hi_negated else hi):
-                return ErrorCode.DATA_LIMIT
-        return ErrorCode.NONE
+        return check_value(self, reg, value, new)
 
     def _indirect_target(self, address: int) -> int | None:
         pointer = self._indirect.get(address)
