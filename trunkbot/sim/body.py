@@ -17,6 +17,7 @@ from trunkbot.sim.dual_axis import share_with_partner
 from trunkbot.sim.grip import NO_GRIP, Grip
 from trunkbot.sim.protocol import ErrorCode
 from trunkbot.sim.servo import EmulatedServo
+from trunkbot.sim.write_rules import check_value
 
 
 class BodyServo(EmulatedServo):
@@ -34,7 +35,7 @@ class BodyServo(EmulatedServo):
     def _check_one(self, reg: Any, value: int, new: dict[str, int]) -> int:
         if reg.name == "ID" and self.partner is not None and value == self.partner.id:
             return ErrorCode.DATA_LIMIT  # the e-manual: both axes of a 2X with one ID
-        return super()._check_one(reg, value, new)
+        return check_value(self, reg, value, new)  # EmulatedServo's (without its frame)
 
     def _integrate(self, dt: float) -> None:
         super()._integrate(dt)
