@@ -267,6 +267,10 @@ def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
 def _plan_group(args: tuple[str | None, dict, list[dict], str]) -> list[dict]:
     _, specs, group, planner = args  # the tree is on sys.path already (the pool initializer)
     _SPECS.update(specs)  # this tree's specs: the same checks whichever planner is measured
+    # imports and models before the clock: a worker's first placement would pay them
+    import trunkbot.behaviors.feeding  # noqa: F401
+    for p in group:
+        _model(p["trunk"])
     out = []
     for p in group:
         pos = np.array(p["pos"], dtype=float)
@@ -295,26 +299,78 @@ def _plan_group(args: tuple[str | None, dict, list[dict], str]) -> list[dict]:
     return out
 
 
-def _map(fn, items: list, workers: int, tree: str | None) -> list:
+def _map(fn, items: list, workers: int, tree: str | None,
+         deadline: float | None = None) -> list:
+    """``fn`` over ``items`` in order; with ``deadline`` (time.time()), the results of the
+    items finished by then, a prefix of ``items`` (the rest are not run)."""
     if workers <= 1:
         _use_tree(tree)
-        return [fn(x) for x in items]
+        out = []
+        for x in items:
+            if deadline is not None and time.time() > deadline:
+                break
+            out.append(fn(x))
+        return out
     ctx = mp.get_context("spawn")  # a fresh interpreter: it imports the tree's own trunkbot
     with ctx.Pool(workers, initializer=_use_tree, initargs=(tree,)) as pool:
-        return pool.map(fn, items, chunksize=1)
+        if deadline is None:
+            return pool.map(fn, items, chunksize=1)
+        out = []
+        it = pool.imap(fn, items, chunksize=1)
+        for _ in items:
+            try:
+                out.append(it.next(timeout=max(1.0, deadline - time.time())))
+            except mp.TimeoutError:
+                break
+            if time.time() > deadline:
+                break
+        pool.terminate()
+        return out
+
+
+def sample_rank(todo: list[dict]) -> list[int]:
+    """Each placement's rank in the seeded order that `--every K` samples: K keeps the
+    path-stability placements and those of rank < len // K."""
+    rank = [0] * len(todo)
+    for r, k in enumerate(np.random.default_rng(RANDOM_SEED).permutation(len(todo))):
+        rank[int(k)] = r
+    return rank
+
+
+def sample(todo: list[dict], every: int) -> list[dict]:
+    """The seeded 1/``every`` of the placements, and the path-stability ones (a stride would
+    pick one food only)."""
+    if every <= 1:
+        return list(todo)
+    rank = sample_rank(todo)
+    return [p for k, p in enumerate(todo) if rank[k] < len(todo) // every or p["stable"]]
 
 
 def run_planner(label: str, tree: str | None, todo: list[dict], workers: int,
-                planner: str = "optimise") -> dict:
+                planner: str = "optimise", deadline: float | None = None) -> dict:
+    """Plan every placement of ``todo``, in the seeded sampling order (the path-stability
+    ones first): a run stopped at ``deadline`` has planned a prefix of that order, which
+    holds whole `--every K` samples."""
     specs = {t: _spec(t) for t in dict.fromkeys(p["trunk"] for p in todo)}
-    parts = [(tree, specs, todo[i:i + 10], planner) for i in range(0, len(todo), 10)]
+    rank = sample_rank(todo)
+    order = sorted(range(len(todo)), key=lambda k: (not todo[k]["stable"], rank[k]))
+    ordered = [todo[k] for k in order]
+    parts = [(tree, specs, ordered[i:i + 10], planner) for i in range(0, len(ordered), 10)]
     print(f"planner {label}: {len(todo)} placements ...", file=sys.stderr)
-    t0 = time.perf_counter()
-    rows = [r for rows in _map(_plan_group, parts, workers, tree) for r in rows]
+    t0, cpu0 = time.perf_counter(), _children_cpu()
+    rows = [r for rows in _map(_plan_group, parts, workers, tree, deadline) for r in rows]
     wall = time.perf_counter() - t0
     return {"label": label, "when": f"{dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC",
-            "commit": _commit(tree), "wall_s": wall, "machine": describe("scipy"),
-            "rows": {r.pop("key"): r for r in rows}}
+            "commit": _commit(tree), "wall_s": wall, "cpu_s": _children_cpu() - cpu0,
+            "machine": describe("scipy"), "rows": {r.pop("key"): r for r in rows}}
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process and its finished children."""
+    import resource
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                 resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _commit(tree: str | None) -> str:
@@ -343,6 +399,16 @@ def export_ref(ref: str) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
+def _deadline(hhmm: str) -> float:
+    """time.time() of today's HH:MM UTC (tomorrow's if that has passed)."""
+    h, m = (int(x) for x in hhmm.split(":"))
+    now = dt.datetime.now(dt.timezone.utc)
+    at = now.replace(hour=h, minute=m, second=0, microsecond=0)
+    if at <= now:
+        at += dt.timedelta(days=1)
+    return at.timestamp()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 placements, the default trunk")
@@ -356,26 +422,34 @@ def main(argv: list[str] | None = None) -> int:
                     help="only a seeded 1/K of the placements (and the path-stability ones): "
                     "a shorter run; the report says so")
     ap.add_argument("--out", type=Path, default=RESULTS / "feeding.md")
+    ap.add_argument("--stop-at", metavar="HH:MM", help="UTC: stop planning then, and report "
+                    "the largest `--every K` sample (K = 1, 2, 4, 8, ...) planned in full")
     args = ap.parse_args(argv)
     workers = max(1, min(WORKERS, args.workers))
     trunks = ["thesis"] if args.quick else list(TRUNKS)
-    todo = [p for t in trunks for p in placements(t, _spec(t).length, args.quick)]
+    every_todo = [p for t in trunks for p in placements(t, _spec(t).length, args.quick)]
     every = max(1, args.every)
-    if every > 1:  # a seeded 1/K of the placements (a stride would pick one food only)
-        pick = np.random.default_rng(RANDOM_SEED).permutation(len(todo))[: len(todo) // every]
-        chosen = set(pick.tolist())
-        todo = [p for k, p in enumerate(todo) if k in chosen or p["stable"]]
+    todo = sample(every_todo, every)
+    deadline = _deadline(args.stop_at) if args.stop_at else None
     oracle = grasp_poses(todo, args.fresh, workers) if not args.quick else \
         {r.pop("key"): r for r in _oracle_group(todo)}
     oracle = start_checks(todo, oracle)
     runs = []
-    subset = todo
     for label in [s for s in args.planners.split(",") if s]:
         # 'keyframes': this tree's thesis baseline (`--planner keyframes`)
         tree = None if label in ("current", "keyframes") else export_ref(label)
-        run = run_planner(label, tree, subset, workers,
-                          "keyframes" if label == "keyframes" else "optimise")
+        run = run_planner(label, tree, todo, workers,
+                          "keyframes" if label == "keyframes" else "optimise", deadline)
         run["every"] = every
+        if len(run["rows"]) < len(todo):  # stopped: the largest whole sample it planned
+            k = every
+            while any(key_of(p) not in run["rows"] for p in sample(every_todo, k)):
+                k *= 2
+            todo = sample(every_todo, k)
+            keep = {key_of(p) for p in todo}
+            print(f"stopped at {args.stop_at} UTC: {len(run['rows'])} placements planned; "
+                  f"reporting --every {k} ({len(todo)})", file=sys.stderr)
+            run["every"], run["rows"] = k, {x: r for x, r in run["rows"].items() if x in keep}
         runs.append(run)
         if not args.quick:
             (RESULTS / f"feeding-{label}.json").write_text(json.dumps(run))

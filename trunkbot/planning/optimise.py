@@ -180,16 +180,22 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     x = seed[1:-1].ravel().copy()
     need = accept_of(world, seed)
     rounds, margin, poses = 0, -np.inf, seed
-    for mu in PENALTIES:
+    for r, mu in enumerate(PENALTIES):
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
                        bounds=list(zip(lo, hi, strict=True)),
                        options={"maxiter": MAX_ITERATIONS, "ftol": 1e-7})
         x = res.x
         poses = knots(x)
-        margin = float(world.worst(spline_samples(poses)).min())
+        last, margin = margin, float(world.worst(spline_samples(poses)).min())
         log.debug("optimise_path: mu=%g margin=%.4f (%s)", mu, margin, res.message)
         if margin >= need:
+            break
+        # Hopeless: even if every round left gained as much as this one did (they gain less:
+        # the penalty's pull saturates), the path would not clear. The later rounds cost the
+        # most (a stiffer problem), and a leg that fails here goes on to another seed or OMPL.
+        left = len(PENALTIES) - 1 - r
+        if r > 0 and margin + left * max(margin - last, 0.0) < need:
             break
     return PathResult(poses, margin, rounds, "spline", need)
 

@@ -150,7 +150,23 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
     """A clear path from ``a`` to ``b`` (a Part of ``scene``, from rest to rest), or None;
     what was tried goes to ``tried``. With ``holds``, a clear path the servos would not hold
     (the static load check on its poses) gives way to the next seed's; if no seed's is held,
-    the first clear one is returned (the behaviour's load check then says why)."""
+    the first clear one is returned (the behaviour's load check then says why). A leg asked
+    for again (same world, ends and hold test) is the same answer: it is planned once."""
+    key = (id(world), a.tobytes(), b.tobytes(), scene, what, id(holds))
+    if key not in req.legs:
+        before = len(tried)
+        part = _plan_leg(req, world, a, b, scene, tried, what, holds)
+        req.legs[key] = (part, tried[before:])
+        return part
+    part, said = req.legs[key]
+    tried.extend(said)
+    return part
+
+
+def _plan_leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
+              tried: list[str], what: str, holds: Callable[[np.ndarray], bool] | None
+              ) -> Part | None:
+    """`_leg`, planned."""
     seeds = [("the blend", [a, b])]
     if req.keys.ready is not None:
         seeds.append(("the blend through the ready shape",

@@ -50,6 +50,9 @@ class Request:
     # or nothing held (the behaviour's static load check): every leg prefers a seed whose
     # path they hold
     holds: Callable[..., bool] | None = None
+    # legs already planned for this request (`phases._leg`: the way back to rest may plan
+    # the same legs again through another last stop)
+    legs: dict = field(default_factory=dict, repr=False)
 
 
 @dataclass
