@@ -259,6 +259,7 @@ def _measure(trunk: str, food_kind: str, pos: np.ndarray, plan) -> dict:
             "press": chk.contact_press_m, "vel": chk.velocity_fraction,
             "acc": chk.acceleration_fraction, "step_deg": float(np.degrees(chk.max_step_rad)),
             "step_fraction": chk.max_step_rad / step_limit, "reversals": rev,
+            "rest_gap_m": chk.rest_gap_m, "relaxed_s": chk.relaxed_s,
             "rev_moving": goal.moving, "rev_small": goal.small, "rev_at_stops": goal.at_stops,
             "rev_moving_deg": goal.moving_deg,
             "duration_s": float(traj.duration_s), "side": plan.side}

@@ -46,13 +46,14 @@ def _joined(todo: list[dict], oracle: dict, run: dict) -> list[dict]:
             continue
         o = oracle.get(k, {})
         pose = bool(o.get("exists", False))
-        start = o.get("rest", "") == ""
         inside = "into the" in o.get("rest", "")  # the resting trunk in the table/items/head
+        near = bool(o.get("rest", "")) and not inside  # within the clearance, not touching
+        start = not inside  # a feed can start there (moving clear first when ``near``)
         rule = too_short(p["trunk"], p["food"])
-        # "exists": feasible — a grasp pose, a resting trunk clear of the scene, and a grasp
-        # the trunk's own rule allows
-        out.append({**p, **row, "pose": pose, "start": start, "inside": inside, "rule": rule,
-                    "exists": pose and start and not rule})
+        # "exists": feasible — a grasp pose, a resting trunk not in anything, and a grasp the
+        # trunk's own rule allows
+        out.append({**p, **row, "pose": pose, "start": start, "inside": inside, "near": near,
+                    "rule": rule, "exists": pose and start and not rule})
     return out
 
 
@@ -80,14 +81,17 @@ def summary(rows: list[dict]) -> dict:
     ex = [r for r in rows if r["exists"]]
     planned = [r for r in rows if r["reason"] == "planned"]
     checked_ok = [r for r in planned if not r.get("faults")]
-    t_all = [r["seconds"] for r in rows]
-    t_plan = [r["seconds"] for r in planned]
+    # CPU time (the machine is shared; rows without it, from older runs: wall time)
+    t_all = [r.get("cpu_s", r["seconds"]) for r in rows]
+    t_plan = [r.get("cpu_s", r["seconds"]) for r in planned]
     stab = [r["stability_deg"] for r in planned if "stability_deg" in r]
     pose = [r for r in rows if r["pose"]]
     return {
         "n": len(rows), "exists": len(ex), "pose": len(pose),
-        "blocked": sum(r["pose"] and not r["start"] for r in rows),
         "inside": sum(r["pose"] and r["inside"] for r in rows),
+        "near": sum(r["pose"] and r["near"] for r in rows),
+        "near_planned": sum(r["pose"] and r["near"] and r["reason"] == "planned"
+                            for r in rows),
         "rule": sum(r["pose"] and r["start"] and r["rule"] for r in rows),
         "planned_where_exists": sum(r["reason"] == "planned" for r in ex),
         "planned_where_pose": sum(r["reason"] == "planned" for r in pose),
@@ -109,31 +113,29 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
         f"Report written {now} by `.venv/bin/python {cmd}` (see its docstring for the "
         "placements and the measures). Machine: " + machine + ".",
         "",
-        "Each planner's rows were measured in the run named in its section (its time, commit "
-        "and load average). The grasp-pose solver and the collision checker are tests/oracle/ "
-        "(independent of trunkbot's IK and planner; flesh = tapered capsules). *Feasible* = "
-        "the solver finds a valid grasp pose, the resting trunk, where every feed starts, "
-        "is clear of the scene (tests/oracle/start.py; where it is not, the first sample of "
-        "any motion breaks the clearance, so no plan can be clean; *inside*: the resting "
-        "trunk is in the table, an impossible scene), and the trunk's own rule allows the "
-        "grasp (a wrap needs 4 joints in the wrapping end: prototype8's wraps are refused "
-        "as `too_short_to_wrap` by `plan`, `feed` and the library alike). *Coverage* = plans / "
-        "feasible placements (target >= 95 %); also given over all placements with a grasp "
-        "pose. "
-        "*Clean* = plans the checker finds no fault in: no flesh closer than the trunk's "
-        "`planning.clearance_m` (10 mm when absent) to the table, other items, the head, "
-        "itself or (before the grasp, except the grasping flesh) the food; within joint, "
-        "velocity and acceleration limits at every 100 Hz control cycle.",
+        "The grasp-pose solver and the collision checker are tests/oracle/ (independent of "
+        "trunkbot's IK and planner; flesh = tapered capsules). *Feasible* = the solver finds "
+        "a grasp pose, the resting trunk (where every feed starts and ends) is not in the "
+        "table, an item or the head (tests/oracle/start.py: *inside*, an impossible scene), "
+        "and the trunk's own rule allows the grasp (prototype8 may not wrap: "
+        "`too_short_to_wrap`). *Near*: the resting trunk within the clearance, not touching: "
+        "the feed moves clear first and settles back last, never closer (docs/planning.md). "
+        "*Coverage* = plans / feasible placements (target >= 95 %), also over all placements "
+        "with a grasp pose. *Clean* = no fault by the checker at any 100 Hz control cycle: "
+        "no flesh closer than `planning.clearance_m` (10 mm) to the table, other items, the "
+        "head, itself or (before the grasp, except the grasping flesh) the food — at a "
+        "relaxed start or end no closer than at rest — and within joint, velocity and "
+        "acceleration limits. *Time*: CPU seconds per whole feed (`time.process_time`, one "
+        "BLAS thread), refusals included.",
         "",
     ]
     trunks = list(dict.fromkeys(p["trunk"] for p in todo))
     # -- headline --------------------------------------------------------------------------
     lines += ["## Summary", "",
-              "| planner | trunk | placements | grasp pose exists | of those, rest not clear "
-              "(of which the trunk is inside the table) | of the rest, a wrap the trunk is too "
-              "short for | "
-              "feasible | coverage (of feasible) | coverage (of grasp pose exists) | planned | "
-              "clean plans | time per feed median / p95 (s) | planned feeds median / p95 (s) | "
+              "| planner | trunk | placements | grasp pose exists | of those, rest inside | "
+              "a wrap the trunk is too short for | feasible | of those, rest near (planned) | "
+              "coverage (of feasible) | coverage (of grasp pose exists) | clean plans | "
+              "CPU per feed median / p95 (s) | planned feeds median / p95 (s) | "
               "stability median / p95 / max (°) |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
@@ -143,10 +145,10 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
                 continue
             s = summary(rows)
             lines.append(
-                f"| {run['label']} | {trunk} | {s['n']} | {s['pose']} | {s['blocked']} "
-                f"({s['inside']}) | {s['rule']} | {s['exists']} | "
+                f"| {run['label']} | {trunk} | {s['n']} | {s['pose']} | {s['inside']} | "
+                f"{s['rule']} | {s['exists']} | {s['near']} ({s['near_planned']}) | "
                 f"{_pct(s['planned_where_exists'], s['exists'])} | "
-                f"{_pct(s['planned_where_pose'], s['pose'])} | {s['planned']} | "
+                f"{_pct(s['planned_where_pose'], s['pose'])} | "
                 f"{_pct(s['clean'], s['planned'])} | {s['t_med']:.2f} / {s['t_p95']:.2f} | "
                 f"{s['tp_med']:.2f} / {s['tp_p95']:.2f} | {s['stab_med']:.1f} / "
                 f"{s['stab_p95']:.1f} / {s['stab_max']:.1f} (n={s['stab_n']}) |")
@@ -169,8 +171,9 @@ def _ratios(todo: list[dict], oracle: dict, runs: list[dict]) -> str:
 
 
 def _run_section(todo: list[dict], oracle: dict, run: dict, trunks: list[str]) -> list[str]:
+    cpu = f", {run['cpu_s']:.0f} s CPU" if "cpu_s" in run else ""
     lines = ["", f"## Planner `{run['label']}` ({run['commit']}), run {run['when']}, "
-             f"{run['wall_s']:.0f} s wall", "", f"Machine at that run: {run['machine']}."]
+             f"{run['wall_s']:.0f} s wall{cpu}", "", f"Machine at that run: {run['machine']}."]
     if run.get("every", 1) > 1:
         lines += ["", f"This run planned a seeded 1/{run['every']} of the placements only "
                   f"(`--every {run['every']}`, and the path-stability ones): "
@@ -231,12 +234,12 @@ def _confusion(rows: list[dict]) -> list[str]:
 
     def truth(r: dict) -> str:
         return ("feasible" if r["exists"] else "blocked" if r["pose"] and not r["start"]
-                else "rule" if r["pose"] else "none")
+                else "rule" if r["pose"] else "none")  # blocked: the resting trunk inside
 
     c = Counter((outcome(r), truth(r)) for r in rows)
     lines = ["", "Agreement of the planner with the independent solver and start check:", "",
-             "| planner \\ oracle | grasp pose, rest clear (feasible) | grasp pose, rest not "
-             "clear | grasp pose, the trunk's rule refuses the grasp | no grasp pose found |",
+             "| planner \\ oracle | grasp pose, feasible | grasp pose, rest inside | grasp "
+             "pose, the trunk's rule refuses the grasp | no grasp pose found |",
              "|---|---|---|---|---|"]
     for o in ("planned", "refused: out_of_reach", "refused: rest_blocked",
               "refused: too_short_to_wrap", "refused: other"):
@@ -248,7 +251,7 @@ def _confusion(rows: list[dict]) -> list[str]:
     lines += ["", f"`out_of_reach` refusals the solver agrees with: {_pct(agree, len(oor))}; "
               f"placements without a grasp pose that the planner calls `out_of_reach`: "
               f"{_pct(agree, sum(not r['pose'] for r in rows))}; placements whose resting "
-              f"trunk is not clear that the planner refuses as `rest_blocked`: "
+              f"trunk is inside something that the planner refuses as `rest_blocked`: "
               f"{_pct(sum(r['reason'] == 'rest_blocked' for r in blocked), len(blocked))}."]
     return lines
 
@@ -276,6 +279,14 @@ def _quality(rows: list[dict]) -> list[str]:
         lines.append(f"| min clearance to {kind} (mm): worst plan / median plan | "
                      f"{min(vals) * 1000:.1f} ({worst['food']} at {worst['pos']}, "
                      f"{worst['where'][kind]}) / {np.median(vals) * 1000:.1f} |")
+    near = [r for r in planned if r.get("relaxed_s", 0.0) > 0.0]
+    if near:
+        lines.append(f"| plans with a relaxed start and end (the resting trunk within the "
+                     f"clearance): count; the rest pose's clearance min / max (mm); how long "
+                     f"they last, max (s) | {len(near)}; "
+                     f"{min(r['rest_gap_m'] for r in near) * 1000:.1f} / "
+                     f"{max(r['rest_gap_m'] for r in near) * 1000:.1f}; "
+                     f"{max(r['relaxed_s'] for r in near):.2f} |")
     press = [r["press"] for r in planned if np.isfinite(r["press"])]
     if press:
         lines.append(f"| grasping flesh into the food before the grasp (mm, worst) | "

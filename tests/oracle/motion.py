@@ -36,6 +36,8 @@ class Check:
     contact_press_m: float  # how far the grasping flesh presses into the food (< 0: into)
     clearance_needed_m: float
     faults: list[str] = field(default_factory=list)
+    rest_gap_m: float = np.inf  # the smallest gap at the plan's first sample
+    relaxed_s: float = 0.0  # how long the relaxed start and end last together (s)
 
 
 def control_times(times: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -80,33 +82,43 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
     ts = np.union1d(tc, times)
     q = sample(times, angles, ts)
     fl = co.flesh(spec)
-    worst: dict[str, float] = {}
-    where: dict[str, str] = {}
     press = np.inf
     c0 = fl.first_sample_of_point(co.contact_from(spec.n, grasp))
     free = np.arange(fl.seg.size) <= c0
+    gaps: dict[str, np.ndarray] = {}  # each kind's smallest gap at every sample (T,)
 
-    def note(name: str, values: np.ndarray, t: np.ndarray) -> None:
-        if values.size == 0:
-            return
-        k = int(np.argmin(values))
-        if values[k] < worst.get(name, np.inf):
-            worst[name] = float(values[k])
-            where[name] = f"t={t[k]:.2f} s ({_phase_at(phases, float(t[k]))})"
+    def note(name: str, values: np.ndarray, at: slice | np.ndarray) -> None:
+        gaps.setdefault(name, np.full(ts.size, np.inf))[at] = values
 
     for s in range(0, ts.size, 400):  # chunks: bounded memory for long plans
-        tt = ts[s:s + 400]
-        c = fl.centres(points(spec, q[s:s + 400]))
+        span = slice(s, s + 400)
+        tt = ts[span]
+        c = fl.centres(points(spec, q[span]))
         for name, gap in co.env_gap(spec, fl, scene, c).items():
-            note(name, gap.min(axis=1), tt)
-        note("self", co.self_gap(fl, c), tt)
+            note(name, gap.min(axis=1), span)
+        note("self", co.self_gap(fl, c), span)
         before = tt < grasp_t - 1e-9
         if before.any():
             fg = co.sphere_gap(c[before], fl.radius, scene.food, scene.food_radius)
-            note("food", fg[:, free].min(axis=1), tt[before])
+            note("food", fg[:, free].min(axis=1), s + np.flatnonzero(before))
             press = min(press, float(fg[:, ~free].min()))
     need = spec.clearance_m
+    eaten_t = phases[1][2] if phases and len(phases) > 1 else grasp_t
+    relaxed, faults = relaxed_ends(gaps, ts, need, grasp_t, eaten_t)
+    worst: dict[str, float] = {}
+    where: dict[str, str] = {}
+    for name, gap in gaps.items():
+        plain = np.where(relaxed, np.inf, gap)  # the clearance outside the relaxed ends
+        k = int(np.argmin(plain))
+        if np.isfinite(plain[k]):
+            worst[name] = float(plain[k])
+            where[name] = f"t={ts[k]:.2f} s ({_phase_at(phases, float(ts[k]))})"
     out = Check(int(tc.size), excess, vel_frac, acc_frac, max_step, worst, where, press, need)
+    out.rest_gap_m = float(min(g[0] for g in gaps.values()))
+    edges = np.flatnonzero(np.diff(relaxed.astype(int)))  # where a relaxed end stops/starts
+    out.relaxed_s = float(sum(ts[k + 1] - ts[0] if relaxed[0] and k == edges[0] else
+                              ts[-1] - ts[k] for k in edges))
+    out.faults += faults
     if excess > LIMIT_TOL_RAD:
         out.faults.append(f"a joint {np.degrees(excess):.2f}° past its limit")
     if vel_frac > VEL_TOL:
@@ -117,7 +129,53 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
         if gap < need - 1e-6:
             out.faults.append(f"{name} clearance {gap * 1000:.1f} mm < {need * 1000:.0f} mm "
                               f"at {where[name]}")
+    for name, gap in gaps.items():  # the relaxed ends: no closer than where they start
+        lim = np.where(relaxed, np.minimum(need, _end_gap(gap, ts, eaten_t)), -np.inf)
+        bad = np.flatnonzero(gap < lim - 1e-6)
+        if bad.size:
+            k = int(bad[np.argmin(gap[bad] - lim[bad])])
+            out.faults.append(f"{name} clearance {gap[k] * 1000:.1f} mm at t={ts[k]:.2f} s "
+                              f"({_phase_at(phases, float(ts[k]))}): closer than the "
+                              f"{lim[k] * 1000:.1f} mm the resting trunk has")
     return out
+
+
+def _end_gap(gap: np.ndarray, ts: np.ndarray, eaten_t: float) -> np.ndarray:
+    """(T,) the gap the relaxed end each sample belongs to starts from: the plan's first
+    sample's before the food is eaten, its last sample's after."""
+    return np.where(ts <= eaten_t, gap[0], gap[-1])
+
+
+def relaxed_ends(gaps: dict[str, np.ndarray], ts: np.ndarray, need: float, grasp_t: float,
+                 eaten_t: float) -> tuple[np.ndarray, list[str]]:
+    """The relaxed start and end (docs/planning.md): a plan that starts (ends) with the
+    trunk closer than ``need`` to something it does not touch — the resting trunk, where
+    every feed starts and ends, near a table the user put there — may keep less than
+    ``need`` from it until the first sample (after the last sample) at which every gap is
+    at least ``need``, but no less than the gap at its first (last) sample. The start must
+    be clear before the grasp, the end not before the food is eaten. Returns (T,) which
+    samples are in a relaxed end, and the faults: touching at an end, or never clear."""
+    tol = 1e-6
+    clear = np.all([g >= need - tol for g in gaps.values()], axis=0)
+    relaxed = np.zeros(ts.size, dtype=bool)
+    faults = []
+    for end, window in ((0, ts < grasp_t - 1e-9), (-1, ts > eaten_t + 1e-9)):
+        if clear[end]:
+            continue
+        at = {name: float(g[end]) for name, g in gaps.items() if g[end] < need - tol}
+        if min(at.values()) < 0.0:
+            continue  # touching: no relaxation (the plain rule reports it)
+        ok = np.flatnonzero(clear & window)
+        if ok.size == 0:
+            faults.append(f"the trunk {'starts' if end == 0 else 'ends'} "
+                          f"{min(at.values()) * 1000:.1f} mm from the "
+                          f"{min(at, key=at.get)} and never moves clear of it")
+            continue
+        if end == 0:
+            relaxed[: ok[0]] = True
+        else:
+            relaxed[ok[-1] + 1:] = True
+    return relaxed, faults
 
 
 def _phase_at(phases: list[tuple[str, float, float]] | None, t: float) -> str:

@@ -112,6 +112,9 @@ class FeedPlan:
     planner: str = "optimise"
     squeeze_m: float = 0.0  # how far inside the food the wrap points aim once wrapped
     wrap_arc_deg: float = 0.0  # how far around the food the closed wrap's flesh reaches
+    # the resting trunk within planning.clearance_m of something (m; None: clear at rest): the
+    # feed moves clear first and settles back last, never closer than this
+    rest_clearance_m: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -153,6 +156,8 @@ class FeedPlan:
             "squeeze_m": self.squeeze_m,
             "wrap_arc_deg": round(self.wrap_arc_deg, 1),
             "warnings": self.warnings,
+            "rest_clearance_m": (None if self.rest_clearance_m is None
+                                 else round(self.rest_clearance_m, 6)),
         }
 
 
@@ -470,11 +475,12 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         # every sample against the table, the food, the items, the head and the trunk itself
         times = {k.name: k.t_s for k in named}
         min_clear = checks.check_worlds(route.worlds, traj, times["above the food"], grasp_t,
-                                        times["lift"], eaten_t)
+                                        times["lift"], eaten_t, times.get(phases.MOVED_CLEAR),
+                                        times.get(phases.BEFORE_REST))
     else:
         min_clear = _baseline_clearance(model, traj, food, grasp, position, scene, food_m,
                                         grasp_t, eaten_t, opt)
-    warnings: list[str] = []
+    warnings: list[str] = [route.rest_note] if route.rest_note else []
     if excess > 1.0:
         warnings.append(f"the {scaling_of(route, opt)} time scaling reaches {excess:.0%} of a "
                         f"velocity or acceleration limit: the last stage before the bus "
@@ -526,6 +532,7 @@ def plan_feed(model: TrunkModel, kind: str, position: np.ndarray | None = None,
         warnings=warnings, planner=opt.planner,
         squeeze_m=sq.depth_m if grasp == "wrap" else 0.0,
         wrap_arc_deg=sq.arc_deg if grasp == "wrap" else 0.0,
+        rest_clearance_m=route.rest_clearance_m,
     )
 
 

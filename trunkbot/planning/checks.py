@@ -167,19 +167,28 @@ def worst_between(world: Any, angles: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def check_worlds(worlds: Any, traj: Trajectory, above_t: float, grasp_t: float,
-                 lift_t: float, eaten_t: float) -> float:
+                 lift_t: float, eaten_t: float, clear_t: float | None = None,
+                 settle_t: float | None = None) -> float:
     """Every sample, and the motion between samples (`worst_between`), against what its
     stretch keeps clear of (`phases.Worlds`; the interval that ends a stretch's first sample
     counts to that stretch): raises PlanError (no_path) naming the pair, the time and the
     phase at the first place closer than its requirement; returns the smallest flesh
-    clearance outside the grasp's own contact (m)."""
+    clearance outside the grasp's own contact (m). ``clear_t``, ``settle_t``: a resting
+    trunk within the clearance moves clear until ``clear_t`` and settles back from
+    ``settle_t`` (`worlds.start`, `worlds.end`: no closer than at rest)."""
     t = traj.times
     eps = 1e-9
-    stretches = [(worlds.approach, t < above_t - eps, True),
+    first = -np.inf if clear_t is None else clear_t + eps
+    last = np.inf if settle_t is None else settle_t - eps
+    # the relaxed ends do not count to the smallest clearance: the plan reports the rest
+    # pose's own (`FeedPlan.rest_clearance_m`)
+    stretches = [(worlds.start, t <= first, False),
+                 (worlds.approach, (t > first) & (t < above_t - eps), True),
                  (worlds.touch, (t >= above_t - eps) & (t <= grasp_t + eps), False),
                  (worlds.lift, (t > grasp_t + eps) & (t <= lift_t + eps), False),
                  (worlds.carry, (t > lift_t + eps) & (t <= eaten_t + eps), True),
-                 (worlds.back, t > eaten_t + eps, True)]
+                 (worlds.back, (t > eaten_t + eps) & (t < last), True),
+                 (worlds.end, t >= last, False)]
     smallest = math.inf
     for world, sel, plain in stretches:
         idx = np.flatnonzero(sel)

@@ -202,6 +202,8 @@ class World:
     food: int | None = None
     held: Held | None = None
     held_on_table: bool = False  # the held food may still rest on the table (the lift)
+    # (table, balls (M,), self) m: each obstacle's requirement lowered by this much (`relaxed_at`)
+    slack: tuple[float, np.ndarray, float] | None = None
 
     def __post_init__(self) -> None:
         m = self.model
@@ -231,12 +233,30 @@ class World:
         # the pairs' centre differences straight from the points: (P, N+1), one product
         self.pair_mix = fl.mix[self.pairs[:, 0]] - fl.mix[self.pairs[:, 1]]
         self.pair_radii = fl.radius[self.pairs[:, 0]] + fl.radius[self.pairs[:, 1]]
+        if self.slack is not None:
+            st, sb, sp = self.slack
+            self.req_t = self.req_t - st
+            self.req_b = self.req_b - np.asarray(sb)[None, :]
+            self.req_p = self.req_p - sp
 
     def with_(self, **changes: object) -> World:
         kw = {k: getattr(self, k) for k in ("model", "table", "balls", "clearance",
-                                            "contact_from", "food", "held", "held_on_table")}
+                                            "contact_from", "food", "held", "held_on_table",
+                                            "slack")}
         kw.update(changes)
         return World(**kw)  # type: ignore[arg-type]
+
+    def relaxed_at(self, angle: np.ndarray) -> World:
+        """This world with each obstacle (the table, each ball, the trunk itself) asking no
+        more than pose ``angle`` (N, 2) keeps from it: a motion clear in it comes no closer
+        to any obstacle than that pose is (the obstacles it keeps the clearance from, it
+        still must). The resting trunk within the clearance of a table moves away from it."""
+        m = self.margins(np.asarray(angle, float)[None])
+        st = max(0.0, -float(m.table[0].min()))
+        sb = (np.maximum(0.0, -m.balls[0].min(axis=0)) if m.balls.size
+              else np.zeros(len(self.balls)))
+        sp = max(0.0, -float(m.self_[0].min())) if m.self_.size else 0.0
+        return self.with_(slack=(st, sb, sp))
 
     # -- evaluation -------------------------------------------------------------------------
 

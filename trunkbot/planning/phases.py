@@ -73,6 +73,11 @@ class Worlds:
     lift: World | None = None  # grasp -> lift: the food held, still on the table
     carry: World | None = None  # lift -> mouth: the food held
     back: World | None = None  # mouth -> rest: the food eaten
+    # a resting trunk within the clearance (not touching): the first stretch, rest -> moved
+    # clear, and the last, back to rest, keep what the rest pose keeps (`World.relaxed_at`)
+    start: World | None = None
+    end: World | None = None
+    rest: np.ndarray | None = None  # (N, 2) the rest pose the relaxed stretches start from
 
     def holding(self, held: Held, contact: int) -> None:
         base = self.approach
@@ -81,6 +86,38 @@ class Worlds:
                                held_on_table=True)
         self.carry = base.with_(balls=balls, held=held)
         self.back = base.with_(balls=balls)
+        if self.start is not None:
+            self.end = self.back.relaxed_at(self.rest)
+
+
+MOVED_CLEAR = "moved clear"  # the key pose a resting trunk within the clearance moves to first
+BEFORE_REST = "clear, before rest"  # and comes back to before it settles at rest
+ESCAPE_STEPS = 8  # the straight way from rest to the pose moved clear is checked at these
+# many poses per DENSE_STEP_RAD (it is short: it must not come closer on the way)
+
+
+def _move_clear(worlds: Worlds, rest: np.ndarray, tried: list[str]) -> Part | None:
+    """A resting trunk within the clearance of something but not touching it: the straight
+    way (in joint space) to the nearest pose clear of everything, if along it the trunk comes
+    no closer to anything than at rest (`World.relaxed_at`); None when it is touching, or no
+    such way is found (what was tried goes to ``tried``). Sets ``worlds.start``."""
+    world = worlds.approach
+    what = world.explain(rest)
+    if float(world.with_(clearance=0.0).worst(rest[None])[0]) < -CHECK_TOL_M:
+        tried.append(f"at rest {what}: the resting trunk touches it")
+        return None
+    relaxed = world.relaxed_at(rest)
+    res = opt.clear_pose(world, rest, [], buffer=2 * opt.BUFFER_M)
+    path = opt.densify(np.stack([rest, res.angles]), opt.DENSE_STEP_RAD / ESCAPE_STEPS)
+    if not res.ok(0.0) or float(relaxed.worst(path).min()) < -CHECK_TOL_M \
+            or not _timed_clear(relaxed, [rest, res.angles]):
+        tried.append(f"at rest {what}: no way clear of it found that does not come closer "
+                     f"first (the straight way to the nearest clear pose)")
+        return None
+    worlds.start, worlds.rest = relaxed, rest
+    tried.append(f"at rest {what}: the feed starts by moving clear (no closer than that) "
+                 f"and ends by settling back")
+    return Part(SCENES[0], [rest, res.angles])
 
 
 def make_worlds(req: Request) -> Worlds:
@@ -469,10 +506,13 @@ def _build_route(req: Request) -> Route:
     m, food, pos, dist = req.model, req.food, req.position, req.distances
     worlds = make_worlds(req)
     tried: list[str] = []
-    rest_margin = float(worlds.approach.worst(req.rest[None])[0])
-    if rest_margin < 0.0:
-        return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3), False,
-                     [f"at rest {worlds.approach.explain(req.rest)}"], "rest_blocked")
+    start, escape = req.rest, None
+    if float(worlds.approach.worst(req.rest[None])[0]) < 0.0:
+        escape = _move_clear(worlds, req.rest, tried)
+        if escape is None:
+            return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3),
+                         False, tried, "rest_blocked")
+        start = escape.poses[-1]
     touching = tuple(int(k) for k in g.contact_points(m, req.grasp)) \
         if req.grasp == "pinch" else ()
     # IK seeds are pushed out of the table and the food the old way; the worlds decide.
@@ -490,10 +530,12 @@ def _build_route(req: Request) -> Route:
 
     if not ok:
         return refuse("out_of_reach")
-    approach = _leg(req, worlds.approach, req.rest, q_above, SCENES[0], tried,
+    approach = _leg(req, worlds.approach, start, q_above, SCENES[0], tried,
                     "rest -> above the food", req.holds)
     if approach is None:
         return refuse("no_path")
+    if escape is not None:
+        key_poses.insert(0, (MOVED_CLEAR, 0, start))
 
     # -- scene 2: lift and to the mouth, the food held --------------------------------------
     held = Held(hold, offset, food.radius_m)
@@ -538,10 +580,12 @@ def _build_route(req: Request) -> Route:
     # back-and-forth at the food); else through the IK poses along the line.
     if opt.path_margin(worlds.touch, np.stack([q_above, q_grasp])) >= 0.0:
         descent = [q_grasp]
-    parts = [approach, Part(SCENES[0], [q_above, *descent]),
+    parts = [*([escape] if escape else []), approach, Part(SCENES[0], [q_above, *descent]),
              Part(SCENES[1], [q_grasp, *lift_poses])]
     to_mouth = list(zip(names, kposes, strict=True))
     to_rest = list(zip(back_names, back_poses, strict=True))
+    if escape is not None:  # back to the pose moved clear, then settle at rest the same way
+        to_rest[-1] = (BEFORE_REST, start)
     # the way to the mouth, like the way to the food, prefers a path the servos hold (with
     # the food where the trunk carries it), and so does the way back
     carrying = None if req.holds is None else (
@@ -556,5 +600,15 @@ def _build_route(req: Request) -> Route:
         for (name, pose), leg in legs:
             key_poses.append((name, scene, pose))
             parts.append(leg)
+    if escape is not None:
+        key_poses.append((back_names[-1], 2, req.rest))
+        parts.append(Part(SCENES[2], escape.poses[::-1]))
+    note, gap = "", None
+    if escape is not None:
+        gap = float(worlds.approach.worst(req.rest[None])[0]) + worlds.approach.clearance
+        note = (f"the resting trunk is within the clearance: at rest "
+                f"{worlds.approach.explain(req.rest)}; the feed moves it clear first and "
+                f"settles back at rest last, no closer than that on the way; to give it its "
+                f"clearance, move what it is close to")
     return Route(parts, key_poses, q_grasp, err, True, lift_ok and mouth_ok, q_mouth, hold,
-                 offset, False, tried, worlds=worlds)
+                 offset, False, tried, worlds=worlds, rest_clearance_m=gap, rest_note=note)

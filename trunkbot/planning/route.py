@@ -70,3 +70,7 @@ class Route:
     tried: list[str] = field(default_factory=list)
     reason: str | None = None  # why not, when reach_ok is False
     worlds: object = None  # phases.Worlds: what each stretch keeps clear of (optimised)
+    # the resting trunk within the clearance (not touching): its smallest clearance at rest
+    # (m) and what it is close to, in words; the feed moves clear first and settles back last
+    rest_clearance_m: float | None = None
+    rest_note: str = ""
