@@ -209,12 +209,15 @@ def _plan_leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: s
         seeds.append(("the blend through the ready shape",
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
     unheld: Part | None = None
+    near: list[opt.PathResult] = []  # optimised, clear, but by less than the spline's ACCEPT_M
     for name, vias in seeds:
         part, res = _seeded_leg(world, scene, vias)
         if part is None:
             assert res is not None
             tried.append(f"{what}: optimised {name} "
                          f"({world.explain_path(opt.spline_samples(res.poses))})")
+            if res.curve == "spline" and res.margin_m >= 0.0:
+                near.append(res)
             continue
         poses = np.stack(part.poses)
         if holds is None or holds(opt.spline_samples(poses) if part.curve == "spline"
@@ -238,6 +241,13 @@ def _plan_leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: s
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}")
+    for res in near:  # the last resort: an optimised leg clear by less than ACCEPT_M, if its
+        # timed curve is clear (the whole plan's check at the control rate still follows)
+        part = _as_timed(world, scene, res, loose=True)
+        if part is not None:
+            tried.append(f"{what}: the optimised leg clear by {res.margin_m * 1000:.1f} mm "
+                         f"(less than the {opt.ACCEPT_M * 1000:.1f} mm it is asked first)")
+            return part
     return None
 
 
@@ -464,11 +474,13 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
-def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
+def _as_timed(world: World, scene: str, res: opt.PathResult, loose: bool = False
+              ) -> Part | None:
     """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
     bulges, or overshoots a joint limit between its knots) its dense samples, within the
-    limits, through which PCHIP (shape-preserving: no overshoot) runs; None when neither."""
-    if not res.clear:
+    limits, through which PCHIP (shape-preserving: no overshoot) runs; None when neither.
+    ``loose``: also a leg the optimiser did not accept (`PathResult.clear`)."""
+    if not res.clear and not loose:
         return None
     if _timed_clear(world, res.poses, res.curve):
         return Part(scene, list(res.poses), res.curve)
