@@ -55,6 +55,7 @@ from trunkbot.planning.route import SCENES, Part, Request, Route
 
 log = logging.getLogger(__name__)
 
+WRAP_REACH_M = 0.1  # the wrap's IK this far off its points: not moved clear onto them
 DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up with it)
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
@@ -380,7 +381,11 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                                                  req.scene.table, start, dist,
                                                  worlds.approach.clearance + TABLE_GAP_M)
             high = g.lifted(goals, dist.approach_m)
-            q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
+            if conv or max(ik.goal_errors(m, reach[1], high)) <= WRAP_REACH_M:
+                q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
+            else:  # IK left the wrap's points far off: out of reach from this start (the
+                # constrained fit never closed such gaps, at 0.6-1.5 s each); the search follows
+                q_above, ok_a = reach[1], False
         descent, ok_d = (_line(worlds.touch, solver, q_above, high, goals, stop_early=True)
                          if ok_a else ([q_above], False))
         q_grasp = descent[-1]
