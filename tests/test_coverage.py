@@ -153,10 +153,11 @@ def test_a_resting_trunk_inside_the_table_is_not_a_feasible_placement_and_is_ref
 
 # High tables near the root (z > -0.35 L): at the top of reach no pose is the full approach
 # height above the grasp, and the grasp a start gives may have no way down where another
-# start's has (benchmarks/results/feeding.md). None of these placements was tuned for. The
-# grasp-pose search is deterministic (least squares, seeded starts), so where the oracle finds
-# a grasp pose the planner must find one too: it may still refuse for the way (`no_path`,
-# which depends on the sampling planner), never as `out_of_reach`; a plan is clean.
+# start's has (benchmarks/results/feeding.md). None of these placements was tuned for. Where
+# the oracle finds a grasp pose and the resting trunk is not in the table (within its
+# clearance, the feed moves clear first), the planner plans, and the plan is clean: no
+# refusal at all, neither `out_of_reach` nor `no_path` (every feasible placement of the
+# benchmark plans).
 high = st.one_of(
     st.tuples(st.sampled_from(tuple(TRUNKS)), st.sampled_from(("nut", "banana", "carrot")),
               st.floats(0.22, 0.45), st.floats(-0.45, 0.45), st.floats(-0.35, -0.03)),
@@ -174,11 +175,8 @@ def test_over_a_high_table_a_grasp_pose_the_oracle_finds_the_planner_finds(p) ->
     pos = np.array([x, y, z]) * spec.length
     food = FOODS.foods[kind]
     scene = _scene(pos, food.radius_m)
-    if rest_why_not(spec, scene) or not grasp_pose.solve(spec, scene, food.grasp).found:
-        return  # no feed possible there
-    try:
-        plan = _plan(trunk, kind, pos)
-    except PlanError as exc:
-        assert exc.reason != "out_of_reach", exc
-        return
+    if "into the" in rest_why_not(spec, scene) or \
+            not grasp_pose.solve(spec, scene, food.grasp).found:
+        return  # no feed possible there: the resting trunk in the table, or no grasp pose
+    plan = _plan(trunk, kind, pos)
     _check(spec, plan, pos, food.radius_m)
