@@ -56,6 +56,7 @@ from trunkbot.planning.stops import unturned
 
 log = logging.getLogger(__name__)
 
+WRAP_REACH_M = 0.1  # the wrap's IK this far off its points: not moved clear onto them
 DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up with it)
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
@@ -74,6 +75,11 @@ class Worlds:
     lift: World | None = None  # grasp -> lift: the food held, still on the table
     carry: World | None = None  # lift -> mouth: the food held
     back: World | None = None  # mouth -> rest: the food eaten
+    # a resting trunk within the clearance (not touching): the first stretch, rest -> moved
+    # clear, and the last, back to rest, keep what the rest pose keeps (`World.relaxed_at`)
+    start: World | None = None
+    end: World | None = None
+    rest: np.ndarray | None = None  # (N, 2) the rest pose the relaxed stretches start from
 
     def holding(self, held: Held, contact: int) -> None:
         base = self.approach
@@ -82,6 +88,38 @@ class Worlds:
                                held_on_table=True)
         self.carry = base.with_(balls=balls, held=held)
         self.back = base.with_(balls=balls)
+        if self.start is not None:
+            self.end = self.back.relaxed_at(self.rest)
+
+
+MOVED_CLEAR = "moved clear"  # the key pose a resting trunk within the clearance moves to first
+BEFORE_REST = "clear, before rest"  # and comes back to before it settles at rest
+ESCAPE_STEPS = 8  # the straight way from rest to the pose moved clear is checked at these
+# many poses per DENSE_STEP_RAD (it is short: it must not come closer on the way)
+
+
+def _move_clear(worlds: Worlds, rest: np.ndarray, tried: list[str]) -> Part | None:
+    """A resting trunk within the clearance of something but not touching it: the straight
+    way (in joint space) to the nearest pose clear of everything, if along it the trunk comes
+    no closer to anything than at rest (`World.relaxed_at`); None when it is touching, or no
+    such way is found (what was tried goes to ``tried``). Sets ``worlds.start``."""
+    world = worlds.approach
+    what = world.explain(rest)
+    if float(world.with_(clearance=0.0).worst(rest[None])[0]) < -CHECK_TOL_M:
+        tried.append(f"at rest {what}: the resting trunk touches it")
+        return None
+    relaxed = world.relaxed_at(rest)
+    res = opt.clear_pose(world, rest, [], buffer=2 * opt.BUFFER_M)
+    path = opt.densify(np.stack([rest, res.angles]), opt.DENSE_STEP_RAD / ESCAPE_STEPS)
+    if not res.ok(0.0) or float(relaxed.worst(path).min()) < -CHECK_TOL_M \
+            or not _timed_clear(relaxed, [rest, res.angles]):
+        tried.append(f"at rest {what}: no way clear of it found that does not come closer "
+                     f"first (the straight way to the nearest clear pose)")
+        return None
+    worlds.start, worlds.rest = relaxed, rest
+    tried.append(f"at rest {what}: the feed starts by moving clear (no closer than that) "
+                 f"and ends by settling back")
+    return Part(SCENES[0], [rest, res.angles])
 
 
 def make_worlds(req: Request) -> Worlds:
@@ -151,18 +189,37 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
     """A clear path from ``a`` to ``b`` (a Part of ``scene``, from rest to rest), or None;
     what was tried goes to ``tried``. With ``holds``, a clear path the servos would not hold
     (the static load check on its poses) gives way to the next seed's; if no seed's is held,
-    the first clear one is returned (the behaviour's load check then says why)."""
+    the first clear one is returned (the behaviour's load check then says why). A leg asked
+    for again (same world, ends and hold test) is the same answer: it is planned once."""
+    key = (id(world), a.tobytes(), b.tobytes(), scene, what, id(holds))
+    if key not in req.legs:
+        before = len(tried)
+        part = _plan_leg(req, world, a, b, scene, tried, what, holds)
+        req.legs[key] = (part, tried[before:])
+        return part
+    part, said = req.legs[key]
+    tried.extend(said)
+    return part
+
+
+def _plan_leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
+              tried: list[str], what: str, holds: Callable[[np.ndarray], bool] | None
+              ) -> Part | None:
+    """`_leg`, planned."""
     seeds = [("the blend", [a, b])]
     if req.keys.ready is not None:
         seeds.append(("the blend through the ready shape",
                       [a, req.keys.pose(req.model, req.keys.ready, req.side), b]))
     unheld: Part | None = None
+    near: list[opt.PathResult] = []  # optimised, clear, but by less than the spline's ACCEPT_M
     for name, vias in seeds:
         part, res = _seeded_leg(world, scene, vias)
         if part is None:
             assert res is not None
             tried.append(f"{what}: optimised {name} "
                          f"({world.explain_path(opt.spline_samples(res.poses))})")
+            if res.curve == "spline" and res.margin_m >= 0.0:
+                near.append(res)
             continue
         poses = np.stack(part.poses)
         if holds is None or holds(opt.spline_samples(poses) if part.curve == "spline"
@@ -186,6 +243,13 @@ def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
         if part is not None:
             return part
     tried.append(f"{what}: {sampling.describe()}")
+    for res in near:  # the last resort: an optimised leg clear by less than ACCEPT_M, if its
+        # timed curve is clear (the whole plan's check at the control rate still follows)
+        part = _as_timed(world, scene, res, loose=True)
+        if part is not None:
+            tried.append(f"{what}: the optimised leg clear by {res.margin_m * 1000:.1f} mm "
+                         f"(less than the {opt.ACCEPT_M * 1000:.1f} mm it is asked first)")
+            return part
     return None
 
 
@@ -318,7 +382,11 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                                                  req.scene.table, start, dist,
                                                  worlds.approach.clearance + TABLE_GAP_M)
             high = g.lifted(goals, dist.approach_m)
-            q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
+            if conv or max(ik.goal_errors(m, reach[1], high)) <= WRAP_REACH_M:
+                q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
+            else:  # IK left the wrap's points far off: out of reach from this start (the
+                # constrained fit never closed such gaps, at 0.6-1.5 s each); the search follows
+                q_above, ok_a = reach[1], False
         descent, ok_d = (_line(worlds.touch, solver, q_above, high, goals, stop_early=True)
                          if ok_a else ([q_above], False))
         q_grasp = descent[-1]
@@ -412,11 +480,13 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
-def _as_timed(world: World, scene: str, res: opt.PathResult) -> Part | None:
+def _as_timed(world: World, scene: str, res: opt.PathResult, loose: bool = False
+              ) -> Part | None:
     """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
     bulges, or overshoots a joint limit between its knots) its dense samples, within the
-    limits, through which PCHIP (shape-preserving: no overshoot) runs; None when neither."""
-    if not res.clear:
+    limits, through which PCHIP (shape-preserving: no overshoot) runs; None when neither.
+    ``loose``: also a leg the optimiser did not accept (`PathResult.clear`)."""
+    if not res.clear and not loose:
         return None
     if _timed_clear(world, res.poses, res.curve):
         return Part(scene, list(res.poses), res.curve)
@@ -454,10 +524,13 @@ def _build_route(req: Request) -> Route:
     m, food, pos, dist = req.model, req.food, req.position, req.distances
     worlds = make_worlds(req)
     tried: list[str] = []
-    rest_margin = float(worlds.approach.worst(req.rest[None])[0])
-    if rest_margin < 0.0:
-        return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3), False,
-                     [f"at rest {worlds.approach.explain(req.rest)}"], "rest_blocked")
+    start, escape = req.rest, None
+    if float(worlds.approach.worst(req.rest[None])[0]) < 0.0:
+        escape = _move_clear(worlds, req.rest, tried)
+        if escape is None:
+            return Route([], [], req.rest, 0.0, False, False, req.rest, 0, np.zeros(3),
+                         False, tried, "rest_blocked")
+        start = escape.poses[-1]
     touching = tuple(int(k) for k in g.contact_points(m, req.grasp)) \
         if req.grasp == "pinch" else ()
     # IK seeds are pushed out of the table and the food the old way; the worlds decide.
@@ -475,10 +548,12 @@ def _build_route(req: Request) -> Route:
 
     if not ok:
         return refuse("out_of_reach")
-    approach = _leg(req, worlds.approach, req.rest, q_above, SCENES[0], tried,
+    approach = _leg(req, worlds.approach, start, q_above, SCENES[0], tried,
                     "rest -> above the food", req.holds)
     if approach is None:
         return refuse("no_path")
+    if escape is not None:
+        key_poses.insert(0, (MOVED_CLEAR, 0, start))
 
     # -- scene 2: lift and to the mouth, the food held --------------------------------------
     held = Held(hold, offset, food.radius_m)
@@ -527,10 +602,12 @@ def _build_route(req: Request) -> Route:
     # back-and-forth at the food); else through the IK poses along the line.
     if opt.path_margin(worlds.touch, np.stack([q_above, q_grasp])) >= 0.0:
         descent = [q_grasp]
-    parts = [approach, Part(SCENES[0], [q_above, *descent]),
+    parts = [*([escape] if escape else []), approach, Part(SCENES[0], [q_above, *descent]),
              Part(SCENES[1], [q_grasp, *lift_poses])]
     to_mouth = list(zip(names, kposes, strict=True))
     to_rest = list(zip(back_names, back_poses, strict=True))
+    if escape is not None:  # back to the pose moved clear, then settle at rest the same way
+        to_rest[-1] = (BEFORE_REST, start)
     # the way to the mouth, like the way to the food, prefers a path the servos hold (with
     # the food where the trunk carries it), and so does the way back
     carrying = None if req.holds is None else (
@@ -545,5 +622,15 @@ def _build_route(req: Request) -> Route:
         for (name, pose), leg in legs:
             key_poses.append((name, scene, pose))
             parts.append(leg)
+    if escape is not None:
+        key_poses.append((back_names[-1], 2, req.rest))
+        parts.append(Part(SCENES[2], escape.poses[::-1]))
+    note, gap = "", None
+    if escape is not None:
+        gap = float(worlds.approach.worst(req.rest[None])[0]) + worlds.approach.clearance
+        note = (f"the resting trunk is within the clearance: at rest "
+                f"{worlds.approach.explain(req.rest)}; the feed moves it clear first and "
+                f"settles back at rest last, no closer than that on the way; to give it its "
+                f"clearance, move what it is close to")
     return Route(parts, key_poses, q_grasp, err, True, lift_ok and mouth_ok, q_mouth, hold,
-                 offset, False, tried, worlds=worlds)
+                 offset, False, tried, worlds=worlds, rest_clearance_m=gap, rest_note=note)
