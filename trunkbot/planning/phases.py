@@ -180,7 +180,8 @@ def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
     """The thesis's blend through ``poses``, a pose every ``step`` rad (K, N, 2)."""
     travel = sum(float(np.abs(b - a).max()) for a, b in itertools.pairwise(poses))
     k = max(least, int(np.ceil(travel / step)) + 1)
-    return kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
+    path = kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
+    return held_still(path) if len(poses) == 2 else path  # a waiting servo stays put
 
 
 def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
@@ -258,13 +259,10 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray]
     """A clear, timed path through ``vias`` (the thesis's own blend if it is clear, else the
     blend optimised; None when neither is clear), and the optimiser's result."""
     fine = _blend(vias, SEED_STEP_RAD)
-    if len(vias) == 2:  # a servo waiting through the stretch stays put (`stops`)
-        fine = held_still(fine)
     if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
         # the thesis's own blend is clear: keep it
         return Part(scene, list(fine)), None
-    seed = _blend(vias, KNOT_STEP_RAD, MIN_KNOTS)
-    res = opt.optimise_path(world, held_still(seed) if len(vias) == 2 else seed)
+    res = opt.optimise_path(world, _blend(vias, KNOT_STEP_RAD, MIN_KNOTS))
     part = _as_timed(world, scene, res)
     if part is None and res.clear:
         # clear where the planner sampled it, not where timing does: more to spare
@@ -483,14 +481,6 @@ def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str 
     return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
 
 
-def _curve(part: Part) -> np.ndarray:
-    """The curve timing runs through ``part``, densely sampled (S, N, 2)."""
-    stack = np.stack(part.poses)
-    travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
-    u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
-    return ptiming.curve_of(stack, part.curve)(u)
-
-
 def _as_timed(world: World, scene: str, res: opt.PathResult, loose: bool = False
               ) -> Part | None:
     """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
@@ -627,7 +617,7 @@ def _build_route(req: Request) -> Route:
                                               (2, worlds.back, q_mouth, to_rest, req.holds)):
         legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
         if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and any(
-                swings(_curve(leg)) for _, leg in legs) and any(
+                swings(leg) for _, leg in legs) and any(
                 not np.array_equal(a, b) for a, b in zip(kposes, raw_kposes, strict=True)):
             # a keyframe servo made to wait can make a leg's curve swing another servo
             # (the blend moves a joint's two servos together): the thesis's keyframes then

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from trunkbot.planning import timing
 from trunkbot.planning.collision import World
+from trunkbot.planning.optimise import DENSE_STEP_RAD
+from trunkbot.planning.route import Part
 
 TURN_RAD = np.radians(4.0)  # a keyframe servo's turn at a stop this small is taken out
 
@@ -71,9 +74,14 @@ WIGGLE_RAD = np.radians(1.0)  # a servo turning back after this much travel, and
 # far back, swings back and forth (the oracle's REVERSAL_DEG)
 
 
-def swings(path: np.ndarray) -> bool:
-    """Does a servo go back and forth along ``path`` (S, N, 2), densely sampled: a turn with
-    more than WIGGLE_RAD of travel on both sides?"""
+def swings(part: Part) -> bool:
+    """Does a servo go back and forth along the curve timing runs through ``part``
+    (`planning.timing.curve_of`, densely sampled): a turn with more than WIGGLE_RAD of travel
+    on both sides?"""
+    stack = np.stack(part.poses)
+    travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
+    u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / DENSE_STEP_RAD)) + 1))
+    path = timing.curve_of(stack, part.curve)(u)
     steps = np.diff(path.reshape(path.shape[0], -1), axis=0)  # (S-1, D)
     for x in steps.T:
         moving = x[np.abs(x) > 1e-12]
