@@ -616,13 +616,17 @@ def _build_route(req: Request) -> Route:
     for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
                                               (2, worlds.back, q_mouth, to_rest, req.holds)):
         legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
-        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and any(
-                swings(leg) for _, leg in legs) and any(
+        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and swings(
+                [leg for _, leg in legs]) and any(
                 not np.array_equal(a, b) for a, b in zip(kposes, raw_kposes, strict=True)):
             # a keyframe servo made to wait can make a leg's curve swing another servo
-            # (the blend moves a joint's two servos together): the thesis's keyframes then
-            legs = _through(req, world, start, list(zip(names, raw_kposes, strict=True)),
-                            SCENES[scene], tried, holds)
+            # (the blend moves a joint's two servos together): the thesis's keyframes then,
+            # if their legs swing less
+            raw = _through(req, world, start, list(zip(names, raw_kposes, strict=True)),
+                           SCENES[scene], [], holds)
+            if raw is not None and swings([leg for _, leg in raw]) < swings(
+                    [leg for _, leg in legs]):
+                legs = raw
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:

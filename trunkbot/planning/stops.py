@@ -74,10 +74,14 @@ WIGGLE_RAD = np.radians(1.0)  # a servo turning back after this much travel, and
 # far back, swings back and forth (the oracle's REVERSAL_DEG)
 
 
-def swings(part: Part) -> bool:
-    """Does a servo go back and forth along the curve timing runs through ``part``
-    (`planning.timing.curve_of`, densely sampled): a turn with more than WIGGLE_RAD of travel
-    on both sides?"""
+def swings(parts: list[Part]) -> int:
+    """How many of ``parts`` have a servo going back and forth along the curve timing runs
+    through it (`planning.timing.curve_of`, densely sampled): a turn with more than
+    WIGGLE_RAD of travel on both sides."""
+    return sum(_swings(p) for p in parts)
+
+
+def _swings(part: Part) -> bool:
     stack = np.stack(part.poses)
     travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
     u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / DENSE_STEP_RAD)) + 1))
