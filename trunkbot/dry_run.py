@@ -36,8 +36,8 @@ from trunkbot.sim.emulated_trunk import chain_process, emulated_chain
 from trunkbot.sim.faults import FaultPlan
 from trunkbot.sim.ports import VirtualBus, open_virtual_bus
 
-# The SDK polls the port in a tight loop; with the emulator on a thread of the same process
-# each reply would wait up to Python's 5 ms thread switch interval for the GIL.
+# When a server thread answers (latency faults), the SDK's receive loop and the emulator share
+# the GIL: each reply would wait up to Python's 5 ms thread switch interval for it.
 _FAST_SWITCH_S = 1e-4
 
 
@@ -51,27 +51,32 @@ class DryRun:
     physics: Any = None  # the PhysicsWorld driving the chain (dry runs with physics)
 
 
-# In virtual time the emulator shares this process's CPU; on a loaded machine its thread can
-# wait longer than the SDK's 34 ms packet timeout, and a spurious timeout leaves a late reply
-# on the line. A pseudo-terminal has no latency timer to honour, so give the SDK more room.
+# In virtual time the emulator shares this process's CPU; on a loaded machine a server thread
+# (latency faults) can wait longer than the SDK's 34 ms packet timeout, and a spurious timeout
+# leaves a late reply on the line. A pseudo-terminal has no latency timer to honour, so give
+# the SDK more room.
 VIRTUAL_TIME_LATENCY_MS = 50.0
 
 
 class EmulatorPortHandler(WaitingPortHandler):
     """The SDK's port to the emulated chain in this process (virtual time).
 
-    The SDK times a status packet out on the wall clock; on a loaded machine the emulator's
-    thread may simply not have run yet, and a spurious timeout (a retry, a late reply on the
-    line) would make two runs of the same motion differ. Here a packet times out only once
-    its timeout has passed *and* the emulator is quiet (it has read and answered everything,
-    or an injected latency holds the reply back) with no reply bytes waiting: exactly when a
-    servo would not answer. ``HARD_LIMIT_MS`` bounds the wait should the emulator die.
+    Pumped (``vbus.pumped``, no latency faults): ``writePort`` has the emulator answer the
+    packet before it returns, so the reply is on its way before the SDK waits for it.
+
+    Otherwise a server thread answers. The SDK times a status packet out on the wall clock; on
+    a loaded machine that thread may simply not have run yet, and a spurious timeout (a retry,
+    a late reply on the line) would make two runs of the same motion differ. In both modes a
+    packet times out only once its timeout has passed *and* the emulator is quiet (it has read
+    and answered everything, or an injected latency holds the reply back) with no reply bytes
+    waiting: exactly when a servo would not answer. ``HARD_LIMIT_MS`` bounds the wait should
+    the emulator die.
     """
 
     HARD_LIMIT_MS = 5000.0
-    # The emulator's thread computes every reply in this process: waking every 1 ms to find
-    # it not there yet costs both threads CPU (each wake takes the GIL from the emulator).
-    # A byte arriving ends the wait at once; a packet times out at most this much later.
+    # The reply is computed in this process (before the wait, or by the server thread, which
+    # each 1 ms wake-up would take the GIL from). A byte arriving ends the wait at once; a
+    # packet times out at most this much later.
     WAIT_S = 0.02
 
     def __init__(self, port_name: str, vbus: VirtualBus, latency_timer_ms: float | None = None
