@@ -52,7 +52,7 @@ from trunkbot.planning.ik_poses import (
     plan_wrap,
 )
 from trunkbot.planning.route import SCENES, Part, Request, Route
-from trunkbot.planning.stops import unturned
+from trunkbot.planning.stops import held_still, swings, unturned
 
 log = logging.getLogger(__name__)
 
@@ -180,7 +180,8 @@ def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
     """The thesis's blend through ``poses``, a pose every ``step`` rad (K, N, 2)."""
     travel = sum(float(np.abs(b - a).max()) for a, b in itertools.pairwise(poses))
     k = max(least, int(np.ceil(travel / step)) + 1)
-    return kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
+    path = kf.BlendedPath(np.stack(poses))(np.linspace(0.0, 1.0, k))
+    return held_still(path) if len(poses) == 2 else path  # a waiting servo stays put
 
 
 def _leg(req: Request, world: World, a: np.ndarray, b: np.ndarray, scene: str,
@@ -586,7 +587,7 @@ def _build_route(req: Request) -> Route:
         # no servo turns back at a keyframe on the way to the mouth (`stops`); the in-mouth
         # pose, the goal, stays, and so do the way back's keyframes (it passes the eaten food
         # at the mouth, which no world holds)
-        kposes = unturned(worlds.carry, [q_lift, *kposes])[1:]
+        raw_kposes, kposes = kposes, unturned(worlds.carry, [q_lift, *kposes])[1:]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
         q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
@@ -615,6 +616,13 @@ def _build_route(req: Request) -> Route:
     for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
                                               (2, worlds.back, q_mouth, to_rest, req.holds)):
         legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
+        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and any(
+                swings(leg) for _, leg in legs) and any(
+                not np.array_equal(a, b) for a, b in zip(kposes, raw_kposes, strict=True)):
+            # a keyframe servo made to wait can make a leg's curve swing another servo
+            # (the blend moves a joint's two servos together): the thesis's keyframes then
+            legs = _through(req, world, start, list(zip(names, raw_kposes, strict=True)),
+                            SCENES[scene], tried, holds)
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:
