@@ -26,6 +26,7 @@ import errno
 import fcntl
 import os
 import select
+import signal
 import struct
 import termios
 import threading
@@ -175,11 +176,17 @@ class VirtualBus:
                 continue
         if data:
             self.bytes_in += len(data)
+            # a Ctrl-C waits until the servos have handled the packet, as with a thread (the
+            # client's own code takes it): never half a Sync Write, never half a physics step
+            held = _hold_sigint()
             try:
                 self._answer(bytes(data))
             except BaseException as exc:  # as from the thread: surfaced through .error too
                 self.error = exc
                 raise
+            finally:
+                if held is not None:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def flush(self) -> None:
         """Pumped mode: write what the pty had no room for (the client is reading now)."""
@@ -244,6 +251,13 @@ class VirtualBus:
                 return  # nobody reads the slave: the bytes are lost, as on an open line
             self.bytes_out += n
             view = view[n:]
+
+
+def _hold_sigint() -> set[signal.Signals] | None:
+    """Block SIGINT in this thread; the previous mask (None where signal masks do not exist)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
 
 def sleep_until(deadline: float) -> None:
