@@ -178,15 +178,12 @@ class VirtualBus:
             self.bytes_in += len(data)
             # a Ctrl-C waits until the servos have handled the packet, as with a thread (the
             # client's own code takes it): never half a Sync Write, never half a physics step
-            held = _hold_sigint()
-            try:
-                self._answer(bytes(data))
-            except BaseException as exc:  # as from the thread: surfaced through .error too
-                self.error = exc
-                raise
-            finally:
-                if held is not None:
-                    signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            with _sigint_after():
+                try:
+                    self._answer(bytes(data))
+                except BaseException as exc:  # as from the thread: surfaced through .error
+                    self.error = exc
+                    raise
 
     def flush(self) -> None:
         """Pumped mode: write what the pty had no room for (the client is reading now)."""
@@ -253,11 +250,22 @@ class VirtualBus:
             view = view[n:]
 
 
-def _hold_sigint() -> set[signal.Signals] | None:
-    """Block SIGINT in this thread; the previous mask (None where signal masks do not exist)."""
-    if not hasattr(signal, "pthread_sigmask"):
-        return None
-    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+@contextlib.contextmanager
+def _sigint_after() -> Iterator[None]:
+    """SIGINTs that arrive inside are handled (by the handler in place) once it is left.
+    Python runs signal handlers in the main thread only: elsewhere nothing to defer."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is None):  # None: a handler not from Python
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        for signum in caught:
+            signal.raise_signal(signum)
 
 
 def sleep_until(deadline: float) -> None:
