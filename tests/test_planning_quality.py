@@ -145,6 +145,8 @@ def _overshoots(plan, spec) -> list[str]:
 
 
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
+    # the apple's wrap as the grasp search found it with one weak pull: its lift (IK poses
+    # along the line) turned a servo back just before the stop
     ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
     ("thesis", "carrot", (0.47, -0.08, -0.65)), ("prototype8", "banana", (0.22, 0.0, -0.25)),
     ("prototype8", "nut", (0.22, 0.1375, -0.4125))])
