@@ -6,7 +6,11 @@ above both: the simulator never imports the real bus.
 
 - Virtual time (default): the emulator runs in this process and shares the controller's
   `VirtualClock`; a 10 s motion takes well under 10 s (the clock jumps over the controller's
-  sleeps and advances by each packet's wire time) and every run is the same.
+  sleeps and advances by each packet's wire time) and every run is the same. The pty is
+  served from the controller's own thread: each packet the SDK writes is answered before its
+  write returns (`VirtualBus.pump`), so no thread switch costs CPU per packet. With a fault
+  plan that delays replies (latency), which must hold a reply back in real time while the
+  SDK's timeout runs, a server thread answers instead.
 - ``realtime=True``: the emulator runs in a child process with wire timing (bytes × 10 / baud
   on the pty), like a device at the end of a cable. In one process the SDK's busy-waiting
   receive loop would hold the GIL while the emulator waits for it, and the loop rate would
@@ -32,8 +36,8 @@ from trunkbot.sim.emulated_trunk import chain_process, emulated_chain
 from trunkbot.sim.faults import FaultPlan
 from trunkbot.sim.ports import VirtualBus, open_virtual_bus
 
-# The SDK polls the port in a tight loop; with the emulator on a thread of the same process
-# each reply would wait up to Python's 5 ms thread switch interval for the GIL.
+# When a server thread answers (latency faults), the SDK's receive loop and the emulator share
+# the GIL: each reply would wait up to Python's 5 ms thread switch interval for it.
 _FAST_SWITCH_S = 1e-4
 
 
@@ -47,29 +51,49 @@ class DryRun:
     physics: Any = None  # the PhysicsWorld driving the chain (dry runs with physics)
 
 
-# In virtual time the emulator shares this process's CPU; on a loaded machine its thread can
-# wait longer than the SDK's 34 ms packet timeout, and a spurious timeout leaves a late reply
-# on the line. A pseudo-terminal has no latency timer to honour, so give the SDK more room.
+# In virtual time the emulator shares this process's CPU; on a loaded machine a server thread
+# (latency faults) can wait longer than the SDK's 34 ms packet timeout, and a spurious timeout
+# leaves a late reply on the line. A pseudo-terminal has no latency timer to honour, so give
+# the SDK more room.
 VIRTUAL_TIME_LATENCY_MS = 50.0
 
 
 class EmulatorPortHandler(WaitingPortHandler):
     """The SDK's port to the emulated chain in this process (virtual time).
 
-    The SDK times a status packet out on the wall clock; on a loaded machine the emulator's
-    thread may simply not have run yet, and a spurious timeout (a retry, a late reply on the
-    line) would make two runs of the same motion differ. Here a packet times out only once
-    its timeout has passed *and* the emulator is quiet (it has read and answered everything,
-    or an injected latency holds the reply back) with no reply bytes waiting: exactly when a
-    servo would not answer. ``HARD_LIMIT_MS`` bounds the wait should the emulator die.
+    Pumped (``vbus.pumped``, no latency faults): ``writePort`` has the emulator answer the
+    packet before it returns, so the reply is on its way before the SDK waits for it.
+
+    Otherwise a server thread answers. The SDK times a status packet out on the wall clock; on
+    a loaded machine that thread may simply not have run yet, and a spurious timeout (a retry,
+    a late reply on the line) would make two runs of the same motion differ. In both modes a
+    packet times out only once its timeout has passed *and* the emulator is quiet (it has read
+    and answered everything, or an injected latency holds the reply back) with no reply bytes
+    waiting: exactly when a servo would not answer. ``HARD_LIMIT_MS`` bounds the wait should
+    the emulator die.
     """
 
     HARD_LIMIT_MS = 5000.0
+    # The reply is computed in this process (before the wait, or by the server thread, which
+    # each 1 ms wake-up would take the GIL from). A byte arriving ends the wait at once; a
+    # packet times out at most this much later.
+    WAIT_S = 0.02
 
     def __init__(self, port_name: str, vbus: VirtualBus, latency_timer_ms: float | None = None
                  ) -> None:
         super().__init__(port_name, latency_timer_ms=latency_timer_ms)
         self.vbus = vbus
+
+    def writePort(self, packet) -> int:
+        written = super().writePort(packet)
+        if self.vbus.pumped:  # the emulator answers now, in this thread
+            self.vbus.pump(written)
+        return written
+
+    def readPort(self, length: int) -> bytes:
+        if self.vbus.pumped:
+            self.vbus.flush()
+        return super().readPort(length)
 
     def isPacketTimeout(self) -> bool:
         elapsed = self.getTimeSinceStart()
@@ -80,6 +104,12 @@ class EmulatorPortHandler(WaitingPortHandler):
             return False
         self.packet_timeout = 0
         return True
+
+
+def _delays_replies(faults: FaultPlan | None) -> bool:
+    """Whether ``faults`` may hold status packets back (latency, now or scheduled)."""
+    return faults is not None and (faults.latency_s > 0 or any(
+        event.kind == "latency-ms" for event in faults.scheduled))
 
 
 def _ready(cfg: TrunkConfig, port: str, latency_timer_ms: float | None = None,
@@ -129,7 +159,7 @@ def dry_run_bus(cfg: TrunkConfig, *, realtime: bool = False, faults: FaultPlan |
     switch = sys.getswitchinterval()
     sys.setswitchinterval(_FAST_SWITCH_S)
     try:
-        with open_virtual_bus(chain) as vbus:
+        with open_virtual_bus(chain, pumped=not _delays_replies(faults)) as vbus:
             bus = _ready(cfg, vbus.port, VIRTUAL_TIME_LATENCY_MS, vbus)
             try:
                 yield DryRun(bus=bus, chain=chain, clock=clock, virtual_bus=vbus, joint_map=jm,

@@ -6,8 +6,9 @@
   the poses do not have). Cost: smoothness of the deformation
   (Σ ||d_(k+1) − d_k||², d = q − seed: the thesis's blend it was seeded from is bent, not
   replaced), style (Σ ||d_k||²), turning back (a servo's control poses stepping against its
-  start-to-end direction farther than the style's do: a back-and-forth on the way to the
-  goal; dropped when no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
+  start-to-end direction farther than the style's do — for a servo that ends where it
+  starts, any step beyond the style's: a back-and-forth on the way to the goal; dropped when
+  no clear path has it) and obstacles (μ Σ max(0, buffer − margin)² at
   SUBSAMPLES points per knot interval); L-BFGS-B within the joint limits, analytic gradients
   (`collision.World.penalty`). The obstacle weight μ is raised until the densely sampled path
   is clear (TrajOpt's penalty loop), each round warm-started from the last. Optionally a
@@ -172,8 +173,13 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     travel = seed[-1] - seed[0]
     way = np.where(np.abs(travel) > 1e-9, np.sign(travel), 0.0)
     # the style's own turns back are free (``own_turns``: the thesis's blends), a sampled
-    # path's are not (its zig-zags are chance)
-    seed_back = np.maximum(-way[None] * np.diff(style, axis=0), 0.0) * float(own_turns)
+    # path's are not (its zig-zags are chance). A servo that ends where it starts
+    # (``still``: one that waits at a stop, `planning.stops`) has no way to turn back from:
+    # for it any motion counts, beyond the style's own.
+    style_step = np.diff(style, axis=0)
+    still = np.broadcast_to(way[None] == 0.0, style_step.shape)
+    seed_back = np.where(still, np.abs(style_step),
+                         np.maximum(-way[None] * style_step, 0.0)) * float(own_turns)
 
     def cost(x: np.ndarray, mu: float) -> tuple[float, np.ndarray]:
         inner = x.reshape(shape)
@@ -195,8 +201,9 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         # a servo turned back farther than the style turns it: a back-and-forth on the way
         # (the B-spline turns back only where its control poses do)
         poly = np.concatenate([seed[:1], inner, seed[-1:]])
-        over = np.maximum(-way[None] * np.diff(poly, axis=0) - seed_back, 0.0)
-        gb = -2 * back_weight * scale * over * way[None]  # d/d(step)
+        step = np.diff(poly, axis=0)
+        over = np.maximum(np.where(still, np.abs(step), -way[None] * step) - seed_back, 0.0)
+        gb = 2 * back_weight * scale * over * np.where(still, np.sign(step), -way[None])
         g += gb[:-1] - gb[1:]
         back = back_weight * scale * float(np.sum(over * over))
         return (smooth + STYLE_WEIGHT * float(np.sum(dev * dev)) + mu * pv + back,
@@ -208,7 +215,7 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
     x = seed[1:-1].ravel().copy()
     need = accept_of(world, seed)
     rounds, margin, poses, worst = 0, -np.inf, seed, 0.0
-    for mu in PENALTIES:
+    for r, mu in enumerate(PENALTIES):
         rounds += 1
         res = minimize(cost, x, args=(mu,), jac=True, method="L-BFGS-B",
                        bounds=list(zip(lo, hi, strict=True)),
@@ -216,11 +223,17 @@ def _optimise_path(world: World, seed: np.ndarray, style: np.ndarray | None,
         x = res.x
         poses = knots(x)
         dense = spline_samples(poses)
-        margin = float(world.worst(dense).min())
+        last, margin = margin, float(world.worst(dense).min())
         worst = 0.0 if load is None else load.worst(model, dense)
         log.debug("optimise_path: mu=%g margin=%.4f load=%.3f (%s)", mu, margin, worst,
                   res.message)
         if margin >= need and (load is None or worst <= load.loads.pose_limit):
+            break
+        # Hopeless: even if every round left gained as much as this one did (they gain less:
+        # the penalty's pull saturates), the path would not clear. The later rounds cost the
+        # most (a stiffer problem), and a leg that fails here goes on to another seed or OMPL.
+        left = len(PENALTIES) - 1 - r
+        if r > 0 and margin + left * max(margin - last, 0.0) < need:
             break
     return PathResult(poses, margin, rounds, "spline", need,
                       load is None or worst <= load.loads.pose_limit)

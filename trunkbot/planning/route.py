@@ -53,6 +53,9 @@ class Request:
     # the servos' static load as a planning cost (`load_cost.Loads`; None: not planned for):
     # grasp poses ranked by it, paths bent below it
     loads: object = None
+    # legs already planned for this request (`phases._leg`: the way back to rest may plan
+    # the same legs again through another last stop)
+    legs: dict = field(default_factory=dict, repr=False)
 
 
 @dataclass
@@ -70,3 +73,7 @@ class Route:
     tried: list[str] = field(default_factory=list)
     reason: str | None = None  # why not, when reach_ok is False
     worlds: object = None  # phases.Worlds: what each stretch keeps clear of (optimised)
+    # the resting trunk within the clearance (not touching): its smallest clearance at rest
+    # (m) and what it is close to, in words; the feed moves clear first and settles back last
+    rest_clearance_m: float | None = None
+    rest_note: str = ""
