@@ -222,11 +222,13 @@ def test_food_beyond_the_old_distance_rule_plans_when_a_grasp_pose_exists():
 
 def test_the_40_x430_trunk_cannot_hold_itself_and_the_plan_says_so():
     """With the servo masses of config/thesis-x430.yaml, the gravity torque on the root and on
-    the first XL430s exceeds their stall torque in every feeding pose: the load check refuses."""
+    the first XL430s exceeds their stall torque in nearly every feeding pose (a nut out in
+    front here; close in and low the load-aware planner finds motions they hold): the load
+    check refuses."""
     x430 = trunkbot.load("trunkbot/data/thesis-x430.yaml").model
     with pytest.raises(PlanError, match=r"joint \d+ (head|pitch) servo must hold .* stall"):
-        plan_feed(x430, "nut", np.array([0.18, 0.12, -0.64]))
-    plan = plan_feed(x430, "nut", np.array([0.18, 0.12, -0.64]),
+        plan_feed(x430, "nut", np.array([0.3, 0.0, -0.5]))
+    plan = plan_feed(x430, "nut", np.array([0.3, 0.0, -0.5]),
                      options=FeedOptions(load_check="off"))
     assert plan.load.worst_fraction > 1.0 and not plan.load_ok
 

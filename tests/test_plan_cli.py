@@ -58,7 +58,8 @@ def test_human_output(capsys):
     (["plan", "nut", "--scene", "nope.yaml"], 2, "no such file"),
     (["plan", "apple", "--scene", "low-table"], 2, "the scene has no apple"),
     # the 40 x X430 trunk's servos cannot hold it (docs/building.md): refused, joint named
-    (["plan", "nut", "--at", "0.18", "0.12", "-0.64", "--config",
+    # (out in front: close in and low, the load-aware planner finds a motion they hold)
+    (["plan", "nut", "--at", "0.3", "0.0", "-0.5", "--config",
       "thesis-x430"], 3, "servo must hold"),
 ])
 def test_refusals_and_exit_codes(capsys, argv, code, message):
