@@ -370,4 +370,9 @@ def test_the_travel_bound_covers_how_far_the_flesh_moves_between_two_poses(model
         f = np.linspace(0.0, 1.0, 401)
         centres = np.stack([w.flesh.mix @ model.fk(a + t * (b - a)) for t in f])
         path = np.linalg.norm(np.diff(centres, axis=0), axis=2).sum(axis=0)
-        assert np.all(path <= bound + 1e-9)
+        assert np.all(path <= bound[:w.flesh.seg.size] + 1e-9)
+        if w.pads is not None:  # the gripper's pads: every corner of their box
+            poses = [model.pose(a + t * (b - a)) for t in f]
+            corners = np.stack([p.points[-1] + w.pad_corners @ p.frames[-1].T for p in poses])
+            path = np.linalg.norm(np.diff(corners, axis=0), axis=2).sum(axis=0)
+            assert np.all(path <= bound[w.pad_body] + 1e-9)

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import collision as co
-from .kinematics import points
+from . import pads as pd
+from .kinematics import frames_points
 from .spec import TrunkSpec
 
 VEL_TOL = 1.01  # finite differences of a correctly timed motion stay within the limit
@@ -31,7 +32,9 @@ class Check:
     velocity_fraction: float  # max |Δq/Δt| / limit over servos and cycles
     acceleration_fraction: float
     max_step_rad: float  # the largest change of one servo between two control cycles
-    clearance_m: dict[str, float]  # table, items, head, self, food (non-grasping flesh)
+    clearance_m: dict[str, float]  # table, items, head, self, food (non-grasping flesh),
+    # pads (the gripper's, to all but the food), pads_on_food (a pinch's to the table while
+    # its tip is within clearance_m of the food: only contact is a fault)
     where: dict[str, str]  # the time and phase of each worst clearance
     contact_press_m: float  # how far the grasping flesh presses into the food (< 0: into)
     clearance_needed_m: float
@@ -94,12 +97,26 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
             worst[name] = float(values[k])
             where[name] = f"t={t[k]:.2f} s ({_phase_at(phases, float(t[k]))})"
 
-    for s in range(0, ts.size, 400):  # chunks: bounded memory for long plans
-        tt = ts[s:s + 400]
-        c = fl.centres(points(spec, q[s:s + 400]))
+    for s in range(0, ts.size, 200):  # chunks: bounded memory for long plans
+        tt = ts[s:s + 200]
+        frames, pts = frames_points(spec, q[s:s + 200])
+        c = fl.centres(pts)
         for name, gap in co.env_gap(spec, fl, scene, c).items():
             note(name, gap.min(axis=1), tt)
         note("self", co.self_gap(fl, c), tt)
+        # the gripper's pads: the clearance from everything but the food; a pinch's pads
+        # only must not touch the table while its tip rests on the food (the food, not the
+        # servos, sets the tip's height there)
+        pads = pd.pad_gaps(spec, fl, scene, frames[:, -1], pts, c)
+        on_food = np.zeros(tt.size, dtype=bool)
+        if grasp == "pinch":
+            on_food = (np.linalg.norm(pts[:, -1] - scene.food, axis=1) - spec.radii[-1]
+                       - scene.food_radius) < spec.clearance_m
+        for name, gap in pads.items():
+            if name == "table":
+                note("pads_on_food", gap[on_food], tt[on_food])
+                gap = np.where(on_food, np.inf, gap)
+            note("pads", gap, tt)
         before = tt < grasp_t - 1e-9
         if before.any():
             fg = co.sphere_gap(c[before], fl.radius, scene.food, scene.food_radius)
@@ -114,7 +131,11 @@ def check(spec: TrunkSpec, times: np.ndarray, angles: np.ndarray, scene: co.Scen
     if acc_frac > ACC_TOL:
         out.faults.append(f"acceleration {acc_frac:.0%} of its limit at {acc_at}")
     for name, gap in worst.items():
-        if gap < need - 1e-6:
+        if name == "pads_on_food":
+            if gap < 0.0:
+                out.faults.append(f"the pads {-gap * 1000:.1f} mm into the table at "
+                                  f"{where[name]}")
+        elif gap < need - 1e-6:
             out.faults.append(f"{name} clearance {gap * 1000:.1f} mm < {need * 1000:.0f} mm "
                               f"at {where[name]}")
     return out

@@ -31,6 +31,7 @@ class TrunkSpec:
     rate_hz: float
     mouth: np.ndarray  # (3,) m
     rest: np.ndarray  # (N, 2) rad, the keyframes' rest pose
+    gripper_opening_m: float | None = None  # the tip gripper's pads fully open (None: none)
 
     @property
     def n(self) -> int:
@@ -64,6 +65,8 @@ def spec_from_config(cfg, rest: np.ndarray) -> TrunkSpec:
         rate_hz=float(cfg.bus.rate_hz),
         mouth=np.array(cfg.mouth_m, dtype=float),
         rest=np.array(rest, dtype=float),
+        gripper_opening_m=(None if getattr(cfg, "gripper", None) is None
+                           else float(cfg.gripper.opening_m)),
     )
 
 

@@ -12,20 +12,24 @@ from __future__ import annotations
 import numpy as np
 
 from . import collision as co
+from . import pads as pd
 from .kinematics import frames_points
 from .spec import TrunkSpec
 
 
 def rest_why_not(spec: TrunkSpec, scene: co.Scene) -> str:
-    """'' when the resting trunk is ``clearance_m`` clear of the table, the items, the head,
-    the food and itself; else what it is not clear of, and by how much."""
+    """'' when the resting trunk (its gripper's pads too, `pads`) is ``clearance_m`` clear of
+    the table, the items, the head, the food and itself; else what it is not clear of, and by
+    how much."""
     fl = co.flesh(spec)
-    _, pts = frames_points(spec, np.asarray(spec.rest, float)[None])
+    frames, pts = frames_points(spec, np.asarray(spec.rest, float)[None])
     c = fl.centres(pts)
     need = spec.clearance_m - 1e-6
     gaps = dict(co.env_gap(spec, fl, scene, c))
     gaps["food"] = co.sphere_gap(c, fl.radius, scene.food, scene.food_radius)
     gaps["self"] = co.self_gap(fl, c)[..., None]
+    for name, gap in pd.pad_gaps(spec, fl, scene, frames[:, -1], pts, c, food=True).items():
+        gaps[f"{name} (the gripper's pads)"] = gap
     for name, gap in gaps.items():
         worst = float(np.min(gap))
         if worst < need:

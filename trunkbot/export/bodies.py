@@ -20,6 +20,7 @@ import numpy as np
 
 from trunkbot.behaviors.load import segment_masses, servo_mass_kg
 from trunkbot.config import TrunkConfig
+from trunkbot.gripper_geometry import pad_geometry
 from trunkbot.model import base_rotation
 from trunkbot.sim.motor import MotorParams, motor_params
 
@@ -36,7 +37,8 @@ class Gripper:
     ``closed_rad`` the pads touch, at ``open_rad`` they are ``opening_m`` apart, linear in
     between (`trunkbot.config.GripperConfig`). The pads reach ``length_m`` beyond P_N along
     the segment: past the centre of a food the tip rests on (a pinch puts the tip's sphere on
-    top of the food), short of the table under it."""
+    top of the food), short of the table under it. Their dimensions are
+    `trunkbot.gripper_geometry`'s, which the planner's collision model reads too."""
 
     model: str
     mass_kg: float  # servo and fingers; the pads carry FINGER_MASS_SHARE of it
@@ -107,14 +109,15 @@ def trunk_bodies(cfg: TrunkConfig) -> TrunkBodies:
     g = getattr(cfg, "gripper", None)
     gripper = None
     if g is not None:
-        tip_r = float(radii[-1])
+        pads = pad_geometry(float(radii[-1]), float(g.opening_m))
         gripper = Gripper(model=str(g.model),
                           # the config's gripper mass (servo and fingers), as the load model
                           mass_kg=float(getattr(g, "mass_kg", servo_mass_kg(str(g.model)))),
                           open_rad=float(np.radians(g.open_deg)),
                           closed_rad=float(np.radians(g.closed_deg)),
-                          length_m=tip_r * 1.5, opening_m=float(g.opening_m),
-                          motor=motor_params(str(g.model)), pad_m=(tip_r, 0.004))
+                          length_m=pads.length_m, opening_m=pads.opening_m,
+                          motor=motor_params(str(g.model)),
+                          pad_m=(pads.depth_m, pads.thickness_m))
     return TrunkBodies(name=cfg.name, lengths=lengths, radii=radii,
                        base_position=np.asarray(cfg.base_position_m, dtype=float),
                        base_rotation=base_rotation(cfg.base_tilt_rad), masses=masses,

@@ -10,11 +10,21 @@ keep the sampled surface within about 1 % of the radius of the capsule's. Obstac
 - the trunk itself: pairs of samples far enough apart along the trunk (`Flesh.pairs`) that
   they only meet when the trunk folds back onto itself;
 - a held food: a sphere fixed in the holding segment's frame, against the table, the items
-  and the head.
+  and the head;
+- the gripper's pads (a config with ``gripper:``): the box they stay inside at any opening
+  (`trunkbot.gripper_geometry`), fixed to the last segment beyond P_N, against the table, the
+  items, the head and the flesh far enough back along the trunk (`World.pad_self`). Its table
+  distance is a lower bound from its corners (exact against the top; by the larger of the
+  distances to the top and to the edge's plane near the edge); its distance to a sphere is
+  exact (the sphere's centre clamped into the box).
 
 Every distance is checked against a *requirement*: ``clearance_m`` for everything, except the
 grasp's own contact (the grasping flesh may touch, and press `CONTACT_TOL_M` into, the food
-it grasps; the held food may still rest on the table while it is lifted).
+it grasps; the held food may still rest on the table while it is lifted; the pads' box is not
+checked against the food it grasps, nor against the held food: a pinch's pads surround it,
+a wrap's open pads go round it with the tip; a pinch's pads need only `PAD_TABLE_TOUCH_M`
+above the table from above the food to the lift: the tip rests on the food there, which sets
+its height).
 ``margin = distance − requirement``;
 a pose is clear when every margin is >= 0.
 """
@@ -26,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trunkbot.behaviors.foods import Table
+from trunkbot.gripper_geometry import pads_of
 from trunkbot.model import TrunkModel
 from trunkbot.planning import kinematics as kin
 
@@ -35,6 +46,7 @@ SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk 
 SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
 PAIR_SLACK = 0.5  # of each sample's half spacing: pairs this far inside SELF_ARC still count
 CHECK_TOL_M = 1e-4  # numerical slack of the final checks
+PAD_TABLE_TOUCH_M = 0.002  # a pinch's pads above the table while the tip rests on the food
 
 
 @dataclass(frozen=True)
@@ -158,6 +170,54 @@ def table_distance(table: Table, centres: np.ndarray) -> tuple[np.ndarray, np.nd
     return dist, grad
 
 
+def box_table(table: Table, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A lower bound (K,) on the signed distance from boxes of corners (K, 8, 3) to the table,
+    the corner that sets it (the mean of tied corners) (K, 3) and the bound's gradient there
+    (K, 3). Every point of a box is at least as far from the table as from the top's plane
+    or, with an edge, as the larger of that and its distance to the edge's plane (exact off
+    the edge's corner; inside: exact), and over a box each is smallest at a corner."""
+    def lowest(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # the smallest value and the mean of the corners that share it: a pose and its
+        # mirror image get mirrored gradients (an argmin would favour the first of a tie)
+        low = d.min(axis=1)
+        tied = d <= low[:, None] + 1e-12
+        return low, np.einsum("kv,kvj->kj", tied / tied.sum(axis=1, keepdims=True), corners)
+
+    dist, at = lowest(corners[..., 2] - table.top_z_m)
+    grad = np.zeros(at.shape)
+    grad[:, 2] = 1.0
+    if table.edge_x_m is not None:
+        dx, at_x = lowest(table.edge_x_m - corners[..., 0])
+        use = dx > dist
+        dist = np.where(use, dx, dist)
+        at = np.where(use[:, None], at_x, at)
+        grad[use] = [-1.0, 0.0, 0.0]
+    return dist, at, grad
+
+
+def box_points(frames: np.ndarray, centres: np.ndarray, half: np.ndarray, points: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Signed distances (K, M) from boxes (axes ``frames`` (K, 3, 3), ``centres`` (K, 3), half
+    sizes ``half`` (3,) in their frames) to points (K, M, 3) (< 0 inside), the boxes' nearest
+    points (K, M, 3) and the unit directions from there to the points (K, M, 3)."""
+    local = np.matmul(points - centres[:, None], frames)  # R^T (p − c), (K, M, 3)
+    near = np.clip(local, -half, half)
+    out = local - near
+    dist = np.sqrt(np.einsum("kmj,kmj->km", out, out))
+    u_local = out / np.maximum(dist, 1e-12)[..., None]
+    inside = dist <= 0.0
+    if inside.any():  # the point inside: the nearest face, and how deep
+        depth = half - np.abs(local[inside])
+        axis = np.argmin(depth, axis=-1)
+        dist[inside] = -depth.min(axis=-1)
+        u_local[inside] = (np.arange(3) == axis[:, None]) * np.where(local[inside] >= 0, 1.0,
+                                                                        -1.0)
+    back = frames.transpose(0, 2, 1)
+    unit = np.matmul(u_local, back)
+    nearest = centres[:, None] + np.matmul(near, back)
+    return dist, nearest, unit
+
+
 def mix(weights: np.ndarray, points: np.ndarray) -> np.ndarray:
     """weights (R, P) applied to each of K sets of points (K, P, 3): (K, R, 3). One matrix
     product over all K (a broadcast matmul makes K small ones, several times slower)."""
@@ -168,12 +228,15 @@ def mix(weights: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Margins:
-    """Margins of K poses: ``table`` (K, B), ``balls`` (K, B, M), ``self_`` (K, P), where B is
-    the number of bodies (the N+1 flesh spheres, then the held food if any)."""
+    """Margins of K poses: ``table`` (K, B), ``balls`` (K, B, M), ``self_`` (K, P),
+    ``pad_self`` (K, Q), where B is the number of bodies (the flesh samples, then the
+    gripper's pads if any, then the held food if any) and Q the flesh samples the pads keep
+    clear of (`World.pad_self`)."""
 
     table: np.ndarray
     balls: np.ndarray
     self_: np.ndarray
+    pad_self: np.ndarray | None = None
 
     def worst(self) -> np.ndarray:
         """The smallest margin of each pose (K,)."""
@@ -182,6 +245,8 @@ class Margins:
             parts.append(self.balls.min(axis=(1, 2)))
         if self.self_.size:
             parts.append(self.self_.min(axis=1))
+        if self.pad_self is not None and self.pad_self.size:
+            parts.append(self.pad_self.min(axis=1))
         return np.min(np.stack(parts), axis=0)
 
 
@@ -209,11 +274,16 @@ class World:
         self.flesh = fl
         self.pairs = fl.pairs
         ns = fl.seg.size
-        b = ns + (1 if self.held is not None else 0)
-        self.radii = np.concatenate([fl.radius, [self.held.radius] if self.held else []])
+        self.pads = pads_of(m.config) if hasattr(m, "config") else None
+        pad = self.pads is not None
+        self.pad_body = ns if pad else None  # the pads' index among the bodies
+        b = ns + int(pad) + (1 if self.held is not None else 0)
+        # the pads' box: a sphere body of radius 0 at its centre where a sphere is asked for
+        self.radii = np.concatenate([fl.radius, [0.0] if pad else [],
+                                     [self.held.radius] if self.held else []])
         self.centres_o = (np.array([x.centre for x in self.balls]).reshape(-1, 3))
         self.radii_o = np.array([x.radius for x in self.balls])
-        dip = np.concatenate([fl.dip, [0.0] if self.held else []])
+        dip = np.concatenate([fl.dip, [0.0] if pad else [], [0.0] if self.held else []])
         req_t = np.full(b, self.clearance)  # the table's top is a plane: no dip (see _evaluate)
         self.dip_t = dip
         req_b = np.repeat((self.clearance + dip)[:, None], len(self.balls), axis=1)
@@ -222,12 +292,29 @@ class World:
             contact = np.flatnonzero((fl.seg > cf) | ((fl.seg == cf) & (fl.frac > 0)))
             if self.food is not None:
                 req_b[contact, self.food] = -CONTACT_TOL_M
+            if pad and self.food is not None:  # the pads go round the food they grasp
+                req_b[ns, self.food] = -np.inf
+            if pad and self.contact_from >= m.n - 1:  # a pinch: the tip rests on the food
+                req_t[ns] = PAD_TABLE_TOUCH_M
         if self.held is not None and self.held_on_table:
             req_t[-1] = -TABLE_TOUCH_TOL_M
         req_t[0] = -np.inf  # P0 is fixed to the head: nothing the planner can change
         req_b[0] = -np.inf
         self.req_t, self.req_b = req_t, req_b
         self.req_p = self.clearance + fl.dip[self.pairs[:, 0]] + fl.dip[self.pairs[:, 1]]
+        if pad:
+            # the flesh far enough back along the trunk that the pads meet it only when the
+            # trunk curls back onto its tip (the rule of `flesh`'s pairs, with the tip's radius)
+            self.pad_self = np.flatnonzero(
+                fl.arc[-1] - fl.arc > SELF_ARC * (fl.radius + m.radii[-1]))
+            self.req_q = self.clearance + fl.dip[self.pad_self]
+            self.pad_corners = self.pads.envelope_corners_m()
+            self.pad_centre = self.pads.envelope_centre_m
+            self.pad_half = self.pads.envelope_half_m
+            self.pad_reach = float(np.linalg.norm(self.pad_corners, axis=1).max())
+        else:
+            self.pad_self = np.zeros(0, dtype=int)
+            self.req_q = np.zeros(0)
         # the pairs' centre differences straight from the points: (P, N+1), one product
         self.pair_mix = fl.mix[self.pairs[:, 0]] - fl.mix[self.pairs[:, 1]]
         self.pair_radii = fl.radius[self.pairs[:, 0]] + fl.radius[self.pairs[:, 1]]
@@ -241,12 +328,14 @@ class World:
     # -- evaluation -------------------------------------------------------------------------
 
     def bodies(self, c: kin.Chain) -> np.ndarray:
-        """Centres (K, B, 3): the flesh samples, then the held food if any."""
-        flesh_c = mix(self.flesh.mix, c.points)
-        if self.held is None:
-            return flesh_c
-        food = kin.attached(c, self.held.hold - 1, self.held.offset)
-        return np.concatenate([flesh_c, food[:, None]], axis=1)
+        """Centres (K, B, 3): the flesh samples, then the pads' box if any, then the held food
+        if any."""
+        parts = [mix(self.flesh.mix, c.points)]
+        if self.pads is not None:
+            parts.append(kin.attached(c, self.model.n - 1, self.pad_centre)[:, None])
+        if self.held is not None:
+            parts.append(kin.attached(c, self.held.hold - 1, self.held.offset)[:, None])
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def margins(self, angles: np.ndarray) -> Margins:
         """Margins of poses (K, N, 2)."""
@@ -259,16 +348,41 @@ class World:
         """Σ max(0, buffer − margin)² over every pose and pair, and its gradient (K, N, 2)."""
         c = kin.chain(self.model, angles)
         _, parts, bodies = self._evaluate(c, grads=True, buffer=buffer)
-        value, (g_bodies, g_pairs) = parts
+        value, (g_bodies, g_pairs, g_pads) = parts
         ns = self.flesh.seg.size
         extra = None if self.held is None else (bodies[:, -1], g_bodies[:, -1])
         g_points = mix(self.flesh.mix.T, g_bodies[:, :ns])
         if g_pairs is not None:
             g_points += mix(self.pair_mix.T, g_pairs)
+        torque = None
+        if g_pads is not None:
+            # points of the pads' box (K, E, 3) with gradients: moved by every joint, as P_N,
+            # plus the turn of the last segment about it
+            at, g_at = g_pads
+            g_points[:, -1] += g_at.sum(axis=1)
+            torque = kin.cross(at - c.points[:, -1:], g_at).sum(axis=1)
         grad = kin.backprop(c, g_points,
                             *(extra if extra else (None, None)),
                             extra_segment=(self.held.hold - 1) if self.held else 0)
+        if torque is not None:
+            grad += np.einsum("knaj,kj->kna", c.axes, torque)
         return value, grad
+
+    def _pads(self, c: kin.Chain, bodies: np.ndarray) -> dict[str, np.ndarray]:
+        """The pads' box against the table, the balls and the flesh of `pad_self` (K poses):
+        distances (before requirements), nearest box points and gradient directions."""
+        frames, centre = c.frames[:, -1], bodies[:, self.pad_body]
+        corners = c.points[:, -1, None] + np.einsum("kij,vj->kvi", frames, self.pad_corners)
+        out: dict[str, np.ndarray] = {}
+        out["t"], out["t_at"], out["t_grad"] = box_table(self.table, corners)
+        # the balls and the bodies in one call (fewer, larger array operations)
+        m = len(self.balls)
+        others = np.concatenate([np.broadcast_to(self.centres_o, (c.points.shape[0], m, 3)),
+                                 bodies[:, self.pad_self]], axis=1)
+        dist, near, unit = box_points(frames, centre, self.pad_half, others)
+        out["b"], out["b_at"], out["b_unit"] = dist[:, :m], near[:, :m], unit[:, :m]
+        out["q"], out["q_at"], out["q_unit"] = dist[:, m:], near[:, m:], unit[:, m:]
+        return out
 
     def _evaluate(self, c: kin.Chain, grads: bool, buffer: float = 0.0
                   ) -> tuple[Margins, tuple[float, tuple[np.ndarray, np.ndarray | None]],
@@ -292,9 +406,16 @@ class World:
         dp = mix(self.pair_mix, c.points)  # (K, P, 3)
         lp = np.sqrt(np.einsum("kpj,kpj->kp", dp, dp))
         mp = lp - self.pair_radii - self.req_p
-        margins = Margins(mt, mb, mp)
+        mq = None
+        if self.pads is not None:  # the pads' box: its own distances in place of a sphere's
+            pb, pads = self.pad_body, self._pads(c, bodies)
+            mt[:, pb] = pads["t"] - self.req_t[pb]
+            if self.balls:
+                mb[:, pb] = pads["b"] - self.radii_o[None] - self.req_b[pb][None]
+            mq = pads["q"] - self.radii[self.pad_self] - self.req_q
+        margins = Margins(mt, mb, mp, mq)
         if not grads:
-            return margins, (0.0, (np.empty(0), None)), bodies
+            return margins, (0.0, (np.empty(0), None, None)), bodies
         g = np.zeros(bodies.shape)
         ht = np.maximum(buffer - mt, 0.0)  # hinges
         ht[~np.isfinite(ht)] = 0.0
@@ -311,12 +432,31 @@ class World:
             hp = np.maximum(buffer - mp, 0.0)
             value += float(np.sum(hp * hp))
             gp = (-2 * hp / np.maximum(lp, 1e-12))[..., None] * dp
-        return margins, (value, (g, gp)), bodies
+        g_pads = None
+        if self.pads is not None:
+            g[:, pb] = 0.0  # the box's gradients act at its own points (g_pads)
+            at = [pads["t_at"][:, None]]
+            g_at = [-2 * ht[:, pb, None, None] * pads["t_grad"][:, None]]
+            if self.balls:
+                at.append(pads["b_at"])
+                g_at.append(2 * hb[:, pb, :, None] * pads["b_unit"])
+            if mq is not None and mq.size:
+                hq = np.maximum(buffer - mq, 0.0)
+                value += float(np.sum(hq * hq))
+                g[:, self.pad_self] -= 2 * hq[..., None] * pads["q_unit"]
+                at.append(pads["q_at"])
+                g_at.append(2 * hq[..., None] * pads["q_unit"])
+            g_pads = (np.concatenate(at, axis=1), np.concatenate(g_at, axis=1))
+        return margins, (value, (g, gp, g_pads)), bodies
 
     def margin_rows(self, angle: np.ndarray) -> np.ndarray:
-        """Every margin of one pose (N, 2), flattened: table (B), balls (B·M), self (P)."""
+        """Every margin of one pose (N, 2), flattened: table (B), balls (B·M), self (P), the
+        pads against the flesh (Q)."""
         m = self.margins(angle[None])
-        return np.concatenate([m.table[0], m.balls[0].ravel(), m.self_[0]])
+        rows = [m.table[0], m.balls[0].ravel(), m.self_[0]]
+        if m.pad_self is not None:
+            rows.append(m.pad_self[0])
+        return np.concatenate(rows)
 
     def margin_jacobian(self, angle: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """d margin / dq (R, 2N) of the ``rows`` of `margin_rows` (infinite rows: zero)."""
@@ -330,6 +470,9 @@ class World:
         if self.held is not None:
             jh = kin.point_jacobians(c, bodies[-1:], np.array([self.held.hold - 1]))
             jb = np.concatenate([jb, jh])
+        ns = self.flesh.seg.size
+        if self.pads is not None:  # the box's own rows are set below; a zero row here
+            jb = np.concatenate([jb[:ns], np.zeros((1, *jb.shape[1:])), jb[ns:]])
         _, gt = table_distance(self.table, bodies)  # (B, 3)
         r = np.asarray(rows, dtype=int)
         out = np.zeros((r.size, jb.shape[2]))
@@ -341,13 +484,34 @@ class World:
             diff = bodies[bi] - self.centres_o[oi]
             u = diff / np.maximum(np.linalg.norm(diff, axis=1), 1e-12)[:, None]
             out[b] = np.einsum("rj,rjd->rd", u, jb[bi])
-        p = r >= nb + nb * nm
+        np_ = len(self.pairs)
+        p = (r >= nb + nb * nm) & (r < nb + nb * nm + np_)
         if p.any():
             pk = r[p] - nb - nb * nm
             pi, pj = self.pairs[pk, 0], self.pairs[pk, 1]
             d = bodies[pi] - bodies[pj]
             u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
             out[p] = np.einsum("rj,rjd->rd", u, jb[pi] - jb[pj])
+        if self.pads is not None:
+            pb, pads = self.pad_body, self._pads(c, bodies[None])
+            last = np.array([self.model.n - 1])
+
+            def jac(at: np.ndarray) -> np.ndarray:  # d point / dq (G, 3, 2N), on the box
+                return kin.point_jacobians(c, at, np.repeat(last, at.shape[0]))
+
+            t = np.flatnonzero(r == pb)
+            if t.size:
+                out[t] = pads["t_grad"][0] @ jac(pads["t_at"])[0]
+            b = np.flatnonzero((r >= nb) & (r < nb + nb * nm) & ((r - nb) // max(nm, 1) == pb))
+            if b.size:
+                oi = r[b] - nb - pb * nm
+                out[b] = -np.einsum("rj,rjd->rd", pads["b_unit"][0, oi], jac(pads["b_at"][0, oi]))
+            q = np.flatnonzero(r >= nb + nb * nm + np_)
+            if q.size:
+                qi = r[q] - nb - nb * nm - np_
+                u = pads["q_unit"][0, qi]
+                out[q] = np.einsum("rj,rjd->rd", u, jb[self.pad_self[qi]]
+                                   - jac(pads["q_at"][0, qi]))
         return out
 
     # -- between poses ----------------------------------------------------------------------
@@ -358,6 +522,9 @@ class World:
         m, fl = self.model, self.flesh
         arc_p = np.concatenate([[0.0], np.cumsum(m.lengths)])[:-1]  # (N,) P_i's arc
         arcs, segs = fl.arc, np.minimum(fl.seg, m.n - 1)
+        if self.pads is not None:  # every point of the box within pad_reach of P_N
+            arcs = np.append(arcs, fl.arc[-1] + self.pad_reach)
+            segs = np.append(segs, m.n - 1)
         if self.held is not None:
             h = self.held
             arcs = np.append(arcs, arc_p[h.hold - 1] + m.lengths[h.hold - 1]
@@ -384,11 +551,15 @@ class World:
         if m0.self_.size:
             tp = travel[:, self.pairs[:, 0]] + travel[:, self.pairs[:, 1]]
             parts.append(((m0.self_ + m1.self_ - tp) / 2).min(axis=1))
+        if m0.pad_self is not None and m0.pad_self.size and m1.pad_self is not None:
+            tq = travel[:, self.pad_body, None] + travel[:, self.pad_self]
+            parts.append(((m0.pad_self + m1.pad_self - tq) / 2).min(axis=1))
         return np.min(np.stack(parts), axis=0)
 
     def take(self, m: Margins, rows: np.ndarray) -> Margins:
         """The margins of poses ``rows`` of ``m``."""
-        return Margins(m.table[rows], m.balls[rows], m.self_[rows])
+        return Margins(m.table[rows], m.balls[rows], m.self_[rows],
+                       None if m.pad_self is None else m.pad_self[rows])
 
     # -- reports ----------------------------------------------------------------------------
 
@@ -415,6 +586,8 @@ class World:
         ns = self.flesh.seg.size
 
         def body(k: int) -> str:
+            if k == self.pad_body:
+                return "the gripper's pads"
             return "the held food" if k >= ns else self.flesh.name(k)
 
         cands = [(float(m.table[0].min()), body(int(np.argmin(m.table[0]))), "the table")]
@@ -425,4 +598,9 @@ class World:
             p = int(np.argmin(m.self_[0]))
             a, b = (self.flesh.name(int(x)) for x in self.pairs[p])
             cands.append((float(m.self_[0, p]), a, f"{b} (the trunk itself)"))
+        if m.pad_self is not None and m.pad_self.size:
+            q = int(np.argmin(m.pad_self[0]))
+            what = int(self.pad_self[q])
+            cands.append((float(m.pad_self[0, q]), "the gripper's pads",
+                          body(what) + ("" if what >= ns else " (the trunk itself)")))
         return min(cands)
