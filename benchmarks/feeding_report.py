@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 
-CLEARANCE_KINDS = ("table", "items", "head", "self", "food")
+CLEARANCE_KINDS = ("table", "items", "head", "self", "food", "pads", "pads_on_food")
 
 
 def key_of(p: dict) -> str:
@@ -122,7 +122,9 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
         "pose. "
         "*Clean* = plans the checker finds no fault in: no flesh closer than the trunk's "
         "`planning.clearance_m` (10 mm when absent) to the table, other items, the head, "
-        "itself or (before the grasp, except the grasping flesh) the food; within joint, "
+        "itself or (before the grasp, except the grasping flesh) the food; the gripper's "
+        "pads (where the config has one) as far from all but the food, except a pinch's "
+        "while its tip is on the food (`pads_on_food`: no contact with the table); within joint, "
         "velocity and acceleration limits at every 100 Hz control cycle.",
         "",
     ]
