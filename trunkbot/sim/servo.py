@@ -64,15 +64,12 @@ from trunkbot.sim.motion_profile import advance_to_position, advance_velocity, t
 from trunkbot.sim.plant import Plant
 from trunkbot.sim.present import present_block, register_snapshot
 from trunkbot.sim.protocol import ErrorCode
-from trunkbot.sim.write_rules import limit_names, registers_covering
+from trunkbot.sim.write_rules import check_value, registers_covering, write_plan
 
 # pulses/s for one unit of velocity, pulses/s^2 for one unit of profile acceleration
 PULSES_PER_S_PER_VELOCITY_UNIT = VELOCITY_UNIT_RPM * TICKS_PER_TURN / 60.0
 PULSES_PER_S2_PER_ACCEL_UNIT = ACCELERATION_UNIT_RPM2 * TICKS_PER_TURN / 3600.0
 
-GOAL_REGISTERS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
-_GOAL_REGISTERS = frozenset(GOAL_REGISTERS)
-EXTENDED_POSITION_RANGE = 1_048_575
 _POSITION_MODES = (OperatingMode.POSITION, OperatingMode.EXTENDED_POSITION,
                    OperatingMode.CURRENT_BASED_POSITION)
 _IN_POSITION_WINDOW = 1.0  # pulses
@@ -126,6 +123,7 @@ class EmulatedServo:
         self._readers = {r.name: (r.layout.unpack_from, r.address) for r in spec.registers}
         self._present = present_block(spec)
         self._covering: dict[tuple[int, int], tuple[list[Register], int]] = {}
+        self._write_plans: dict[tuple[int, int], tuple[int | None, bool, bool, bool]] = {}
         self.plugged = True
         self.external_torque_nm = 0.0  # a load a test or a scene applies (gravity, a hand)
         self.temperature_c = temperature_c
@@ -156,6 +154,10 @@ class EmulatedServo:
         # what the profile generator reads at every step, in one struct call
         self._profile_registers = register_snapshot(
             spec, ("Profile Velocity", "Profile Acceleration", "Goal Position"))
+        snap = self._profile_registers  # read at every motion update: the struct call itself
+        self._profile_read = (snap.layout.unpack_from, snap.start, snap.order)
+        self._bus_watchdog = self._readers["Bus Watchdog"]
+        self._velocity_limit = self._readers["Velocity Limit"]
         self._factory_reset_eeprom(keep_id=False, keep_baud=False)
         baud_value = baud_to_value(baud)
         if baud_value > (spec.register("Baud Rate").max or 0):
@@ -261,16 +263,20 @@ class EmulatedServo:
     # ------------------------------------------------------------------ instructions
     def note_instruction(self) -> None:
         """An instruction packet for this servo arrived: feeds the Bus Watchdog."""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         self._last_instruction_t = self.clock.now()
 
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         """(error, data) of a READ; data is empty on error."""
         if length < 1 or address < 0 or address + length > self.spec.table_size:
             return ErrorCode.ACCESS, b""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         if self._present_stale:
             self._refresh_present()
+        if not self._indirect or address + length <= self._indirect_lo:
+            return ErrorCode.NONE, bytes(self.memory[address: address + length])
         data = bytearray(self.memory[address: address + length])
         if self._indirect and address + length > self._indirect_lo:
             for i in range(length):
@@ -298,24 +304,32 @@ class EmulatedServo:
 
     def write(self, address: int, data: bytes) -> int:
         """Apply a WRITE; returns the error code (nothing is written on error)."""
-        self.update()
+        if self.clock.now() > self._t:
+            self.update()
         error = self.check_write(address, data)
         end = address + len(data)
-        goal = self._goal_position
-        if goal.address >= address and goal.end <= end:
-            ticks = goal.layout.unpack_from(data, goal.address - address)[0]
+        plan = self._write_plans.get((address, end))
+        if plan is None:
+            plan = self._write_plans[(address, end)] = write_plan(self, address, end)
+        goal_at, homing, indirect, plain = plan
+        if goal_at is not None:
+            ticks = self._goal_position.layout.unpack_from(data, goal_at)[0]
             if self.on_goal is not None:
                 self.on_goal(self, self.clock.now(), ticks, error == ErrorCode.NONE)
         if error:
             return error
         mem = self.memory
+        if plain:  # a goal, a gain...: of `_after_write` only the Present* and plant part
+            mem[address:end] = data
+            self._present_stale = True
+            if self.plant is not None:
+                self.plant.sync(self._t, force=True)
+            return ErrorCode.NONE
         before_torque = mem[self._at.torque_enable] == 1
         before_mode = mem[self._at.operating_mode]
-        offset = self._homing_offset
-        before_offset = (self._raw("Homing Offset")
-                         if address < offset.end and end > offset.address else None)
+        before_offset = self._raw("Homing Offset") if homing else None
         mem[address:end] = data
-        if self._indirect and self._indirect_lo < end and address <= self._indirect_hi:
+        if indirect:
             # the write reaches an Indirect Data byte
             for i, b in enumerate(data):
                 target = self._indirect_target(address + i)
@@ -394,36 +408,7 @@ class EmulatedServo:
         return found
 
     def _check_one(self, reg: Register, value: int, new: dict[str, int]) -> int:
-        # in the e-manual's order; the cheap tests first within each (this runs for every goal)
-        if reg.access != "RW":
-            return ErrorCode.ACCESS
-        mem, at = self.memory, self._at
-        if reg.area == "EEPROM" and mem[at.torque_enable] == 1:
-            return ErrorCode.ACCESS
-        name = reg.name
-        if name in _GOAL_REGISTERS and self._raw("Bus Watchdog") == -1:
-            return ErrorCode.DATA_RANGE
-        if reg.allowed is not None and value not in reg.allowed:
-            return ErrorCode.DATA_RANGE
-        if value == -1 and name == "Bus Watchdog":
-            return ErrorCode.DATA_RANGE
-        if value == 1 and name == "Torque Enable" and mem[at.hardware_error]:
-            return ErrorCode.RESULT_FAIL  # shut down: only REBOOT re-arms the motor
-        if name == "Goal Position":
-            if not -EXTENDED_POSITION_RANGE <= value <= EXTENDED_POSITION_RANGE:
-                return ErrorCode.DATA_RANGE
-            mode = new["Operating Mode"] if "Operating Mode" in new else mem[at.operating_mode]
-            if mode != OperatingMode.POSITION:
-                return ErrorCode.NONE  # extended/current-based/other modes: no position limits
-        elif reg.min is not None and reg.max is not None and not reg.min <= value <= reg.max:
-            return ErrorCode.DATA_RANGE
-        if reg.limits is not None:
-            (lo_name, lo_negated), (hi_name, hi_negated) = limit_names(reg.limits)
-            lo = new[lo_name] if lo_name in new else self._raw(lo_name)
-            hi = new[hi_name] if hi_name in new else self._raw(hi_name)
-            if not (-lo if lo_negated else lo) <= value <= (-hi if hi_negated else hi):
-                return ErrorCode.DATA_LIMIT
-        return ErrorCode.NONE
+        return check_value(self, reg, value, new)
 
     def _indirect_target(self, address: int) -> int | None:
         pointer = self._indirect.get(address)
@@ -435,18 +420,19 @@ class EmulatedServo:
     def _after_write(self, before_torque: bool, before_mode: int, before_offset: int | None
                      ) -> None:
         offset = self._raw("Homing Offset") if before_offset is not None else None
-        if offset is not None and offset != before_offset:
+        if offset is not None and offset != before_offset:  # (None: not written)
             # Present Position = actual position + Homing Offset: the horn stays put, the
             # number that describes it moves
             self._pos += offset - before_offset
             self.set("Goal Position", round(self._pos))
-        if self.torque_on and not before_torque:
+        torque_on = self.memory[self._at.torque_enable] == 1
+        if torque_on and not before_torque:
             # hold where the horn is: Goal Position <- Present Position
             self.set("Goal Position", round(self._pos))
             self._planned_goal = None
             self._vel = 0.0
             self._last_instruction_t = self.clock.now()
-        elif not self.torque_on and before_torque:
+        elif not torque_on and before_torque:
             self._torque_off()
         if self.memory[self._at.operating_mode] != before_mode:
             self.set("Goal Position", round(self._pos))
@@ -468,14 +454,21 @@ class EmulatedServo:
         now = self.clock.now() if now is None else now
         if now <= self._t:
             return
-        deadline = self._watchdog_deadline()
-        if deadline is not None and deadline <= now:
-            if deadline > self._t:
-                self._integrate(deadline - self._t)
-                self._t = deadline
-            self._watchdog_expire()
+        mem = self.memory
+        if mem[self._at.torque_enable] == 1:  # `_watchdog_deadline`, inline: every packet
+            read, address = self._bus_watchdog
+            wd = read(mem, address)[0]
+            deadline = self._last_instruction_t + wd * BUS_WATCHDOG_UNIT_S
+            if wd >= 1 and deadline <= now:
+                if deadline > self._t:
+                    self._integrate(deadline - self._t)
+                    self._t = deadline
+                self._watchdog_expire()
         self._integrate(now - self._t)
-        self._check_overload(now - self._t)
+        if self.external_torque_nm:
+            self._check_overload(now - self._t)
+        else:
+            self._overloaded_s = 0.0
         self._t = now
         self._present_stale = True
         if self.plant is not None and self.plant.follows_clock:
@@ -535,8 +528,18 @@ class EmulatedServo:
             self._acc = 0.0
             return
         if mode in _POSITION_MODES:
-            profile_v, profile_a, target = self._profile_registers.read(self.memory)
-            vmax, accel = self._profile_limits(target, profile_v, profile_a)
+            mem = self.memory
+            unpack, start, (v_at, a_at, goal_at) = self._profile_read
+            values = unpack(mem, start)
+            profile_v, profile_a, target = values[v_at], values[a_at], values[goal_at]
+            if mem[self._at.drive_mode] & 0x04:  # time-based profile
+                vmax, accel = self._profile_limits(target, profile_v, profile_a)
+            else:  # `_profile_limits`, inline: this runs for every servo at every packet
+                read, address = self._velocity_limit
+                vel_limit = read(mem, address)[0] * PULSES_PER_S_PER_VELOCITY_UNIT
+                vmax = vel_limit if profile_v == 0 else min(
+                    profile_v * PULSES_PER_S_PER_VELOCITY_UNIT, vel_limit)
+                accel = math.inf if profile_a == 0 else profile_a * PULSES_PER_S2_PER_ACCEL_UNIT
             if target != self._planned_goal:
                 self._profile_type = self._classify_profile(target, vmax, accel, profile_v)
                 self._planned_goal = target
