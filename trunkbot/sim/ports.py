@@ -26,6 +26,7 @@ import errno
 import fcntl
 import os
 import select
+import signal
 import struct
 import termios
 import threading
@@ -175,11 +176,14 @@ class VirtualBus:
                 continue
         if data:
             self.bytes_in += len(data)
-            try:
-                self._answer(bytes(data))
-            except BaseException as exc:  # as from the thread: surfaced through .error too
-                self.error = exc
-                raise
+            # a Ctrl-C waits until the servos have handled the packet, as with a thread (the
+            # client's own code takes it): never half a Sync Write, never half a physics step
+            with _sigint_after():
+                try:
+                    self._answer(bytes(data))
+                except BaseException as exc:  # as from the thread: surfaced through .error
+                    self.error = exc
+                    raise
 
     def flush(self) -> None:
         """Pumped mode: write what the pty had no room for (the client is reading now)."""
@@ -244,6 +248,24 @@ class VirtualBus:
                 return  # nobody reads the slave: the bytes are lost, as on an open line
             self.bytes_out += n
             view = view[n:]
+
+
+@contextlib.contextmanager
+def _sigint_after() -> Iterator[None]:
+    """SIGINTs that arrive inside are handled (by the handler in place) once it is left.
+    Python runs signal handlers in the main thread only: elsewhere nothing to defer."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is None):  # None: a handler not from Python
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        for signum in caught:
+            signal.raise_signal(signum)
 
 
 def sleep_until(deadline: float) -> None:
