@@ -52,7 +52,7 @@ from trunkbot.planning.ik_poses import (
     plan_wrap,
 )
 from trunkbot.planning.route import SCENES, Part, Request, Route
-from trunkbot.planning.stops import held_still, swings, unturned
+from trunkbot.planning.stops import held_still, swing_less, unturned
 
 log = logging.getLogger(__name__)
 
@@ -616,17 +616,10 @@ def _build_route(req: Request) -> Route:
     for scene, world, start, stops, holds in ((1, worlds.carry, q_lift, to_mouth, carrying),
                                               (2, worlds.back, q_mouth, to_rest, req.holds)):
         legs = _through(req, world, start, stops, SCENES[scene], tried, holds)
-        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None and swings(
-                [leg for _, leg in legs]) and any(
-                not np.array_equal(a, b) for a, b in zip(kposes, raw_kposes, strict=True)):
-            # a keyframe servo made to wait can make a leg's curve swing another servo
-            # (the blend moves a joint's two servos together): the thesis's keyframes then,
-            # if their legs swing less
-            raw = _through(req, world, start, list(zip(names, raw_kposes, strict=True)),
-                           SCENES[scene], [], holds)
-            if raw is not None and swings([leg for _, leg in raw]) < swings(
-                    [leg for _, leg in legs]):
-                legs = raw
+        if scene == 1 and req.mouth_mode == "keyframes" and legs is not None:
+            legs = swing_less(legs, kposes, raw_kposes, lambda: _through(
+                req, worlds.carry, q_lift, list(zip(names, raw_kposes, strict=True)),
+                SCENES[1], [], carrying))
         if legs is None and scene == 2:
             legs = _back_the_way_it_came(req, world, start, stops, q_above, approach, tried)
         if legs is None:

@@ -17,6 +17,8 @@ leave the pose clear.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from trunkbot.planning import timing
@@ -97,3 +99,21 @@ def _swings(part: Part) -> bool:
         if np.any((runs[:-1] > WIGGLE_RAD) & (runs[1:] > WIGGLE_RAD)):
             return True
     return False
+
+
+Legs = list[tuple[tuple[str, np.ndarray], Part]]
+
+
+def swing_less(legs: Legs, kposes: list[np.ndarray], raw: list[np.ndarray],
+               replan: Callable[[], Legs | None]) -> Legs:
+    """The legs to the mouth through the `unturned` keyframes ``kposes``, or, when a leg's
+    curve swings a servo back and forth (a joint's two servos move together in the blend: one
+    made to wait can make its partner swing), the legs through the thesis's own keyframes
+    ``raw`` (``replan``) if fewer of those swing."""
+    if all(np.array_equal(a, b) for a, b in zip(kposes, raw, strict=True)):
+        return legs
+    n = swings([leg for _, leg in legs])
+    if not n:
+        return legs
+    other = replan()
+    return other if other is not None and swings([leg for _, leg in other]) < n else legs
