@@ -154,6 +154,8 @@ PADS_CHANGED = pytest.mark.xfail(strict=True, reason="the pads kept clear of the
 
 
 @pytest.mark.parametrize(("trunk", "kind", "at"), [
+    # the apple's wrap as the grasp search found it with one weak pull: its lift (IK poses
+    # along the line) turned a servo back just before the stop
     ("thesis", "nut", (0.33, 0.05, -0.62)), ("thesis", "apple", (0.5, -0.2, -0.37)),
     pytest.param("thesis", "carrot", (0.47, -0.08, -0.65), marks=PADS_CHANGED),
     ("prototype8", "banana", (0.22, 0.0, -0.25)),
