@@ -1,8 +1,8 @@
 """The trunk's flesh against the world: signed distances and their gradients.
 
-The flesh is a tapered capsule along every segment P_i -> P_(i+1), its radius running from w_i
-to w_(i+1) (THESIS.md §3), sampled by spheres (`Flesh`): P_i itself and, between, as many as
-keep the sampled surface within about 1 % of the radius of the capsule's. Obstacles:
+The flesh is a tapered capsule along every segment P_i -> P_(i+1), sampled by spheres
+(`trunkbot.planning.flesh`); the distance primitives are in `trunkbot.planning.distances`.
+Obstacles:
 
 - the table: the block ``x >= edge_x_m, z <= top_z_m`` (a floor: ``z <= top``);
 - spheres: the scene's other items, the food before it is grasped, the elephant's head/body
@@ -39,12 +39,11 @@ from trunkbot.behaviors.foods import Table
 from trunkbot.gripper_geometry import pads_of
 from trunkbot.model import TrunkModel
 from trunkbot.planning import kinematics as kin
+from trunkbot.planning.distances import box_points, box_table, mix, table_distance
+from trunkbot.planning.flesh import SELF_ARC, flesh_of
 
 CONTACT_TOL_M = 0.003  # a grasping sphere may press this far into its food (soft flesh)
 TABLE_TOUCH_TOL_M = 0.001  # the held food may sink this far into the table as it is lifted
-SELF_ARC = 1.5  # samples more than this many (r_a + r_b) apart along the trunk may not touch
-SAMPLE_SPACING = 0.5  # flesh samples at most this many times the smaller radius apart
-PAIR_SLACK = 0.5  # of each sample's half spacing: pairs this far inside SELF_ARC still count
 CHECK_TOL_M = 1e-4  # numerical slack of the final checks
 PAD_TABLE_TOUCH_M = 0.002  # a pinch's pads above the table while the tip rests on the food
 
@@ -65,165 +64,6 @@ class Held:
     hold: int
     offset: np.ndarray
     radius: float
-
-
-@dataclass(frozen=True)
-class Flesh:
-    """Sample spheres of the trunk's flesh: ``seg`` (S,) the segment of each (N: the tip),
-    ``frac`` (S,) how far along it, ``radius`` (S,) m, ``arc`` (S,) m from P0, ``mix``
-    (S, N+1): sample centres = mix @ points; ``pairs`` (P, 2) samples that may not touch;
-    ``dip`` (S,) m: how far the capsule's surface can reach beyond the union of the sample
-    spheres near each sample (`sampling_dip`), added to every requirement so that a sampled
-    margin >= 0 holds for the whole capsule."""
-
-    seg: np.ndarray
-    frac: np.ndarray
-    radius: np.ndarray
-    arc: np.ndarray
-    mix: np.ndarray
-    pairs: np.ndarray
-    dip: np.ndarray
-
-    def first_of(self, point: int) -> int:
-        """The index of the sample at P_point."""
-        return int(np.flatnonzero((self.seg == point) & (self.frac == 0.0))[0])
-
-    def name(self, s: int) -> str:
-        i, f = int(self.seg[s]), float(self.frac[s])
-        return f"P{i}" if f == 0.0 else f"the flesh between P{i} and P{i + 1}"
-
-
-def sampling_dip(r0: float, r1: float, h: float) -> float:
-    """How far (m) the tapered capsule between two sample spheres of radii r0, r1 whose
-    centres are h apart reaches beyond the two spheres: at axial offset u from the first
-    centre its radius is r0 + (r1 − r0) u / h, and the nearer sphere covers
-    sqrt(r² − d²) of it there (evaluated finely, the largest shortfall)."""
-    u = np.linspace(0.0, h, 65)
-    r = r0 + (r1 - r0) * u / h
-    cover = np.maximum(np.sqrt(np.maximum(r0 * r0 - u * u, 0.0)),
-                       np.sqrt(np.maximum(r1 * r1 - (h - u) ** 2, 0.0)))
-    return float(max(0.0, (r - cover).max()))
-
-
-def flesh(model: TrunkModel) -> Flesh:
-    w, ll, n = model.radii, model.lengths, model.n
-    k = max(1, max(int(np.ceil(ll[i] / (SAMPLE_SPACING * min(w[i], w[i + 1]))))
-                   for i in range(n)))
-    seg = np.append(np.repeat(np.arange(n), k), n)
-    frac = np.append(np.tile(np.arange(k) / k, n), 0.0)
-    i = np.minimum(seg, n - 1)
-    f = np.where(seg >= n, 1.0, frac)
-    mix = np.zeros((seg.size, n + 1))
-    mix[np.arange(seg.size), i] = 1 - f
-    mix[np.arange(seg.size), i + 1] += f
-    radius = mix @ w
-    arc = mix @ np.concatenate([[0.0], np.cumsum(ll)])
-    # the spacing of the samples around each one, and the capsule's reach beyond them
-    gaps = np.diff(arc)
-    dips = np.array([sampling_dip(radius[j], radius[j + 1], gaps[j]) for j in range(gaps.size)])
-    dip = np.maximum(np.append(dips, 0.0), np.insert(dips, 0, 0.0))
-    half = np.maximum(np.append(gaps, 0.0), np.insert(gaps, 0, 0.0)) / 2
-    # Non-adjacent flesh: more than SELF_ARC (r_a + r_b) apart along the trunk. A pair up to
-    # a quarter spacing on each side inside that rule is kept too: a denser sampling (the
-    # continuum) pairs flesh there, and on a tight curl it meets.
-    a, b = np.triu_indices(seg.size, 1)
-    keep = (arc[b] - arc[a]) + PAIR_SLACK * (half[a] + half[b]) \
-        > SELF_ARC * (radius[a] + radius[b])
-    return Flesh(seg, frac, radius, arc, mix, np.stack([a[keep], b[keep]], axis=1), dip)
-
-
-_FLESH: dict[int, Flesh] = {}
-
-
-def _flesh_of(model: TrunkModel) -> Flesh:
-    """`flesh` of a model, built once per model (it is a pure function of its geometry)."""
-    key = id(model)
-    if key not in _FLESH or _FLESH[key].mix.shape[1] != model.n + 1:
-        if len(_FLESH) > 32:
-            _FLESH.clear()
-        _FLESH[key] = flesh(model)
-    return _FLESH[key]
-
-
-def self_pairs(model: TrunkModel) -> np.ndarray:
-    """(P, 2) flesh sample pairs that may not touch (see `flesh`)."""
-    return flesh(model).pairs
-
-
-def table_distance(table: Table, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (...,) from points to the table (< 0 inside), and its gradient (..., 3)."""
-    x, z = centres[..., 0], centres[..., 2]
-    grad = np.zeros(centres.shape)
-    if table.edge_x_m is None:
-        grad[..., 2] = 1.0
-        return z - table.top_z_m, grad
-    dx = table.edge_x_m - x  # > 0: in front of the edge
-    dz = z - table.top_z_m  # > 0: above the top
-    ox, oz = np.maximum(dx, 0.0), np.maximum(dz, 0.0)
-    outside = np.hypot(ox, oz)
-    inside = (dx <= 0) & (dz <= 0)
-    dist = np.where(inside, -np.minimum(-dx, -dz), outside)
-    safe = np.maximum(outside, 1e-12)
-    gx = np.where(inside, np.where(-dx < -dz, -1.0, 0.0), -ox / safe)
-    gz = np.where(inside, np.where(-dx < -dz, 0.0, 1.0), oz / safe)
-    grad[..., 0], grad[..., 2] = gx, gz
-    return dist, grad
-
-
-def box_table(table: Table, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A lower bound (K,) on the signed distance from boxes of corners (K, 8, 3) to the table,
-    the corner that sets it (the mean of tied corners) (K, 3) and the bound's gradient there
-    (K, 3). Every point of a box is at least as far from the table as from the top's plane
-    or, with an edge, as the larger of that and its distance to the edge's plane (exact off
-    the edge's corner; inside: exact), and over a box each is smallest at a corner."""
-    def lowest(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # the smallest value and the mean of the corners that share it: a pose and its
-        # mirror image get mirrored gradients (an argmin would favour the first of a tie)
-        low = d.min(axis=1)
-        tied = d <= low[:, None] + 1e-12
-        return low, np.einsum("kv,kvj->kj", tied / tied.sum(axis=1, keepdims=True), corners)
-
-    dist, at = lowest(corners[..., 2] - table.top_z_m)
-    grad = np.zeros(at.shape)
-    grad[:, 2] = 1.0
-    if table.edge_x_m is not None:
-        dx, at_x = lowest(table.edge_x_m - corners[..., 0])
-        use = dx > dist
-        dist = np.where(use, dx, dist)
-        at = np.where(use[:, None], at_x, at)
-        grad[use] = [-1.0, 0.0, 0.0]
-    return dist, at, grad
-
-
-def box_points(frames: np.ndarray, centres: np.ndarray, half: np.ndarray, points: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Signed distances (K, M) from boxes (axes ``frames`` (K, 3, 3), ``centres`` (K, 3), half
-    sizes ``half`` (3,) in their frames) to points (K, M, 3) (< 0 inside), the boxes' nearest
-    points (K, M, 3) and the unit directions from there to the points (K, M, 3)."""
-    local = np.matmul(points - centres[:, None], frames)  # R^T (p − c), (K, M, 3)
-    near = np.clip(local, -half, half)
-    out = local - near
-    dist = np.sqrt(np.einsum("kmj,kmj->km", out, out))
-    u_local = out / np.maximum(dist, 1e-12)[..., None]
-    inside = dist <= 0.0
-    if inside.any():  # the point inside: the nearest face, and how deep
-        depth = half - np.abs(local[inside])
-        axis = np.argmin(depth, axis=-1)
-        dist[inside] = -depth.min(axis=-1)
-        u_local[inside] = (np.arange(3) == axis[:, None]) * np.where(local[inside] >= 0, 1.0,
-                                                                        -1.0)
-    back = frames.transpose(0, 2, 1)
-    unit = np.matmul(u_local, back)
-    nearest = centres[:, None] + np.matmul(near, back)
-    return dist, nearest, unit
-
-
-def mix(weights: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """weights (R, P) applied to each of K sets of points (K, P, 3): (K, R, 3). One matrix
-    product over all K (a broadcast matmul makes K small ones, several times slower)."""
-    k, p = points.shape[0], points.shape[1]
-    flat = np.ascontiguousarray(points.transpose(1, 0, 2)).reshape(p, -1)
-    return (weights @ flat).reshape(weights.shape[0], k, 3).transpose(1, 0, 2)
 
 
 @dataclass
@@ -272,7 +112,7 @@ class World:
 
     def __post_init__(self) -> None:
         m = self.model
-        fl = _flesh_of(m)
+        fl = flesh_of(m)
         self.flesh = fl
         self.pairs = fl.pairs
         ns = fl.seg.size
