@@ -143,9 +143,9 @@ def test_a_path_the_servos_hold_is_not_bent_by_the_load_cost():
 
 # Placements of the feeding benchmark (its grid, x and z in units of the trunk's length) where
 # the load-blind planner's motion loads a servo beyond mass.max_load_fraction: one pinch on the
-# grid's middle row, one far out to the side, one wrap.
-BLIND_TOO_HEAVY = [("nut", (0.331, 0.0, -0.372)), ("carrot", (0.497, 0.207, -0.372)),
-                   ("cabbage", (0.414, -0.207, -0.372))]
+# grid's middle row, one far out and high (a random placement), one wrap.
+BLIND_TOO_HEAVY = [("nut", (0.331, 0.0, -0.372)), ("banana", (0.570, -0.149, -0.044)),
+                   ("cabbage", (0.331, 0.0, -0.621))]
 
 
 @pytest.mark.parametrize(("food", "at"), BLIND_TOO_HEAVY, ids=[f for f, _ in BLIND_TOO_HEAVY])
