@@ -117,3 +117,30 @@ def test_a_resting_trunk_touching_the_table_is_still_refused(thesis):
     with pytest.raises(PlanError) as exc:
         plan_feed(model, "apple", pos, options=FeedOptions(load_check="off"))
     assert exc.value.reason == "rest_blocked"
+
+
+def test_the_relaxed_world_asks_no_more_than_the_rest_pose_keeps_and_no_less(thesis):
+    """`World.relaxed_at`: at rest every margin is >= 0 (the table's worst exactly 0); a pose
+    nearer the table than rest is not clear in it; obstacles clear at rest keep theirs."""
+    from trunkbot.behaviors.foods import Table
+    from trunkbot.motion import keyframes as kf
+    from trunkbot.planning.collision import Ball, World
+
+    model, _ = thesis
+    rest = kf.load_keyframes().rest_pose(model)
+    low = float((model.fk(rest)[:, 2] - model.radii).min())
+    table = Table(low - 0.004, None)  # a floor 4 mm below the resting trunk's lowest flesh
+    head = Ball("the head", np.array([-0.45, 0.0, 0.10]), 0.25)
+    world = World(model, table, [head], 0.010)
+    assert world.worst(rest[None])[0] == pytest.approx(-0.006, abs=1e-6)
+    relaxed = world.relaxed_at(rest)
+    m = relaxed.margins(rest[None])
+    assert m.table[0].min() == pytest.approx(0.0, abs=1e-9)
+    assert m.balls[0].min() == pytest.approx(world.margins(rest[None]).balls[0].min())
+    lower = rest.copy()
+    lower[0, 1] += 0.01  # the root pitched: the trunk swings, its lowest flesh moves
+    d_world = float(world.margins(lower[None]).table[0].min() -
+                    world.margins(rest[None]).table[0].min())
+    # whichever way it moved, the relaxed margin follows the plain one shifted by 6 mm
+    assert float(relaxed.margins(lower[None]).table[0].min()) == pytest.approx(d_world,
+                                                                               abs=1e-9)
