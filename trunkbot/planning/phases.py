@@ -18,6 +18,9 @@ rest -> above the food -> grasp -> lift -> (the keyframes, or IK) -> mouth -> re
    whose path is shortcut and then optimised the same way. No clear path: ``no_path``.
 4. **Descent and lift**: straight down onto the food and straight up with it, by IK along the
    line (the joints move one way: no back-and-forth at the food), each pose cleared.
+5. **A resting trunk within the clearance** (not touching): the feed moves clear first, on
+   the straight way to the nearest clear pose, no obstacle closer than at rest
+   (`_move_clear`, `collision.World.relaxed_at`), and settles back the same way last.
 
 What each stretch must keep clear of is a `collision.World`: the food is an obstacle until
 it is grasped (only the grasping spheres may touch it), then it is carried (and kept clear of
@@ -371,6 +374,7 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                 return found
             if best is not None and not best[-1]:
                 break
+        far = ""
         if req.grasp == "pinch":
             above, grip = g.pinch_goals(m, pos, food.radius_m, dist.approach_m)
             high, goals = g.from_above(m, above), g.from_above(m, grip)
@@ -382,11 +386,13 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
                                                  req.scene.table, start, dist,
                                                  worlds.approach.clearance + TABLE_GAP_M)
             high = g.lifted(goals, dist.approach_m)
-            if conv or max(ik.goal_errors(m, reach[1], high)) <= WRAP_REACH_M:
+            off = float(max(ik.goal_errors(m, reach[1], high)))
+            if conv or off <= WRAP_REACH_M:
                 q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
             else:  # IK left the wrap's points far off: out of reach from this start (the
                 # constrained fit never closed such gaps, at 0.6-1.5 s each); the search follows
                 q_above, ok_a = reach[1], False
+                far = f"IK left the wrap's points {off * 1000:.0f} mm off"
         descent, ok_d = (_line(worlds.touch, solver, q_above, high, goals, stop_early=True)
                          if ok_a else ([q_above], False))
         q_grasp = descent[-1]
@@ -395,7 +401,8 @@ def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str])
         got = (q_above, descent, q_grasp, goals, err, ok_a and ok_d)
         if ok_a and ok_d and hold.holds:
             return got
-        why = (f"the pose above the food not clear ({worlds.approach.explain(q_above)})"
+        why = (far if far else
+               f"the pose above the food not clear ({worlds.approach.explain(q_above)})"
                if not ok_a else
                f"the way down not clear ({worlds.touch.explain_path(np.stack(descent))})"
                if not ok_d else f"would not hold ({hold.describe()})")
