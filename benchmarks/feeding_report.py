@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 
-CLEARANCE_KINDS = ("table", "items", "head", "self", "food")
+CLEARANCE_KINDS = ("table", "items", "head", "self", "food", "pads", "pads_on_food")
 
 
 def key_of(p: dict) -> str:
@@ -123,7 +123,10 @@ def report(todo: list[dict], oracle: dict, runs: list[dict], quick: bool, machin
         "*Coverage* = plans / feasible placements (target >= 95 %), also over all placements "
         "with a grasp pose. *Clean* = no fault by the checker at any 100 Hz control cycle: "
         "no flesh closer than `planning.clearance_m` (10 mm) to the table, other items, the "
-        "head, itself or (before the grasp, except the grasping flesh) the food — at a "
+        "head, itself or (before the grasp, except the grasping flesh) the food, nor the "
+        "gripper's pads (where the config has one) to any of those but the food, except a "
+        "pinch's while its tip is on the food (`pads_on_food`: only no contact with the "
+        "table) — at a "
         "relaxed start or end no closer than at rest — and within joint, velocity and "
         "acceleration limits. *Time*: CPU seconds per whole feed (`time.process_time`, one "
         "BLAS thread), refusals included.",

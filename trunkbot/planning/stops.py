@@ -17,6 +17,8 @@ leave the pose clear.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from trunkbot.planning import timing
@@ -74,10 +76,14 @@ WIGGLE_RAD = np.radians(1.0)  # a servo turning back after this much travel, and
 # far back, swings back and forth (the oracle's REVERSAL_DEG)
 
 
-def swings(part: Part) -> bool:
-    """Does a servo go back and forth along the curve timing runs through ``part``
-    (`planning.timing.curve_of`, densely sampled): a turn with more than WIGGLE_RAD of travel
-    on both sides?"""
+def swings(parts: list[Part]) -> int:
+    """How many of ``parts`` have a servo going back and forth along the curve timing runs
+    through it (`planning.timing.curve_of`, densely sampled): a turn with more than
+    WIGGLE_RAD of travel on both sides."""
+    return sum(_swings(p) for p in parts)
+
+
+def _swings(part: Part) -> bool:
     stack = np.stack(part.poses)
     travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
     u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / DENSE_STEP_RAD)) + 1))
@@ -93,3 +99,21 @@ def swings(part: Part) -> bool:
         if np.any((runs[:-1] > WIGGLE_RAD) & (runs[1:] > WIGGLE_RAD)):
             return True
     return False
+
+
+Legs = list[tuple[tuple[str, np.ndarray], Part]]
+
+
+def swing_less(legs: Legs, kposes: list[np.ndarray], raw: list[np.ndarray],
+               replan: Callable[[], Legs | None]) -> Legs:
+    """The legs to the mouth through the `unturned` keyframes ``kposes``, or, when a leg's
+    curve swings a servo back and forth (a joint's two servos move together in the blend: one
+    made to wait can make its partner swing), the legs through the thesis's own keyframes
+    ``raw`` (``replan``) if fewer of those swing."""
+    if all(np.array_equal(a, b) for a, b in zip(kposes, raw, strict=True)):
+        return legs
+    n = swings([leg for _, leg in legs])
+    if not n:
+        return legs
+    other = replan()
+    return other if other is not None and swings([leg for _, leg in other]) < n else legs
