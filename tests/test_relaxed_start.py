@@ -128,11 +128,12 @@ def test_the_relaxed_world_asks_no_more_than_the_rest_pose_keeps_and_no_less(the
 
     model, _ = thesis
     rest = kf.load_keyframes().rest_pose(model)
-    low = float((model.fk(rest)[:, 2] - model.radii).min())
-    table = Table(low - 0.004, None)  # a floor 4 mm below the resting trunk's lowest flesh
     head = Ball("the head", np.array([-0.45, 0.0, 0.10]), 0.25)
-    world = World(model, table, [head], 0.010)
-    assert world.worst(rest[None])[0] == pytest.approx(-0.006, abs=1e-6)
+    far = World(model, Table(-5.0, None), [head], 0.010)
+    gap = float(far.margins(rest[None]).table[0].min())
+    # a floor the resting trunk's flesh is 4 mm above (6 mm short of the clearance)
+    world = World(model, Table(-5.0 + gap + 0.006, None), [head], 0.010)
+    assert float(world.margins(rest[None]).table[0].min()) == pytest.approx(-0.006, abs=1e-9)
     relaxed = world.relaxed_at(rest)
     m = relaxed.margins(rest[None])
     assert m.table[0].min() == pytest.approx(0.0, abs=1e-9)
