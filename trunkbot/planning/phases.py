@@ -2,7 +2,7 @@
 
 rest -> above the food -> grasp -> lift -> (the keyframes, or IK) -> mouth -> rest.
 
-1. **Goal poses** (`_grasp_poses`): the grasp and the pose above it by IK (the thesis's goals,
+1. **Goal poses** (`grasp_choice.grasp_poses`): the grasp and the pose above it by IK (the thesis's goals,
    `trunkbot.behaviors.grasp`), from rest; a pose that IK leaves within the clearance of
    anything is moved clear with its goals held (`optimise.clear_pose`, SLSQP). When that
    gives no clear grasp, the least-squares search (`grasp_search`: what a grasp must be, not
@@ -32,7 +32,6 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -42,8 +41,8 @@ from trunkbot.behaviors import grasp as g
 from trunkbot.motion import keyframes as kf
 from trunkbot.planning import grasp_search as gs
 from trunkbot.planning import optimise as opt
-from trunkbot.planning import timing as ptiming
-from trunkbot.planning.collision import CHECK_TOL_M, Ball, Held, World
+from trunkbot.planning.collision import CHECK_TOL_M, Held, World
+from trunkbot.planning.grasp_choice import grasp_poses, grasp_spec
 from trunkbot.planning.ik_poses import (
     Carry,
     Obstacles,
@@ -52,47 +51,23 @@ from trunkbot.planning.ik_poses import (
     carried_positions,
     holding_frame,
     mouth_by_ik,
-    plan_wrap,
 )
 from trunkbot.planning.route import SCENES, Part, Request, Route
+from trunkbot.planning.steps import (
+    DESCENT_STEPS,
+    clear_near,
+    line_poses,
+    timed_clear,
+)
 from trunkbot.planning.stops import held_still, swing_less, unturned
+from trunkbot.planning.worlds import Worlds, contact_from, make_worlds
 
 log = logging.getLogger(__name__)
 
-WRAP_REACH_M = 0.1  # the wrap's IK this far off its points: not moved clear onto them
-DESCENT_STEPS = 4  # IK poses on the straight way down onto the food (and up with it)
 SEED_STEP_RAD = 0.05  # a leg's seed has a pose every this much of its largest joint travel
 KNOT_STEP_RAD = 0.25  # an optimised leg: a free pose every this much (few: L-BFGS-B's cost
 MIN_KNOTS = 5  # grows with the number of variables)
 OVER_FOOD = "over the food again"  # the key pose of the way back that reverses the approach
-TABLE_GAP_M = 0.008  # the wrap's flesh this much beyond the clearance above the table (the
-# flesh between the wrapping points sags below them)
-
-
-@dataclass
-class Worlds:
-    """What each stretch of the feed keeps clear of (see the module docstring)."""
-
-    approach: World  # rest -> above the food: everything, the food included
-    touch: World  # above the food -> grasp: the grasping spheres may touch the food
-    lift: World | None = None  # grasp -> lift: the food held, still on the table
-    carry: World | None = None  # lift -> mouth: the food held
-    back: World | None = None  # mouth -> rest: the food eaten
-    # a resting trunk within the clearance (not touching): the first stretch, rest -> moved
-    # clear, and the last, back to rest, keep what the rest pose keeps (`World.relaxed_at`)
-    start: World | None = None
-    end: World | None = None
-    rest: np.ndarray | None = None  # (N, 2) the rest pose the relaxed stretches start from
-
-    def holding(self, held: Held, contact: int) -> None:
-        base = self.approach
-        balls = base.balls[1:]  # the food is held now, no longer an obstacle
-        self.lift = base.with_(balls=balls, held=held, contact_from=contact, food=None,
-                               held_on_table=True)
-        self.carry = base.with_(balls=balls, held=held)
-        self.back = base.with_(balls=balls)
-        if self.start is not None:
-            self.end = self.back.relaxed_at(self.rest)
 
 
 MOVED_CLEAR = "moved clear"  # the key pose a resting trunk within the clearance moves to first
@@ -115,7 +90,7 @@ def _move_clear(worlds: Worlds, rest: np.ndarray, tried: list[str]) -> Part | No
     res = opt.clear_pose(world, rest, [], buffer=2 * opt.BUFFER_M)
     path = opt.densify(np.stack([rest, res.angles]), opt.DENSE_STEP_RAD / ESCAPE_STEPS)
     if not res.ok(0.0) or float(relaxed.worst(path).min()) < -CHECK_TOL_M \
-            or not _timed_clear(relaxed, [rest, res.angles]):
+            or not timed_clear(relaxed, [rest, res.angles]):
         tried.append(f"at rest {what}: no way clear of it found that does not come closer "
                      f"first (the straight way to the nearest clear pose)")
         return None
@@ -123,73 +98,6 @@ def _move_clear(worlds: Worlds, rest: np.ndarray, tried: list[str]) -> Part | No
     tried.append(f"at rest {what}: the feed starts by moving clear (no closer than that) "
                  f"and ends by settling back")
     return Part(SCENES[0], [rest, res.angles])
-
-
-def make_worlds(req: Request) -> Worlds:
-    m = req.model
-    clearance = float(getattr(m.config, "planning", None).clearance_m
-                      if getattr(m.config, "planning", None) is not None else 0.010)
-    food = Ball(f"the {req.food.kind}", np.asarray(req.position, float), req.food.radius_m)
-    items = [Ball(f"the {kind} at {np.round(c, 3).tolist()}", np.asarray(c, float), r)
-             for kind, c, r in req.others]
-    head = [Ball(f"the head (head.spheres[{i}])", np.asarray(h.center_m, float),
-                 float(h.radius_m)) for i, h in enumerate(getattr(m.config, "head", ()))]
-    approach = World(m, req.scene.table, [food, *items, *head], clearance)
-    return Worlds(approach, approach.with_(contact_from=contact_from(m.n, req.grasp), food=0))
-
-
-def contact_from(n: int, grasp: str) -> int:
-    """The first segment whose flesh grasps: a pinch's last (to the tip), a wrap's from the
-    segment that leads to the first wrapping point (P14 of 20) on."""
-    return n - 1 if grasp == "pinch" else g.wrap_points(n)[0] - 1
-
-
-def _goals(goals: list[ik.Goal]) -> list[tuple[int, np.ndarray]]:
-    return [(int(q.point), np.asarray(q.position, float)) for q in goals]
-
-
-def _lerp_goals(a: list[ik.Goal], b: list[ik.Goal], f: float) -> list[ik.Goal]:
-    return [ik.Goal(x.point, (1 - f) * x.position + f * y.position)
-            for x, y in zip(a, b, strict=True)]
-
-
-def _clear(world: World, q: np.ndarray, goals: list[ik.Goal], tol: float,
-           converged: bool = True, load: opt.PathLoad | None = None
-           ) -> tuple[np.ndarray, bool]:
-    """``q`` if it meets its goals and is clear, else the nearest such pose (or a failure).
-    With ``load``, the nearest such pose that the servos hold when that one is not held
-    and there is one (else as without)."""
-    def held(p: np.ndarray) -> bool:
-        return load is None or load.worst(world.model, p[None]) <= load.loads.pose_limit
-
-    if converged and world.worst(q[None])[0] >= 0.0:
-        out, ok = q, True
-    else:
-        res = opt.clear_pose(world, q, _goals(goals))
-        out, ok = res.angles, res.ok(tol)
-    if held(out):
-        return out, ok
-    res = opt.clear_pose(world, q, _goals(goals), load=load)
-    if res.ok(tol) and held(res.angles):
-        return res.angles, True
-    return out, ok
-
-
-def _line(world: World, solver: Solver, q0: np.ndarray, goals_from: list[ik.Goal],
-          goals_to: list[ik.Goal], carry: Carry | None = None, stop_early: bool = False
-          ) -> tuple[list[np.ndarray], bool]:
-    """Poses along the straight line between two goal sets (IK from the last), each clear;
-    with ``stop_early``, none after the first that is not (the search moves on)."""
-    poses, q, ok = [], q0, True
-    for k in range(1, DESCENT_STEPS + 1):
-        goals = _lerp_goals(goals_from, goals_to, k / DESCENT_STEPS)
-        res = solver.solve(goals, q)
-        q, good = _clear(world, res.angles, goals, solver.tol, res.converged)
-        ok = ok and good
-        poses.append(q)
-        if stop_early and not ok:
-            return poses, False
-    return poses, ok and opt.path_margin(world, np.stack([q0, *poses])) >= 0.0
 
 
 def _blend(poses: list[np.ndarray], step: float, least: int = 2) -> np.ndarray:
@@ -292,7 +200,7 @@ def _seeded_leg(world: World, scene: str, vias: list[np.ndarray],
     blend optimised, with the gravity-torque cost ``load`` if that is clear too; None when
     neither is clear), and the optimiser's result."""
     fine = _blend(vias, SEED_STEP_RAD)
-    if opt.path_margin(world, fine) >= 0.0 and _timed_clear(world, fine):
+    if opt.path_margin(world, fine) >= 0.0 and timed_clear(world, fine):
         # the thesis's own blend is clear: keep it
         return Part(scene, list(fine)), None
     seed = _blend(vias, KNOT_STEP_RAD, MIN_KNOTS)
@@ -340,13 +248,13 @@ def _in_mouth(req: Request, world: World, solver: Solver, q: np.ndarray, name: s
     the goal can end far from it, over a high table near the root), else from where IK takes
     the food to the mouth from it."""
     goal = [ik.Goal(req.model.n + 1, req.mouth)]
-    q_fit, ok = _clear(world, q, goal, solver.tol, converged=False, load=load)
+    q_fit, ok = clear_near(world, q, goal, solver.tol, converged=False, load=load)
     if ok:
         return q_fit, True
     raw = req.keys.pose(req.model, name, req.side)
     for seed in (raw, lambda: mouth_by_ik(req.model, solver, raw, hold, offset, req.mouth)[1]):
         start = seed() if callable(seed) else seed
-        q_try, ok = _clear(world, start, goal, solver.tol, converged=False, load=load)
+        q_try, ok = clear_near(world, start, goal, solver.tol, converged=False, load=load)
         if ok:
             return q_try, True
     return q_fit, False
@@ -361,7 +269,7 @@ def _back_the_way_it_came(req: Request, world: World, start: np.ndarray,
     then the way to the food reversed. That way is clear with the food on the table, so with
     it eaten too (the world here is a subset of the approach's); its timed curve is checked."""
     back = Part(approach.scene, approach.poses[::-1], approach.curve)
-    if not _timed_clear(world, back.poses, back.curve):
+    if not timed_clear(world, back.poses, back.curve):
         return None
     legs = _through(req, world, start, [*stops[:-1], (OVER_FOOD, q_above)], SCENES[2], tried)
     if legs is None:
@@ -379,7 +287,7 @@ def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: 
     step then refuses if it is not clear."""
     out_names, out_poses = [], []
     for k, name in enumerate(names):
-        q, ok = _clear(world, req.keys.pose(req.model, name, req.side), [], tol, load=load)
+        q, ok = clear_near(world, req.keys.pose(req.model, name, req.side), [], tol, load=load)
         last = keep_last and k == len(names) - 1
         heavy = 0.0 if load is None else load.worst(req.model, q[None])
         if load is not None and ok and not last and heavy > load.loads.limit:
@@ -396,194 +304,6 @@ def _keyframes(world: World, req: Request, names: list[str], tol: float, tried: 
     return out_names, out_poses
 
 
-def _grasp_poses(req: Request, worlds: Worlds, solver: Solver, tried: list[str]):
-    """(q_above, descent poses, q_grasp, grasp goals, grasp error, ok) from the first start that
-    gives clear poses meeting their goals and holding the food; else a clear one that does not
-    hold (ok: the plan's hold check refuses it, saying why), else the first (not ok)."""
-    m, food, pos, dist = req.model, req.food, req.position, req.distances
-    starts = [("rest", req.rest)]
-    if req.keys.ready is not None:
-        starts.append(("ready", req.keys.pose(m, req.keys.ready, req.side)))
-    starts.append(("straight", m.straight()))
-    best = None
-    seeds: list[np.ndarray] = []
-    for k, (name, start) in enumerate(starts):
-        if k == 1:  # the first start failed: the least-squares search, which starts from
-            # the others too (and from where the first one's IK got); the thesis goals from
-            # the other starts only when the search finds nothing (they rarely do then).
-            # A fixed start first (the raised ``ready`` shape): the grasp it leads to moves
-            # with the food, where an IK result's start can jump between nearby placements
-            fixed = [s for name, s in starts if name == "ready"]
-            others = [s for name, s in starts if name != "ready"]
-            found = _searched(req, worlds, solver, fixed + seeds + others, tried)
-            if found is not None and (best is None or not best[-1]
-                                      or _lighter(req, found, best)):
-                return found
-            if best is not None and not best[-1]:
-                break
-        far = ""
-        if req.grasp == "pinch":
-            above, grip = g.pinch_goals(m, pos, food.radius_m, dist.approach_m)
-            high, goals = g.from_above(m, above), g.from_above(m, grip)
-            first = solver.solve_clear(high, start)
-            q_above, ok_a = _clear(worlds.approach, first.angles, high, solver.tol,
-                                   first.converged)
-        else:
-            reach, goals, _, _, conv = plan_wrap(m, solver, food, pos, req.side,
-                                                 req.scene.table, start, dist,
-                                                 worlds.approach.clearance + TABLE_GAP_M)
-            high = g.lifted(goals, dist.approach_m)
-            off = float(max(ik.goal_errors(m, reach[1], high)))
-            if conv or off <= WRAP_REACH_M:
-                q_above, ok_a = _clear(worlds.approach, reach[1], high, solver.tol, conv)
-            else:  # IK left the wrap's points far off: out of reach from this start (the
-                # constrained fit never closed such gaps, at 0.6-1.5 s each); the search follows
-                q_above, ok_a = reach[1], False
-                far = f"IK left the wrap's points {off * 1000:.0f} mm off"
-        descent, ok_d = (_line(worlds.touch, solver, q_above, high, goals, stop_early=True)
-                         if ok_a else ([q_above], False))
-        q_grasp = descent[-1]
-        err = float(max(ik.goal_errors(m, q_grasp, goals)))
-        hold = g.hold_check(m, q_grasp, req.grasp, pos, food.radius_m, g.PLAN_HOLD_MARGIN_M)
-        got = (q_above, descent, q_grasp, goals, err, ok_a and ok_d)
-        if ok_a and ok_d and hold.holds:
-            heavy = _grasp_load(req, got)
-            if heavy is None:
-                return got
-            # reached and held, but the servos would not hold it: on to the search (which
-            # aims for a pose they hold); this one if none is better
-            tried.append(f"grasp from {name}: the servos would not hold it ({heavy:.0%} of a "
-                         f"stall torque)")
-            if best is None or not best[-1]:
-                best = got
-            seeds.append(q_grasp)
-            continue
-        why = (far if far else
-               f"the pose above the food not clear ({worlds.approach.explain(q_above)})"
-               if not ok_a else
-               f"the way down not clear ({worlds.touch.explain_path(np.stack(descent))})"
-               if not ok_d else f"would not hold ({hold.describe()})")
-        tried.append(f"grasp from {name}: {why}")
-        if ok_a and ok_d and (best is None or not best[-1]):
-            best = got  # reached, but does not hold: the hold check refuses it (no_hold)
-        best = best or got
-        seeds.append(q_grasp)
-    return best
-
-
-def _servo_fraction(req: Request, poses: list[np.ndarray], food: bool) -> float:
-    """The largest load fraction of any servo over ``poses``, the food (``food``) held at
-    its place on the table (the grasp) or none (the way down)."""
-    lo = req.loads
-    held = np.asarray(req.position, float) if food else None
-    return float(lo.fractions(req.model, np.stack(poses), req.food.mass_kg, held).max())
-
-
-def _grasp_load(req: Request, got: tuple) -> float | None:
-    """The worst servo's load fraction at a grasp's poses (``_grasp_poses``' tuple) when it
-    is above ``mass.max_load_fraction``, else None (held, or no load planned for). The
-    thesis's own grasp is kept up to the limit itself: a grasp by the search instead, aimed
-    lower, is another pose, whose way may be blocked."""
-    if req.loads is None:
-        return None
-    q_above, descent, q_grasp = got[0], got[1], got[2]
-    worst = max(_servo_fraction(req, [q_grasp], True),
-                _servo_fraction(req, [q_above, *descent[:-1]], False))
-    return worst if worst > req.loads.limit else None
-
-
-def _lighter(req: Request, a: tuple, b: tuple) -> bool:
-    """Does grasp ``a`` load the servos less than ``b`` (both reached)?"""
-    if req.loads is None:
-        return False
-    return (_grasp_load(req, a) or 0.0) < (_grasp_load(req, b) or 0.0)
-
-
-def grasp_spec(req: Request) -> gs.GraspSpec:
-    return gs.GraspSpec(req.grasp, np.asarray(req.position, float), req.food.radius_m,
-                        req.distances.wrap_gap_m, req.side)
-
-
-def _searched(req: Request, worlds: Worlds, solver: Solver, seeds: list[np.ndarray],
-              tried: list[str]):
-    """The least-squares grasp-pose search (`grasp_search`) when the thesis's goals give no
-    clear pose: a grasp pose, then the way down as that grasp raised step by step (the pose
-    above the food the highest), each clear; the same tuple as `_grasp_poses`, or None."""
-    m, dist = req.model, req.distances
-    spec = grasp_spec(req)
-    heights = [dist.approach_m * k / DESCENT_STEPS for k in range(1, DESCENT_STEPS + 1)]
-    top = heights[-1] - 1e-9
-    found, lower, why = None, None, f"no clear {req.grasp} pose"
-    heavy = None  # a clear grasp whose way down is clear too, but the servos would not hold
-    load = None if req.loads is None else gs.LoadAim(req.loads, req.food.mass_kg)
-    # the first grasp pose whose way down is clear (at the edge of reach one grasp may have
-    # none where another, from another start, has) and that the servos hold; else one whose
-    # way down starts lower (at the top of reach no pose is the full approach height above
-    # the grasp); else the first that they do not hold (the load check says why)
-    for q_grasp in gs.candidates(worlds.touch, spec, seeds, solver.tol, load=load):
-        ups = gs.raise_poses(lambda h: worlds.approach if h >= top else worlds.touch, spec,
-                             q_grasp, heights, solver.tol, partial=True,
-                             load=None if load is None else load.without_food())
-        assert ups is not None
-        if len(ups) < len(heights):
-            why = "found, but no clear way down onto it from the approach height"
-            # the highest raised pose clear of the food too is where the way down starts
-            while ups and worlds.approach.worst(ups[-1][None])[0] < -CHECK_TOL_M:
-                ups.pop()
-            if ups and (lower is None or len(ups) > len(lower[1])):
-                lower = (q_grasp, ups)
-            continue
-        if _down_clear(worlds.touch, q_grasp, ups):
-            if req.loads is None or (_servo_fraction(req, [q_grasp], True) <= req.loads.pose_limit
-                                     and _servo_fraction(req, ups, False)
-                                     <= req.loads.pose_limit):
-                found = (q_grasp, ups)
-                break
-            heavy = heavy or (q_grasp, ups)
-            why = "found, but the servos would not hold it"
-            continue
-        why = "found, but the way down between its poses not clear"
-    if found is None and heavy is not None:
-        found = heavy
-    if found is None and lower is not None and _down_clear(worlds.touch, *lower):
-        found = lower
-        tried.append(f"grasp by least squares: the way down from "
-                     f"{heights[len(lower[1]) - 1] * 1000:.0f} mm above the grasp (not "
-                     f"{heights[-1] * 1000:.0f}: no clear pose that high)")
-    if found is None:
-        tried.append(f"grasp by least squares from {len(seeds)} + {gs.RANDOM_STARTS} starts: "
-                     f"{why}")
-        return None
-    q_grasp, ups = found
-    q_above, descent = ups[-1], [*ups[-2::-1], q_grasp]
-    if req.grasp == "pinch":
-        goals = [ik.Goal(m.n, g.pinch_goals(m, req.position, req.food.radius_m, 0.0)[1])]
-    else:
-        pts = m.fk(q_grasp)
-        goals = [ik.Goal(k, pts[k].copy()) for k in g.wrap_points(m.n)]
-    err = float(max(ik.goal_errors(m, q_grasp, goals)))
-    return q_above, descent, q_grasp, goals, err, True
-
-
-def _down_clear(world: World, q_grasp: np.ndarray, ups: list[np.ndarray]) -> bool:
-    """Is the way down through the raised poses ``ups`` (lowest first) onto ``q_grasp`` clear
-    between its poses too?"""
-    return opt.path_margin(world, np.stack([*ups[::-1], q_grasp])) >= 0.0
-
-
-def _timed_clear(world: World, poses: list[np.ndarray] | np.ndarray, curve: str = "linear"
-                 ) -> bool:
-    """Is the curve that timing puts through ``poses`` (`planning.timing.curve_of`: PCHIP,
-    or the spline) clear, sampled densely? Between its poses it may bulge past the straight
-    segments the planner checked."""
-    stack = np.stack(list(poses))
-    travel = float(np.abs(np.diff(stack, axis=0)).max(axis=(1, 2)).sum())
-    u = np.linspace(0.0, 1.0, max(2, int(np.ceil(2.0 * travel / opt.DENSE_STEP_RAD)) + 1))
-    m = world.model  # the plan is clipped to the joint limits: check what is executed
-    samples = m.clip(ptiming.curve_of(stack, curve)(u))
-    return float(world.worst(samples).min()) >= -CHECK_TOL_M  # the final check's slack
-
-
 def _as_timed(world: World, scene: str, res: opt.PathResult, loose: bool = False
               ) -> Part | None:
     """An optimised leg as a Part whose timed curve is clear: the spline itself, else (it
@@ -592,11 +312,11 @@ def _as_timed(world: World, scene: str, res: opt.PathResult, loose: bool = False
     ``loose``: also a leg the optimiser did not accept (`PathResult.clear`)."""
     if not res.clear and not loose:
         return None
-    if _timed_clear(world, res.poses, res.curve):
+    if timed_clear(world, res.poses, res.curve):
         return Part(scene, list(res.poses), res.curve)
     m = world.model
     dense = m.clip(opt.spline_samples(res.poses, 2 * opt.DENSE_STEP_RAD))
-    if _timed_clear(world, dense):
+    if timed_clear(world, dense):
         return Part(scene, list(dense))
     return None
 
@@ -612,7 +332,7 @@ def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
         return load is None or (load.worst(world.model, opt.densify(np.stack([q_grasp, *ups])))
                                 <= load.loads.limit)
 
-    clear = [c for c in ([*poses], [poses[-1]]) if ok and _timed_clear(world, [q_grasp, *c])]
+    clear = [c for c in ([*poses], [poses[-1]]) if ok and timed_clear(world, [q_grasp, *c])]
     for c in clear:
         if held(c):
             return c, True
@@ -620,13 +340,13 @@ def _lift(req: Request, world: World, solver: Solver, q_grasp: np.ndarray,
     aim = None if load is None else gs.LoadAim(load.loads, load.payload_kg, load.held)
     ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol,
                          load=aim)
-    if ups is not None and _timed_clear(world, [q_grasp, *ups]) and held(ups):
+    if ups is not None and timed_clear(world, [q_grasp, *ups]) and held(ups):
         return ups, True
     if clear:
         return clear[0], True
     if aim is not None:  # none held: the raised grasp as without a load
         ups = gs.raise_poses(lambda h: world, grasp_spec(req), q_grasp, heights, solver.tol)
-    if ups is not None and _timed_clear(world, [q_grasp, *ups]):
+    if ups is not None and timed_clear(world, [q_grasp, *ups]):
         return ups, True
     return poses, False
 
@@ -654,7 +374,7 @@ def _build_route(req: Request) -> Route:
     # IK seeds are pushed out of the table and the food the old way; the worlds decide.
     solver = Solver(m, req.method, table=Obstacles(req.scene.table, pos, food.radius_m,
                                                    touching))
-    q_above, descent, q_grasp, goals, err, ok = _grasp_poses(req, worlds, solver, tried)
+    q_above, descent, q_grasp, goals, err, ok = grasp_poses(req, worlds, solver, tried)
     hold = holding_frame(m, req.grasp)
     offset = attach_offset(m, q_grasp, hold, pos)
     gname = "grasp" if req.grasp == "pinch" else "wrapped"
@@ -680,7 +400,7 @@ def _build_route(req: Request) -> Route:
     assert worlds.lift is not None and worlds.carry is not None and worlds.back is not None
     carry = Carry(hold, offset, food.radius_m)
     solver.table = req.scene.table
-    lift_poses, lift_ok = _line(worlds.lift, solver, q_grasp, goals,
+    lift_poses, lift_ok = line_poses(worlds.lift, solver, q_grasp, goals,
                                 g.lifted(goals, dist.lift_m), carry)
     fed = None if req.loads is None else opt.PathLoad(req.loads, food.mass_kg, held)
     lift_poses, lift_ok = _lift(req, worlds.lift, solver, q_grasp, lift_poses, lift_ok, fed)
@@ -712,10 +432,10 @@ def _build_route(req: Request) -> Route:
                       else q for q, r in zip(kposes, raw_kposes, strict=True)]
     else:
         q_near, q_mouth, mouth_ok = mouth_by_ik(m, solver, q_lift, hold, offset, req.mouth)
-        q_near = _clear(worlds.carry, q_near, [], solver.tol)[0]
+        q_near = clear_near(worlds.carry, q_near, [], solver.tol)[0]
         # IK may curl the tip against the trunk's own root: the food at the mouth, the rest
         # of the trunk clear
-        q_mouth, mouth_ok = _clear(worlds.carry, q_mouth, [ik.Goal(m.n + 1, req.mouth)],
+        q_mouth, mouth_ok = clear_near(worlds.carry, q_mouth, [ik.Goal(m.n + 1, req.mouth)],
                                    solver.tol, mouth_ok)
         names, kposes = ["below the mouth", "in the mouth"], [q_near, q_mouth]
         back_names, back_poses = ["below the mouth", "rest"], [q_near, req.rest]
