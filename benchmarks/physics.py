@@ -110,13 +110,9 @@ def static_worst(trunk, plan) -> np.ndarray:
     return worst
 
 
-def speed_section(trunk, plan, repeats: int) -> tuple[str, dict[str, object]]:
-    runs: dict[str, list[dict[str, object]]] = {"kinematic": [], "physics": []}
-    loads = [os.getloadavg()[0]]
-    for _ in range(repeats):
-        runs["kinematic"].append(timed_run(trunk, plan, False, check_grip=True))
-        runs["physics"].append(timed_run(trunk, plan, True, check_grip=True))
-        loads.append(os.getloadavg()[0])
+def _tabulate(runs: dict[str, list[dict[str, object]]]):
+    """The runs' table rows, their medians as summary lines, and the median function
+    (name, 'wall_s' | 'cpu_s' | 'loop_cpu_s') -> x real time."""
     lines = []
     for name, rs in runs.items():
         for k, r in enumerate(rs):
@@ -133,6 +129,17 @@ def speed_section(trunk, plan, repeats: int) -> tuple[str, dict[str, object]]:
         f"- {name}: median {median(name, 'cpu_s'):.1f}x real time by CPU "
         f"({median(name, 'loop_cpu_s'):.1f}x for the motion loop alone), "
         f"{median(name, 'wall_s'):.1f}x by wall clock" for name in runs)
+    return lines, summary, median
+
+
+def speed_section(trunk, plan, repeats: int) -> tuple[str, dict[str, object]]:
+    runs: dict[str, list[dict[str, object]]] = {"kinematic": [], "physics": []}
+    loads = [os.getloadavg()[0]]
+    for _ in range(repeats):
+        runs["kinematic"].append(timed_run(trunk, plan, False, check_grip=True))
+        runs["physics"].append(timed_run(trunk, plan, True, check_grip=True))
+        loads.append(os.getloadavg()[0])
+    lines, summary, median = _tabulate(runs)
     goal = median("physics", "cpu_s")
     summary += (f"\n- the goal, the physics run at >= 5x real time by CPU: "
                 f"{'met' if goal >= 5.0 else 'not met'} ({goal:.1f}x)")
@@ -188,22 +195,7 @@ def baseline_section(rev: str, rounds: int) -> str:
             runs["before"] += timed_elsewhere(Path(tmp) / "before", 2)
             runs["after"] += timed_elsewhere(root, 2)
             loads.append(os.getloadavg()[0])
-    lines = []
-    for name, rs in runs.items():
-        for k, r in enumerate(rs):
-            lines.append(f"| {name} | {k + 1} | {r['virtual_s']:.2f} | {r['wall_s']:.2f} | "
-                         f"{r['cpu_s']:.2f} | {r['loop_cpu_s']:.2f} | "
-                         f"{r['virtual_s'] / r['wall_s']:.1f}x | "
-                         f"{r['virtual_s'] / r['cpu_s']:.1f}x | "
-                         f"{r['virtual_s'] / r['loop_cpu_s']:.1f}x |")
-
-    def median(name: str, key: str) -> float:
-        return statistics.median(r["virtual_s"] / r[key] for r in runs[name])
-
-    summary = "\n".join(
-        f"- {name}: median {median(name, 'cpu_s'):.1f}x real time by CPU "
-        f"({median(name, 'loop_cpu_s'):.1f}x for the motion loop alone), "
-        f"{median(name, 'wall_s'):.1f}x by wall clock" for name in runs)
+    lines, summary, _ = _tabulate(runs)
     cpu = {name: statistics.median(r["cpu_s"] for r in rs) for name, rs in runs.items()}
     summary += (f"\n- CPU per run, median: {cpu['before']:.2f} s before, {cpu['after']:.2f} s "
                 f"after ({1 - cpu['after'] / cpu['before']:.0%} less)")

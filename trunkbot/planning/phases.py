@@ -2,10 +2,10 @@
 
 rest -> above the food -> grasp -> lift -> (the keyframes, or IK) -> mouth -> rest.
 
-1. **Goal poses** (`grasp_choice.grasp_poses`): the grasp and the pose above it by IK (the thesis's goals,
-   `trunkbot.behaviors.grasp`), from rest; a pose that IK leaves within the clearance of
-   anything is moved clear with its goals held (`optimise.clear_pose`, SLSQP). When that
-   gives no clear grasp, the least-squares search (`grasp_search`: what a grasp must be, not
+1. **Goal poses** (`grasp_choice.grasp_poses`): the grasp and the pose above it by IK (the
+   thesis's goals, `trunkbot.behaviors.grasp`), from rest; a pose that IK leaves within the
+   clearance of anything is moved clear with its goals held (`optimise.clear_pose`, SLSQP). When
+   that gives no clear grasp, the least-squares search (`grasp_search`: what a grasp must be, not
    the thesis's exact goals) from rest, the raised ``ready`` shape, straight and seeded random
    starts, its way down the same grasp raised step by step; the thesis's goals from the other
    starts only when the first reached the food but would not hold it. No clear grasp pose:
