@@ -162,12 +162,14 @@ def _feed(args: list[str], tmp_path: Path) -> tuple[int, dict, str]:
 
 
 def test_servos_too_weak_for_their_trunk_sag_and_stop(tmp_path):
-    """prototype8 with XL330s (0.52 N·m) instead of its XM430/XL430s."""
+    """prototype8 with XL330s (0.52 N·m) instead of its XM430/XL430s, reaching out high (the
+    load-aware planner keeps nearer, lower feeds light enough that this trunk sags without
+    stopping: the food is then missed, exit 6)."""
     weak = tmp_path / "weak.yaml"
     text = data_path("prototype8.yaml").read_text()
     weak.write_text(text.replace("XM430-W350", "XL330-M288").replace("XL430-W250",
                                                                      "XL330-M288"))
-    code, out, err = _feed(["nut", "--at", "0.25", "0.05", "-0.40", "--config", str(weak)],
+    code, out, err = _feed(["nut", "--at", "0.35", "0.0", "-0.30", "--config", str(weak)],
                            tmp_path)
     assert code == 5, err
     ex = out["executed"]
