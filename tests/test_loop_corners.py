@@ -248,16 +248,23 @@ def test_a_host_pause_counts_the_deadlines_it_made_the_loop_miss():
     assert 30 <= report.loop.missed <= 60
 
 
-def test_a_start_within_half_a_tick_of_the_motion_needs_no_ease_in():
-    """The servos report whole ticks: a motion that starts 0.4 tick from where they stand
-    starts at once (the first goal rounds to where they are), with no ease-in."""
+def _held_off_by(ticks: float):
+    """A still motion whose pose is ``ticks`` from where joint 2's head servo stands, played:
+    (the report, its sample times)."""
     first = np.zeros((N, 2))
-    first[2, 0] = 0.4 * RAD_PER_TICK
+    first[2, 0] = ticks * RAD_PER_TICK
     t = np.linspace(0.0, 0.5, 51)
     with emulated() as (bus, _, clock):
         report = ctl(bus, clock).run(
             Trajectory(t, np.repeat(first[None], t.size, 0), (Phase("still", 0.0, 0.5),))
         )
+    return report, t
+
+
+def test_a_start_within_half_a_tick_of_the_motion_needs_no_ease_in():
+    """The servos report whole ticks: a motion that starts 0.4 tick from where they stand
+    starts at once (the first goal rounds to where they are), with no ease-in."""
+    report, t = _held_off_by(0.4)
     assert report.completed and report.ease_in_s == 0.0
     assert report.telemetry.phase[0] == "still" and report.loop.cycles == t.size
 
@@ -274,13 +281,7 @@ def test_the_reported_cycle_times_are_those_of_the_recorded_cycles():
 
 
 def test_a_start_further_than_half_a_tick_is_eased_in():
-    first = np.zeros((N, 2))
-    first[2, 0] = 1.5 * RAD_PER_TICK
-    t = np.linspace(0.0, 0.5, 51)
-    with emulated() as (bus, _, clock):
-        report = ctl(bus, clock).run(
-            Trajectory(t, np.repeat(first[None], t.size, 0), (Phase("still", 0.0, 0.5),))
-        )
+    report, _ = _held_off_by(1.5)
     assert report.completed and report.ease_in_s >= 0.1
     assert report.telemetry.phase[0] == "ease-in"
 
